@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ftquad_control</name>
+  <version>0.1.0</version>
+  <description>ftquad control: paths, the nominal and three-rotor path-following laws, the controller node, scenario runner, sweeps and analysis tools.</description>
+  <maintainer email="ftquad@example.com">ftquad developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ftquad_sim</exec_depend>
+  <exec_depend>ftquad_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-sympy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
