@@ -1,0 +1,205 @@
+"""Closed loop without ROS: plant + path follower + a fault timeline, batched over vehicles.
+
+The plant advances in fixed RK4 steps (``sim.step``, default 1 ms) with the rotor commands held
+over each control period (``controller.period``, default 2 ms). At the fault time the plant's
+rotor loses effectiveness; ``detection_delay`` later the fault is announced to the controller,
+which switches to the three-rotor law for that rotor (unless ``controller.law: nominal_only``).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ftquad_sim.plant import Plant
+
+from .path_follower import NOMINAL, PathFollower
+from .scenario import Scenario
+
+__all__ = ["RunEnd", "RunResult", "simulate", "build_follower"]
+
+
+class RunEnd(enum.Enum):
+    """Why a run ended."""
+
+    COMPLETED = "completed: the scenario ran for its whole duration"
+    DIVERGED = "diverged: the transversal error exceeded sim.divergence_distance"
+    NON_FINITE = "non-finite plant state"
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass
+class RunResult:
+    """Time histories of a run, sampled at every control period (T samples, N vehicles).
+
+    Attributes (arrays keyed by meaning):
+        time: (T,) s.
+        state: (T, N, 12) true plant state.
+        rotor_command: (T, N, 4) commanded rotor thrusts, N.
+        rotor_thrust: (T, N, 4) thrusts the rotors apply (health and lag included), N.
+        wrench: (T, N, 4) commanded (τf, τp, τq, τr).
+        mode: (T, N) 0 nominal, i three-rotor law for rotor i.
+        status: (T, N) LawStatus flags.
+        distance: (T, N) transversal error |y − σ(λ*)|, m.
+        speed: (T, N) speed along the path dπ/dt, m/s.
+        arc_length: (T, N) π, m.
+        yaw_rate: (T, N) ψ̇, rad/s.
+        det: (T, N) det D of the active law.
+        saturated: (T, N, 4) rotor commands clipped.
+        fault_rotor, fault_time, fault_health, switch_time: (N,) the fault timeline (switch_time NaN if
+            no switch happened).
+        end: (N,) RunEnd of each vehicle.
+    """
+
+    time: np.ndarray
+    state: np.ndarray
+    rotor_command: np.ndarray
+    rotor_thrust: np.ndarray
+    wrench: np.ndarray
+    mode: np.ndarray
+    status: np.ndarray
+    distance: np.ndarray
+    speed: np.ndarray
+    arc_length: np.ndarray
+    yaw_rate: np.ndarray
+    det: np.ndarray
+    saturated: np.ndarray
+    fault_rotor: np.ndarray
+    fault_time: np.ndarray
+    fault_health: np.ndarray
+    switch_time: np.ndarray
+    end: list[RunEnd]
+    scenario: Scenario = field(repr=False)
+
+
+def build_follower(scenario: Scenario, size: int = 1) -> PathFollower:
+    return PathFollower(
+        scenario.vehicle,
+        scenario.path,
+        scenario.speed,
+        scenario.gains,
+        scenario.rotors,
+        scenario.control_period,
+        scenario.initial_thrust,
+        size=size,
+        limits=scenario.limits,
+        fault_tolerant=scenario.law == "fault_tolerant",
+    )
+
+
+def _per_vehicle(value, default, size: int, dtype=float) -> np.ndarray:
+    arr = np.asarray(default if value is None else value, dtype=dtype)
+    return np.broadcast_to(arr, (size,)).copy()
+
+
+def simulate(
+    scenario: Scenario,
+    size: int = 1,
+    initial_states: np.ndarray | None = None,
+    fault_rotor=None,
+    fault_time=None,
+    fault_health=None,
+    detection_delay=None,
+    duration: float | None = None,
+) -> RunResult:
+    """Run the closed loop for N = ``size`` vehicles.
+
+    Args:
+        scenario: the validated scenario.
+        initial_states: (N, 12); default the scenario's initial state for every vehicle.
+        fault_rotor, fault_time, fault_health, detection_delay: per-vehicle overrides of the
+            scenario's fault (scalars or (N,) arrays; rotor 0 = no fault).
+        duration: override of the scenario's duration, s.
+    """
+    duration = scenario.duration if duration is None else float(duration)
+    x0 = np.broadcast_to(scenario.initial_state if initial_states is None else initial_states, (size, 12))
+    plant = Plant(scenario.vehicle, scenario.rotors, x0, scenario.noise)
+    follower = build_follower(scenario, size)
+    f_rotor = _per_vehicle(fault_rotor, scenario.fault.rotor, size, np.int64)
+    f_time = _per_vehicle(fault_time, scenario.fault.time, size)
+    f_health = _per_vehicle(fault_health, scenario.fault.health, size)
+    f_delay = _per_vehicle(detection_delay, scenario.fault.detection_delay, size)
+    injected = np.zeros(size, dtype=bool)
+    announced = np.zeros(size, dtype=bool)
+    switch_time = np.full(size, np.nan)
+
+    T = scenario.control_period
+    substeps = int(round(T / scenario.plant_step))
+    steps = int(round(duration / T))
+    shape = (steps + 1, size)
+    hist = {
+        "state": np.empty(shape + (12,)),
+        "rotor_command": np.empty(shape + (4,)),
+        "rotor_thrust": np.empty(shape + (4,)),
+        "wrench": np.empty(shape + (4,)),
+        "mode": np.empty(shape, dtype=np.int64),
+        "status": np.empty(shape, dtype=np.int64),
+        "distance": np.empty(shape),
+        "speed": np.empty(shape),
+        "arc_length": np.empty(shape),
+        "yaw_rate": np.empty(shape),
+        "det": np.empty(shape),
+        "saturated": np.zeros(shape + (4,), dtype=bool),
+    }
+    end = [RunEnd.COMPLETED] * size
+    alive = np.ones(size, dtype=bool)
+    time = np.arange(steps + 1) * T
+    last = steps
+    eps = 1e-9 * T
+    for k in range(steps + 1):
+        t = time[k]
+        newly = f_rotor.astype(bool) & ~injected & (t + eps >= f_time)
+        if np.any(newly):
+            health = plant.health.copy()
+            health[newly, f_rotor[newly] - 1] = f_health[newly]
+            plant.set_health(health)
+            injected |= newly
+        due = injected & ~announced & (t + eps >= f_time + f_delay)
+        if np.any(due):
+            for rotor in np.unique(f_rotor[due]):
+                which = due & (f_rotor == rotor)
+                follower.announce_fault(int(rotor), which)
+            switch_time[due & (follower.mode != NOMINAL)] = t
+            announced |= due
+        measured = plant.measure()
+        cmd = follower.step(measured)
+        hist["state"][k] = plant.state
+        hist["rotor_command"][k] = cmd.rotor_thrusts
+        hist["rotor_thrust"][k] = plant.applied_thrusts()
+        hist["wrench"][k] = cmd.wrench
+        hist["mode"][k] = cmd.mode
+        hist["status"][k] = cmd.status
+        hist["distance"][k] = cmd.distance
+        hist["speed"][k] = cmd.speed
+        hist["arc_length"][k] = cmd.arc_length
+        hist["yaw_rate"][k] = cmd.yaw_rate
+        hist["det"][k] = cmd.det
+        hist["saturated"][k] = cmd.saturated
+        finite = np.all(np.isfinite(plant.state), axis=1)
+        diverged = finite & (cmd.distance > scenario.divergence_distance)
+        for i in np.flatnonzero(alive & (~finite | diverged)):
+            end[i] = RunEnd.NON_FINITE if not finite[i] else RunEnd.DIVERGED
+        alive &= finite & ~diverged
+        if not np.any(alive) or k == steps:
+            last = k
+            break
+        command = np.where(alive[:, None], cmd.rotor_thrusts, plant.applied_thrusts())
+        for _ in range(substeps):
+            plant.step(command, scenario.plant_step)
+            plant.state[~alive] = hist["state"][k][~alive]  # freeze ended vehicles
+    sl = slice(0, last + 1)
+    return RunResult(
+        time=time[sl],
+        **{key: value[sl] for key, value in hist.items()},
+        fault_rotor=f_rotor,
+        fault_time=np.where(f_rotor > 0, f_time, np.nan),
+        fault_health=f_health,
+        switch_time=switch_time,
+        end=end,
+        scenario=scenario,
+    )

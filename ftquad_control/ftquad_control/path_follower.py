@@ -1,0 +1,176 @@
+"""The path follower: both laws, the dynamic compensator (τf, τ̇f) and the switch between them.
+
+The compensator states τf and τ̇f are the controller's own (the seed's ζ in eq. 5): both laws use
+them, so switching from the nominal law to the three-rotor law is continuous in thrust (bumpless).
+Each control period T the law gives u = (u_d, w) at the current state; the compensator integrates
+τ̈f = u_d exactly over the period, and the command held over it is the period-average thrust
+τf + τ̇f T/2 + u_d T²/6 with the torques w, realized by the rotor mixing of the active mode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftquad_sim.rotors import RotorParams, saturate
+from ftquad_sim.vehicle import VehicleParams
+
+from .gains import Gains
+from .nominal_law import NominalLaw
+from .paths import Path
+from .speed_profile import SpeedProfile
+from .three_rotor_law import ThreeRotorLaw
+from .transverse_feedback import Linearization, SingularityLimits
+
+__all__ = ["PathFollower", "FollowerCommand", "NOMINAL"]
+
+NOMINAL = 0  # mode value for the four-rotor law; modes 1..4 are "rotor i failed"
+
+
+@dataclass
+class FollowerCommand:
+    """One control period's output for N vehicles.
+
+    Attributes:
+        rotor_thrusts: (N, 4) commanded rotor thrusts, N, within the rotor limits.
+        wrench: (N, 4) commanded (τf, τp, τq, τr) before rotor limits, N and N·m.
+        inputs: (N, 4) law inputs (u_d, then the torques in the mode's order; unused entries 0).
+        mode: (N,) 0 nominal, i = three-rotor law for failed rotor i.
+        status: (N,) LawStatus flags.
+        saturated: (N, 4) which rotor commands were clipped to the limits.
+        distance: (N,) transversal error, m.
+        speed: (N,) speed along the path dπ/dt, m/s.
+        arc_length: (N,) π, m.
+        yaw_rate: (N,) ψ̇, rad/s.
+        det: (N,) det D of the active law.
+        linearizations: mode → (indices, Linearization) for the modes evaluated.
+    """
+
+    rotor_thrusts: np.ndarray
+    wrench: np.ndarray
+    inputs: np.ndarray
+    mode: np.ndarray
+    status: np.ndarray
+    saturated: np.ndarray
+    distance: np.ndarray
+    speed: np.ndarray
+    arc_length: np.ndarray
+    yaw_rate: np.ndarray
+    det: np.ndarray
+    linearizations: dict[int, tuple[np.ndarray, Linearization]]
+
+
+class PathFollower:
+    """Stateful controller for N vehicles (batched).
+
+    Args:
+        vehicle, path, speed, gains, limits: as for the laws.
+        rotors: limits applied to the rotor commands (never command beyond them).
+        control_period: T, s.
+        initial_thrust: τf at start, N (hover: m g).
+        size: number of vehicles N.
+        fault_tolerant: if False the nominal law stays in charge after an announced fault
+            (the baseline the seed improves on).
+    """
+
+    def __init__(
+        self,
+        vehicle: VehicleParams,
+        path: Path,
+        speed: SpeedProfile,
+        gains: Gains,
+        rotors: RotorParams,
+        control_period: float,
+        initial_thrust: float,
+        size: int = 1,
+        limits: SingularityLimits | None = None,
+        fault_tolerant: bool = True,
+    ):
+        self.vehicle = vehicle
+        self.path = path
+        self.rotors = rotors
+        self.period = float(control_period)
+        self.fault_tolerant = fault_tolerant
+        self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
+        for rotor in (1, 2, 3, 4):
+            self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits)
+        self.thrust = np.full(size, float(initial_thrust))
+        self.thrust_rate = np.zeros(size)
+        self.mode = np.zeros(size, dtype=np.int64)
+        self.lam = np.full(size, np.nan)  # warm start of the projection; NaN: search globally
+
+    @property
+    def size(self) -> int:
+        return self.thrust.shape[0]
+
+    def announce_fault(self, rotor: int, which: np.ndarray | None = None) -> None:
+        """A diagnosed total failure of ``rotor`` (1..4), or recovery (0), for the selected vehicles."""
+        if rotor not in (0, 1, 2, 3, 4):
+            raise ValueError(f"rotor: expected 0..4, got {rotor!r}")
+        if not self.fault_tolerant and rotor != 0:
+            return
+        sel = slice(None) if which is None else which
+        self.mode[sel] = rotor
+
+    def extended_state(self, state: np.ndarray) -> np.ndarray:
+        """(N, 14): measured 12-state with the compensator's τf, τ̇f appended."""
+        return np.concatenate([np.atleast_2d(state), self.thrust[:, None], self.thrust_rate[:, None]], axis=1)
+
+    def step(self, state: np.ndarray) -> FollowerCommand:
+        """Compute the command for the next period from measured states (N, 12) and advance ζ."""
+        x = self.extended_state(state)
+        n = self.size
+        inputs = np.zeros((n, 4))
+        wrench = np.zeros((n, 4))
+        status = np.zeros(n, dtype=np.int64)
+        distance = np.zeros(n)
+        speed = np.zeros(n)
+        arc = np.zeros(n)
+        det = np.zeros(n)
+        thrusts = np.zeros((n, 4))
+        lins: dict[int, tuple[np.ndarray, Linearization]] = {}
+        T = self.period
+        for mode in np.unique(self.mode):
+            idx = np.flatnonzero(self.mode == mode)
+            law = self.laws[int(mode)]
+            out = law.control(x[idx], self.lam[idx])
+            lin = out.linearization
+            u = out.inputs
+            u_d = u[:, 0]
+            # Period-average thrust under τ̈f = u_d (zero-order hold of the continuous law).
+            thrust_avg = self.thrust[idx] + self.thrust_rate[idx] * T / 2 + u_d * T * T / 6
+            tm = law.torque_map
+            torques = tm.torques(thrust_avg, u[:, 1:])
+            wrench[idx, 0] = thrust_avg
+            wrench[idx, 1:] = torques
+            thrusts[idx] = tm.rotor_thrusts(thrust_avg, u[:, 1:])
+            inputs[idx, : u.shape[1]] = u
+            status[idx] = lin.status
+            distance[idx] = lin.distance
+            speed[idx] = lin.eta[:, 1]
+            arc[idx] = lin.eta[:, 0]
+            det[idx] = lin.det
+            self.lam[idx] = np.where(np.isfinite(lin.lam), lin.lam, np.nan)
+            self.thrust[idx] = self.thrust[idx] + self.thrust_rate[idx] * T + 0.5 * u_d * T * T
+            self.thrust_rate[idx] = self.thrust_rate[idx] + u_d * T
+            lins[int(mode)] = (idx, lin)
+        # Never command beyond the rotor limits, never command a non-finite thrust.
+        thrusts = np.nan_to_num(thrusts, nan=0.0, posinf=0.0, neginf=0.0)
+        thrusts, saturated = saturate(thrusts, self.rotors)
+        phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
+        yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
+        return FollowerCommand(
+            rotor_thrusts=thrusts,
+            wrench=wrench,
+            inputs=inputs,
+            mode=self.mode.copy(),
+            status=status,
+            saturated=saturated,
+            distance=distance,
+            speed=speed,
+            arc_length=arc,
+            yaw_rate=yaw_rate,
+            det=det,
+            linearizations=lins,
+        )
