@@ -109,7 +109,7 @@ def compile_vector(exprs: Sequence[sympy.Expr], variables: Sequence[str], _singl
     constant = [not e.free_symbols for e in exprs]
     if not any(constant):
         return raw
-    values = [float(e) if c else None for e, c in zip(exprs, constant)]
+    values = [float(e) if c else None for e, c in zip(exprs, constant, strict=True)]
 
     def evaluate(*args):
         out = raw(*args)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
 from ftquad_sim.vehicle import ParameterError
 
 __all__ = ["chain_gains", "Gains"]
@@ -53,15 +53,15 @@ class Gains:
         if not math.isfinite(self.yaw_reference):
             raise ParameterError(f"controller.yaw_reference: must be finite (rad), got {self.yaw_reference}")
 
-    @property
+    @functools.cached_property
     def transversal(self) -> np.ndarray:
         return chain_gains(self.transversal_poles, "controller.transversal_poles")
 
-    @property
+    @functools.cached_property
     def tangential(self) -> np.ndarray:
         return chain_gains(self.tangential_poles, "controller.tangential_poles")
 
-    @property
+    @functools.cached_property
     def yaw(self) -> np.ndarray:
         return chain_gains(self.yaw_poles, "controller.yaw_poles")
 

@@ -12,7 +12,6 @@ import enum
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from ftquad_sim.plant import Plant
 
 from .path_follower import NOMINAL, PathFollower
@@ -48,6 +47,7 @@ class RunResult:
         distance: (T, N) transversal error |y − σ(λ*)|, m.
         speed: (T, N) speed along the path dπ/dt, m/s.
         arc_length: (T, N) π, m.
+        lam: (T, N) closest-point parameter λ* of the path.
         yaw_rate: (T, N) ψ̇, rad/s.
         det: (T, N) det D of the active law.
         saturated: (T, N, 4) rotor commands clipped.
@@ -66,6 +66,7 @@ class RunResult:
     distance: np.ndarray
     speed: np.ndarray
     arc_length: np.ndarray
+    lam: np.ndarray
     yaw_rate: np.ndarray
     det: np.ndarray
     saturated: np.ndarray
@@ -142,6 +143,7 @@ def simulate(
         "distance": np.empty(shape),
         "speed": np.empty(shape),
         "arc_length": np.empty(shape),
+        "lam": np.empty(shape),
         "yaw_rate": np.empty(shape),
         "det": np.empty(shape),
         "saturated": np.zeros(shape + (4,), dtype=bool),
@@ -177,6 +179,7 @@ def simulate(
         hist["distance"][k] = cmd.distance
         hist["speed"][k] = cmd.speed
         hist["arc_length"][k] = cmd.arc_length
+        hist["lam"][k] = follower.lam
         hist["yaw_rate"][k] = cmd.yaw_rate
         hist["det"][k] = cmd.det
         hist["saturated"][k] = cmd.saturated

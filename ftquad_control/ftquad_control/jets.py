@@ -37,6 +37,9 @@ __all__ = [
 ]
 
 
+_FACTORIALS = np.array([math.factorial(k) for k in range(21)], dtype=float)
+
+
 class Jet:
     """Truncated Taylor series with coefficient array ``c`` of shape ``(K+1, *batch)``."""
 
@@ -57,7 +60,8 @@ class Jet:
     @classmethod
     def from_derivatives(cls, derivatives: Sequence[np.ndarray]) -> Jet:
         """Jet from ``[q, q', q'', ...]`` (derivatives, not Taylor coefficients)."""
-        c = np.stack([np.asarray(d, dtype=float) / math.factorial(k) for k, d in enumerate(derivatives)])
+        c = np.array(derivatives, dtype=float)
+        c /= _FACTORIALS[: c.shape[0]].reshape((-1,) + (1,) * (c.ndim - 1))
         return cls(c)
 
     @property
@@ -70,8 +74,7 @@ class Jet:
 
     def derivatives(self) -> np.ndarray:
         """``[q, q', ..., q^(K)]`` stacked along axis 0."""
-        fact = np.array([math.factorial(k) for k in range(self.order + 1)], dtype=float)
-        return self.c * fact.reshape((-1,) + (1,) * (self.c.ndim - 1))
+        return self.c * _FACTORIALS[: self.c.shape[0]].reshape((-1,) + (1,) * (self.c.ndim - 1))
 
     def time_derivative(self) -> Jet:
         """Jet of dq/dt, one order lower."""

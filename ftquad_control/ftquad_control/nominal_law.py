@@ -9,7 +9,6 @@ linear controllers (transversal, speed error, and yaw to a constant reference).
 from __future__ import annotations
 
 import numpy as np
-
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from ftquad_sim.rotors import RotorParams, saturate
 from ftquad_sim.vehicle import VehicleParams
 

@@ -23,11 +23,12 @@ import numpy as np
 import sympy
 
 from .expressions import ExpressionError, compile_expression, compile_vector, parse_expression
-from .jets import Jet, sqrt
+from .jets import Jet, _cauchy, sqrt
 
 __all__ = ["PathError", "Path", "PathEvaluation", "path_from_params", "PATH_TYPES"]
 
 LAMBDA = "lam"
+MAX_ORDER = 4  # highest time derivative the laws need (relative degree 4)
 POSITION = ("y1", "y2", "y3")
 
 
@@ -46,6 +47,7 @@ class PathEvaluation:
         tube_margin: 1 on the curve, → 0 at the edge of the tube where ϖ stops being smooth
             (−∂F/∂λ / |σ′|², F the closest-point condition), shape batch.
         distance: |y − σ(λ*)|, the transversal error (m), shape batch.
+        gradients: rows ds1, ds2, dπ (N, 3, 3) when requested, else None.
     """
 
     s: np.ndarray
@@ -53,6 +55,7 @@ class PathEvaluation:
     lam: np.ndarray
     tube_margin: np.ndarray
     distance: np.ndarray
+    gradients: np.ndarray | None = None
 
 
 class Path:
@@ -100,6 +103,13 @@ class Path:
         self._dsigma = compile_vector(d1, [LAMBDA])
         self._ddsigma = compile_vector(d2, [LAMBDA])
         self._sigma_all = compile_vector(self.sigma_expr + d1 + d2, [LAMBDA])
+        # σ⁽ʲ⁾ for j = 0..MAX_ORDER+1: the Taylor coefficients of σ and σ′ at λ*, from which the
+        # closest-point jet is composed (one call per evaluation instead of one per order).
+        table = [self.sigma_expr, d1, d2]
+        while len(table) < MAX_ORDER + 2:
+            table.append([sympy.diff(e, lam) for e in table[-1]])
+        self._table_len = len(table)
+        self._sigma_table = compile_vector([e for row in table for e in row], [LAMBDA])
         speed_sq = sympy.simplify(sum(e**2 for e in d1))
         self.unit_scale: float | None = None  # |σ′| when it is constant
         if not speed_sq.free_symbols:
@@ -269,100 +279,129 @@ class Path:
         return best.reshape(y.shape[1:])
 
     # --- exact time derivatives -------------------------------------------------------------
-    def evaluate(self, y: Sequence[Jet], lam_guess: np.ndarray | None = None) -> PathEvaluation:
+    def _derivative_table(self, lam0: np.ndarray) -> np.ndarray:
+        """σ⁽ʲ⁾(λ0) for j = 0..MAX_ORDER+1, shape (J, 3, *batch)."""
+        parts = np.broadcast_arrays(lam0, *self._sigma_table(lam0))[1:]
+        return np.reshape(np.stack(parts), (self._table_len, 3) + np.shape(lam0))
+
+    @staticmethod
+    def _compose_table(table: np.ndarray, lam_c: np.ndarray, shift: int, order: int) -> np.ndarray:
+        """Jets of σ⁽ˢʰⁱᶠᵗ⁾(λ(t)) from the derivative table, shape (3, order+1, *batch).
+
+        g(λ0 + δ) = Σ_j g⁽ʲ⁾(λ0)/j! δʲ, and δʲ has no terms below tʲ, so j ≤ order suffices.
+        """
+        delta = lam_c[: order + 1].copy()
+        delta[0] = 0.0
+        out = np.zeros((3, order + 1) + lam_c.shape[1:])
+        out[:, 0] = table[shift]
+        power = delta
+        for j in range(1, order + 1):
+            out += (table[shift + j] / math.factorial(j))[:, None] * power[None]
+            if j < order:
+                power = _cauchy(power, delta)
+        return out
+
+    def evaluate(
+        self, y: Sequence[Jet], lam_guess: np.ndarray | None = None, gradients: bool = False
+    ) -> PathEvaluation:
         """Time derivatives of s(y(t)) and π(y(t)) from the jet of y(t).
 
         Args:
-            y: three jets (the coordinates y1, y2, y3 of the position, m) of a common order K and
-                batch shape.
+            y: three jets (the coordinates y1, y2, y3 of the position, m) of a common order
+                K ≤ MAX_ORDER and batch shape.
             lam_guess: warm start for the projection, shape batch.
+            gradients: also return the rows ds1, ds2, dπ (batch must then be 1-D (N,)).
         """
         order = y[0].order
-        y0 = np.stack([c.c[0] for c in y])
+        y_c = np.stack([c.c for c in y])  # (3, K+1, *batch)
+        y0 = y_c[:, 0]
         lam0 = self.project(y0, lam_guess)
-        lam_jet = self._closest_point_jet(y, lam0)
-        sig = self.sigma(lam_jet)
-        diff = [y[i] - sig[i] for i in range(3)]
-        sig0, d1, d2 = self._frame(lam0)
+        table = self._derivative_table(lam0)
+        sig0, d1, d2 = table[0], table[1], table[2]
         diff0 = y0 - sig0
         speed_sq0 = np.sum(d1 * d1, axis=0)
-        curvature_term = np.sum(d2 * diff0, axis=0)
-        tube_margin = 1.0 - curvature_term / speed_sq0
+        dF = np.sum(d2 * diff0, axis=0) - speed_sq0
+        lam_c = self._closest_point_coefficients(y_c, lam0, table, dF)
+        tube_margin = -dF / speed_sq0
         distance = np.sqrt(np.sum(diff0**2, axis=0))
+        lam_jet = Jet(lam_c)
 
         if self._s is not None:
             s_jets = [f(*y) for f in self._s]
         else:
-            s_jets = self._derived_s(lam_jet, diff)
+            sig = self._compose_table(table, lam_c, 0, order)
+            s_jets = self._derived_s(lam_jet, [y[i] - Jet(sig[i]) for i in range(3)])
         # π(t) = A(λ(t)): π_0 = A(λ0), dπ/dt = |σ′(λ(t))| dλ/dt.
         dlam = lam_jet.time_derivative()
-        lower = Jet(lam_jet.c[:-1])
         if self.unit_scale is not None:
             rate = dlam * self.unit_scale
         else:
-            rate = sqrt(self._speed_sq(lower)) * dlam
-        pi_c = np.empty_like(lam_jet.c)
+            ds_jet = self._compose_table(table, lam_c, 1, order - 1)
+            rate = sqrt(Jet(np.sum(_cauchy(ds_jet, ds_jet), axis=0))) * dlam
+        pi_c = np.empty_like(lam_c)
         pi_c[0] = self.arc_length(lam0)
         for k in range(1, order + 1):
             pi_c[k] = rate.c[k - 1] / k
         s_deriv = np.stack([j.derivatives() for j in s_jets])
+        grads = self._gradients(y0, lam0, table, dF) if gradients else None
         return PathEvaluation(
             s=s_deriv,
             pi=Jet(pi_c).derivatives(),
             lam=lam0,
             tube_margin=tube_margin,
             distance=distance,
+            gradients=grads,
         )
 
     def gradients(self, y0: np.ndarray, lam0: np.ndarray) -> np.ndarray:
-        """Rows ds1, ds2, dπ at positions y0 (3, N) with closest points lam0 (N,): shape (N, 3, 3).
+        """Rows ds1, ds2, dπ at positions y0 (3, N) with closest points lam0 (N,): shape (N, 3, 3)."""
+        table = self._derivative_table(lam0)
+        dF = np.sum(table[2] * (y0 - table[0]), axis=0) - np.sum(table[1] ** 2, axis=0)
+        return self._gradients(y0, lam0, table, dF)
 
-        dπ = |σ′| σ′ᵀ / (|σ′|² − σ″·(y − σ)) by the implicit-function theorem on the closest-point
-        condition; ds from the symbolic gradient of s, or (s derived from σ) from first-order jets.
-        """
+    def _gradients(self, y0: np.ndarray, lam0: np.ndarray, table: np.ndarray, dF: np.ndarray) -> np.ndarray:
+        """dπ = −|σ′| σ′ᵀ / (∂F/∂λ) by the implicit-function theorem on the closest-point condition;
+        ds from the symbolic gradient of s, or (s derived from σ) from first-order jets."""
         n = y0.shape[1]
-        sig0, d1, d2 = self._frame(lam0)
-        diff = y0 - sig0
-        speed_sq = np.sum(d1 * d1, axis=0)
-        denom = speed_sq - np.sum(d2 * diff, axis=0)
+        d1 = table[1]
         rows = np.empty((n, 3, 3))
-        rows[:, 2, :] = (np.sqrt(speed_sq) / denom)[:, None] * d1.T
+        rows[:, 2, :] = (-np.sqrt(np.sum(d1 * d1, axis=0)) / dF)[:, None] * d1.T
         if self._s is not None:
-            rows[:, :2, :] = np.reshape(np.broadcast_arrays(y0[0], *self._ds(y0[0], y0[1], y0[2]))[1:], (2, 3, n)).transpose(2, 0, 1)
+            parts = np.broadcast_arrays(y0[0], *self._ds(y0[0], y0[1], y0[2]))[1:]
+            rows[:, :2, :] = np.reshape(np.stack(parts), (2, 3, n)).transpose(2, 0, 1)
             return rows
         eye = np.eye(3)
-        directions = [
-            Jet(np.stack([np.broadcast_to(y0[i], (3, n)), np.broadcast_to(eye[i][:, None], (3, n))]))
-            for i in range(3)
-        ]
-        lam_jet = self._closest_point_jet(directions, np.broadcast_to(lam0, (3, n)).copy())
-        sig = self.sigma(lam_jet)
-        s_jets = self._derived_s(lam_jet, [directions[i] - sig[i] for i in range(3)])
+        directions = np.stack(
+            [np.stack([np.broadcast_to(y0[i], (3, n)), np.broadcast_to(eye[i][:, None], (3, n))]) for i in range(3)]
+        )  # (3 coords, 2, 3 dirs, n)
+        table3 = np.broadcast_to(table[:, :, None, :], table.shape[:2] + (3, n))
+        lam_c = self._closest_point_coefficients(directions, np.broadcast_to(lam0, (3, n)), table3,
+                                                 np.broadcast_to(dF, (3, n)))
+        sig = self._compose_table(table3, lam_c, 0, 1)
+        s_jets = self._derived_s(Jet(lam_c), [Jet(directions[i]) - Jet(sig[i]) for i in range(3)])
         for j in range(2):
             rows[:, j, :] = s_jets[j].c[1].T
         return rows
 
-    def _closest_point_jet(self, y: Sequence[Jet], lam0: np.ndarray) -> Jet:
-        """Jet of λ*(y(t)) solving ⟨σ′(λ), y − σ(λ)⟩ = 0 order by order.
+    def _closest_point_coefficients(
+        self, y_c: np.ndarray, lam0: np.ndarray, table: np.ndarray, dF: np.ndarray
+    ) -> np.ndarray:
+        """Taylor coefficients of λ*(y(t)) solving F = ⟨σ′(λ), y − σ(λ)⟩ = 0 order by order.
 
-        The k-th coefficient of F(λ(t), y(t)) is affine in λ_k with slope ∂F/∂λ, so each order
-        costs one evaluation of F with λ_k = 0.
+        The k-th coefficient of F(λ(t), y(t)) is affine in λ_k with slope ∂F/∂λ = dF, so each
+        order costs one composition of σ and σ′ with λ_k = 0.
         """
-        order = y[0].order
-        c = np.zeros((order + 1,) + lam0.shape)
+        order = y_c.shape[1] - 1
+        c = np.zeros((order + 1,) + np.shape(lam0))
         c[0] = lam0
-        lam_jet = Jet(c)
-        sig0, d1, d2 = self._frame(lam0)
-        diff0 = np.stack([yi.c[0] for yi in y]) - sig0
-        dF = np.sum(d2 * diff0, axis=0) - np.sum(d1 * d1, axis=0)
         for k in range(1, order + 1):
-            trunc = [Jet(yi.c[: k + 1]) for yi in y]
-            lam_k = Jet(lam_jet.c[: k + 1])
-            sig = self.sigma(lam_k)
-            ds = self.dsigma(lam_k)
-            F = sum(ds[i] * (trunc[i] - sig[i]) for i in range(3))
-            c[k] = -F.c[k] / dF
-        return lam_jet
+            sig = self._compose_table(table, c, 0, k)
+            dsig = self._compose_table(table, c, 1, k)
+            diff = y_c[:, : k + 1] - sig
+            # coefficient k of Σ_i σ′_i (y_i − σ_i)
+            F_k = np.sum(dsig * diff[:, ::-1], axis=(0, 1))
+            c[k] = -F_k / dF
+        return c
 
     def _derived_s(self, lam_jet: Jet, diff: Sequence[Jet]) -> list[Jet]:
         t = self.dsigma(lam_jet)

@@ -1,13 +1,18 @@
-"""Metrics of a headless :class:`~ftquad_control.headless.RunResult`."""
+"""Metrics and figures of a headless :class:`~ftquad_control.headless.RunResult`."""
 
 from __future__ import annotations
 
+from pathlib import Path as FilePath
 from typing import Any
 
+import numpy as np
+
+from .figures import FigureData, write_figures
 from .headless import RunResult
 from .metrics import run_metrics
+from .paths import Path
 
-__all__ = ["result_metrics", "expected_hover_yaw_rate"]
+__all__ = ["result_metrics", "expected_hover_yaw_rate", "path_samples", "result_figures"]
 
 
 def expected_hover_yaw_rate(scenario) -> float:
@@ -34,3 +39,37 @@ def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
         switch_time=float(result.switch_time[i]),
         expected_yaw_rate=expected_hover_yaw_rate(result.scenario),
     )
+
+
+def path_samples(path: Path, lam: np.ndarray, margin: float = 0.5, count: int = 800) -> np.ndarray:
+    """Points of the desired curve covering the flown stretch (the whole curve if closed), (count, 3)."""
+    if path.closed:
+        grid = np.linspace(0.0, path.period, count)
+    else:
+        finite = lam[np.isfinite(lam)]
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else path.lambda_range
+        span = max(hi - lo, 1e-3)
+        grid = np.linspace(lo - margin * span * 0.1, hi + margin * span * 0.1, count)
+    return path.sample(grid)
+
+
+def result_figures(result: RunResult, out_dir: str | FilePath, vehicle: int = 0) -> list[FilePath]:
+    """Figs. 1–3 and the extra plots of one vehicle as PNG files in out_dir."""
+    i = vehicle
+    sc = result.scenario
+    data = FigureData(
+        time=result.time,
+        position=result.state[:, i, 6:9],
+        speed=result.speed[:, i],
+        desired_speed=sc.speed.derivatives(result.arc_length[:, i])[0],
+        yaw_rate=result.yaw_rate[:, i],
+        distance=result.distance[:, i],
+        rotor_thrust=result.rotor_thrust[:, i],
+        mode=result.mode[:, i],
+        path_points=path_samples(sc.path, result.lam[:, i]),
+        fault_time=float(result.fault_time[i]),
+        switch_time=float(result.switch_time[i]),
+        expected_yaw_rate=expected_hover_yaw_rate(sc),
+        title=f"({sc.name})",
+    )
+    return write_figures(data, out_dir)

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 import yaml
-
 from ftquad_sim.plant import NoiseParams
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
@@ -191,7 +190,7 @@ class Scenario:
             min_thrust_fraction=_number(params, "controller.min_thrust_fraction", 0.05, 0.0, 1.0),
             min_cos=_number(params, "controller.min_cos", 0.05, 0.0, 1.0),
             min_tube_margin=_number(params, "controller.min_tube_margin", 0.1, 0.0, 1.0),
-            max_condition=_number(params, "controller.max_condition", 1e10, 1.0, lo_open=False),
+            min_normalized_det=_number(params, "controller.min_normalized_det", 1e-9, 0.0, 1.0),
         )
         return cls(
             vehicle=vehicle,

@@ -15,7 +15,6 @@ whose differentials annihilate the input directions.
 from __future__ import annotations
 
 import numpy as np
-
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 

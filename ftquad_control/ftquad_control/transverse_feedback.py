@@ -16,14 +16,13 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
 from .gains import Gains
 from .jets import Jet
 from .paths import Path
-from .position_derivatives import PositionDerivatives, position_derivatives
+from .position_derivatives import PositionDerivatives
 from .speed_profile import SpeedProfile
 
 __all__ = ["LawStatus", "SingularityLimits", "Linearization", "LawOutput", "PathOutputs", "path_outputs"]
@@ -60,13 +59,14 @@ class SingularityLimits:
         min_thrust_fraction: τf / (m g) below this is LOW_THRUST.
         min_cos: |cos θ| (and |cos φ| for the nominal law) below this is ATTITUDE_SINGULAR.
         min_tube_margin: tube margin (1 on the curve, 0 at the focal distance) below this is OUTSIDE_TUBE.
-        max_condition: condition number of D above this is DECOUPLING_SINGULAR.
+        min_normalized_det: |det D| / Π_i ‖row_i(D)‖ (Hadamard ratio, 1 for orthogonal rows, 0 when
+            singular; independent of units and scaling) below this is DECOUPLING_SINGULAR.
     """
 
     min_thrust_fraction: float = 0.05
     min_cos: float = 0.05
     min_tube_margin: float = 0.1
-    max_condition: float = 1e10
+    min_normalized_det: float = 1e-9
 
 
 @dataclass
@@ -86,8 +86,8 @@ def path_outputs(path: Path, derivs: PositionDerivatives, lam_guess: np.ndarray 
     """Evaluate the path functions along the position jet (drift snap in the 4th coefficient)."""
     y = derivs.y  # (5, N, 3)
     jets = [Jet.from_derivatives(y[:, :, i]) for i in range(3)]
-    ev = path.evaluate(jets, lam_guess)
-    grads = path.gradients(y[0].T, ev.lam)
+    ev = path.evaluate(jets, lam_guess, gradients=True)
+    grads = ev.gradients
     s = np.moveaxis(ev.s, -1, 0)  # (N, 2, 5)
     pi = ev.pi.T  # (N, 5)
     return PathOutputs(
@@ -193,11 +193,10 @@ def singularity_status(
     if outputs is not None:
         status |= np.where(outputs.tube_margin < limits.min_tube_margin, int(LawStatus.OUTSIDE_TUBE), 0)
     if decoupling is not None:
-        finite = np.all(np.isfinite(decoupling), axis=(1, 2))
-        cond = np.full(x.shape[0], np.inf)
-        if np.any(finite):
-            cond[finite] = np.linalg.cond(decoupling[finite])
-        status |= np.where(cond > limits.max_condition, int(LawStatus.DECOUPLING_SINGULAR), 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.abs(np.linalg.det(decoupling)) / np.prod(np.linalg.norm(decoupling, axis=2), axis=1)
+        singular = ~np.isfinite(ratio) | (ratio < limits.min_normalized_det)
+        status |= np.where(singular, int(LawStatus.DECOUPLING_SINGULAR), 0)
     return status
 
 

@@ -27,12 +27,12 @@ TORQUE_NAMES = ("tau_p", "tau_q", "tau_r")
 
 def mixer_matrix(vehicle: VehicleParams) -> np.ndarray:
     """The 4×4 matrix M of eq. (2): wrench = M @ f."""
-    l, d = vehicle.arm_length, vehicle.drag_thrust_ratio
+    arm, d = vehicle.arm_length, vehicle.drag_thrust_ratio
     return np.array(
         [
             [1.0, 1.0, 1.0, 1.0],
-            [0.0, -l, 0.0, l],
-            [-l, 0.0, l, 0.0],
+            [0.0, -arm, 0.0, arm],
+            [-arm, 0.0, arm, 0.0],
             [d, -d, d, -d],
         ]
     )
