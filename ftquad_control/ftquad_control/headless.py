@@ -25,6 +25,7 @@ class RunEnd(enum.Enum):
 
     COMPLETED = "completed: the scenario ran for its whole duration"
     DIVERGED = "diverged: the transversal error exceeded sim.divergence_distance"
+    TUMBLING = "tumbling: a body rate exceeded sim.max_body_rate"
     NON_FINITE = "non-finite plant state"
 
     @property
@@ -185,9 +186,10 @@ def simulate(
         hist["saturated"][k] = cmd.saturated
         finite = np.all(np.isfinite(plant.state), axis=1)
         diverged = finite & (cmd.distance > scenario.divergence_distance)
-        for i in np.flatnonzero(alive & (~finite | diverged)):
-            end[i] = RunEnd.NON_FINITE if not finite[i] else RunEnd.DIVERGED
-        alive &= finite & ~diverged
+        tumbling = finite & (np.max(np.abs(plant.state[:, 3:6]), axis=1) > scenario.max_body_rate)
+        for i in np.flatnonzero(alive & (~finite | diverged | tumbling)):
+            end[i] = RunEnd.NON_FINITE if not finite[i] else RunEnd.DIVERGED if diverged[i] else RunEnd.TUMBLING
+        alive &= finite & ~diverged & ~tumbling
         if not np.any(alive) or k == steps:
             last = k
             break

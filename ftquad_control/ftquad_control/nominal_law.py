@@ -60,7 +60,10 @@ class NominalLaw:
     def linearize(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> Linearization:
         """Coordinates, drift terms and the 4×4 D at extended states x (N, 14)."""
         raw = np.atleast_2d(np.asarray(x, dtype=float))
-        x = sanitize(raw)
+        with np.errstate(all="ignore"):  # overflow or 0/0 at extreme states: the status flags it
+            return self._linearize(raw, sanitize(raw), lam_guess)
+
+    def _linearize(self, raw: np.ndarray, x: np.ndarray, lam_guess: np.ndarray | None) -> Linearization:
         derivs = position_derivatives(x, self.vehicle, self.torque_map)
         out = path_outputs(self.path, derivs, lam_guess)
         n = x.shape[0]

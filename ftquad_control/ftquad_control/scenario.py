@@ -145,6 +145,7 @@ class Scenario:
     control_period: float = 0.002
     duration: float = 60.0
     divergence_distance: float = 50.0
+    max_body_rate: float = 100.0
     name: str = "scenario"
     params: dict[str, Any] = field(default_factory=dict)
 
@@ -208,6 +209,7 @@ class Scenario:
             control_period=control_period,
             duration=_number(params, "sim.duration", 60.0, 0.0, 1e6, lo_open=True),
             divergence_distance=_number(params, "sim.divergence_distance", 50.0, 0.0, lo_open=True),
+            max_body_rate=_number(params, "sim.max_body_rate", 100.0, 0.0, lo_open=True),
             name=str(params.get("scenario.name", name)),
             params=dict(params),
         )

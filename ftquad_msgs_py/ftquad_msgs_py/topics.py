@@ -1,0 +1,231 @@
+"""The ftquad topic contract: every topic's name, message type, QoS, frame and units.
+
+All types come from Jazzy's common_interfaces (nav_msgs, sensor_msgs, geometry_msgs,
+diagnostic_msgs) plus rosgraph_msgs and std_srvs, so any ROS 2 tool (``ros2 topic echo``, rosbag2,
+Foxglove) reads them without ftquad installed. Why each type:
+
+* ``nav_msgs/Odometry`` for the measured vehicle state: the standard vehicle-state message, with
+  the world frame (``header.frame_id`` = ``odom_ned``) for the pose and the body frame
+  (``child_frame_id`` = ``base_link_frd``) for the twist, exactly as REP-105/REP-147 and the
+  message's own comments require. Orientation is a unit quaternion, so it cannot carry the
+  ZYX Euler angles bit-exactly (nor an unwrapped yaw of a spinning vehicle).
+* ``sensor_msgs/JointState`` for per-rotor thrusts and for the exact 12-state: it is the
+  common_interfaces message that is stamped, names every entry (``m1``..``m4``, or ``phi`` ...
+  ``vz``) and carries float64 arrays without any conversion. Rotor thrusts go in ``effort``
+  (the field JointState reserves for actuator force/torque); the state goes in ``position``.
+  ``std_msgs/Float64MultiArray`` was rejected: it has no stamp, which lockstep needs to pair a
+  command with the state it answers.
+* ``geometry_msgs/WrenchStamped`` for the commanded body wrench: force and torque in one stamped
+  message, in the body frame ``base_link_frd``. Thrust acts along −z_body: force = (0, 0, −τf).
+* ``diagnostic_msgs/DiagnosticArray`` (one ``DiagnosticStatus`` with key-values) for the fault
+  status, the diagnoser's per-tick report, the injected rotor health, the controller status and
+  the simulator status: stamped, a severity level, a human message and typed-by-convention
+  key-values that any diagnostics tool shows. Floats are written with ``repr`` so they parse
+  back bit-exactly.
+* ``nav_msgs/Path`` for the desired path: what RViz/Foxglove draw as a path.
+* ``rosgraph_msgs/Clock`` for ``/clock``: what ``use_sim_time`` nodes listen to.
+* ``std_srvs/Trigger`` for on-demand fault injection and recovery: no arguments (the fault to
+  inject is the fault manager's ``fault.*`` parameters), a success flag and a message back.
+
+QoS choices: per-tick streams are RELIABLE, KEEP_LAST ``STREAM_DEPTH`` (lockstep needs every
+sample; a recorder that lags a little loses nothing). State that late joiners need (fault status,
+path, simulator status) is RELIABLE + TRANSIENT_LOCAL depth 1 ("latched"). ``/clock`` is RELIABLE
+depth 1 (compatible with the BEST_EFFORT subscription that ``use_sim_time`` creates).
+
+Units: SI throughout (s, m, m/s, rad, rad/s, N, N·m). Frames: world NED ``odom_ned`` (z down),
+body FRD ``base_link_frd`` (MISSION.md). Sim time stamps every message; lockstep pairs messages
+by exact stamps (integer nanoseconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    "WORLD_FRAME",
+    "BODY_FRAME",
+    "ROTOR_NAMES",
+    "STATE_NAMES",
+    "STREAM_DEPTH",
+    "STREAM_QOS",
+    "LATCHED_QOS",
+    "CLOCK_QOS",
+    "TopicSpec",
+    "TOPICS",
+    "topic",
+    "markdown_table",
+    "SERVICES",
+]
+
+#: World frame: north-east-down, REP-147 naming.
+WORLD_FRAME = "odom_ned"
+#: Body frame: forward-right-down.
+BODY_FRAME = "base_link_frd"
+#: Rotor names in the seed's numbering (eq. 2): M1, M3 spin one way, M2, M4 the other.
+ROTOR_NAMES = ("m1", "m2", "m3", "m4")
+#: The seed's state order x = (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż).
+STATE_NAMES = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
+
+#: History depth of the per-tick streams.
+STREAM_DEPTH = 1000
+
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=STREAM_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+_QOS = {"stream": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS}
+_QOS_TEXT = {
+    "stream": f"reliable, keep last {STREAM_DEPTH}, volatile",
+    "latched": "reliable, keep last 1, transient local (latched)",
+    "clock": "reliable, keep last 1, volatile",
+}
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the contract.
+
+    Attributes:
+        key: short name used in code (``TOPICS[key]``).
+        name: absolute topic name.
+        type_name: ROS type, ``pkg/msg/Type``.
+        qos_kind: "stream", "latched" or "clock".
+        rate: when it is published.
+        frame: header.frame_id (and child_frame_id) or "—".
+        units: what the numbers mean.
+        publisher: node that publishes it.
+        subscribers: nodes that subscribe.
+    """
+
+    key: str
+    name: str
+    type_name: str
+    qos_kind: str
+    rate: str
+    frame: str
+    units: str
+    publisher: str
+    subscribers: str
+
+    @property
+    def qos(self) -> QoSProfile:
+        return _QOS[self.qos_kind]
+
+    @property
+    def qos_text(self) -> str:
+        return _QOS_TEXT[self.qos_kind]
+
+    @property
+    def msg_type(self):
+        """The Python message class (imported on demand)."""
+        pkg, _, cls = self.type_name.split("/")
+        module = __import__(f"{pkg}.msg", fromlist=[cls])
+        return getattr(module, cls)
+
+
+_TOPIC_LIST = (
+    TopicSpec("clock", "/clock", "rosgraph_msgs/msg/Clock", "clock", "every control tick",
+              "—", "sim time, s", "plant_simulator", "every use_sim_time node"),
+    TopicSpec("odom", "/ftquad/odom", "nav_msgs/msg/Odometry", "stream", "every control tick",
+              f"{WORLD_FRAME} → {BODY_FRAME}",
+              "pose: position m, orientation unit quaternion (body FRD in world NED); "
+              "twist in the body frame: linear m/s, angular (p, q, r) rad/s. Measured (noise included)",
+              "plant_simulator", "fault_manager, users"),
+    TopicSpec("state", "/ftquad/state", "sensor_msgs/msg/JointState", "stream", "every control tick",
+              WORLD_FRAME,
+              "position = measured 12-state (φ, θ, ψ rad; p, q, r rad/s; x, y, z m; vx, vy, vz m/s world), "
+              "names phi..vz; bit-exact (no quaternion), unwrapped yaw",
+              "plant_simulator", "path_follower"),
+    TopicSpec("true_state", "/ftquad/true_state", "sensor_msgs/msg/JointState", "stream", "every control tick",
+              WORLD_FRAME, "as /ftquad/state, without sensor noise (simulation ground truth)",
+              "plant_simulator", "scenario runner, recorder"),
+    TopicSpec("rotor_cmd", "/ftquad/rotor_cmd", "sensor_msgs/msg/JointState", "stream",
+              "once per state received (stamp = the state's stamp)", BODY_FRAME,
+              "effort = commanded thrust of m1..m4, N", "path_follower", "plant_simulator, fault_manager"),
+    TopicSpec("rotor_thrust", "/ftquad/rotor_thrust", "sensor_msgs/msg/JointState", "stream",
+              "every control tick", BODY_FRAME,
+              "effort = thrust m1..m4 actually applied (health and motor lag included), N",
+              "plant_simulator", "users (truth; the controller and diagnoser never read it)"),
+    TopicSpec("wrench_cmd", "/ftquad/wrench_cmd", "geometry_msgs/msg/WrenchStamped", "stream",
+              "with every rotor command", BODY_FRAME,
+              "force = (0, 0, −τf) N (thrust along −z_body); torque = (τp, τq, τr) N·m",
+              "path_follower", "users"),
+    TopicSpec("rotor_health", "/ftquad/rotor_health", "diagnostic_msgs/msg/DiagnosticArray", "stream",
+              "every control tick (stamp = the tick it applies from)", "—",
+              "values m1..m4 = injected health in [0, 1] (1 healthy, 0 total loss); simulation truth",
+              "fault_manager", "plant_simulator"),
+    TopicSpec("diagnosis", "/ftquad/diagnosis", "diagnostic_msgs/msg/DiagnosticArray", "stream",
+              "every control tick", "—",
+              "announced_rotor (0 none), announced_time s, residual evidence: best_rotor, loss_estimate, "
+              "match, significance; only what the vehicle can know",
+              "fault_manager", "path_follower"),
+    TopicSpec("fault_status", "/ftquad/fault_status", "diagnostic_msgs/msg/DiagnosticArray", "latched",
+              "on every change (injection, detection, announcement, recovery)", "—",
+              "injected rotor/health/time s, detected rotor/time s, latency s, announced rotor/time s, "
+              "announce mode, evidence",
+              "fault_manager", "users, scenario runner"),
+    TopicSpec("controller_status", "/ftquad/controller_status", "diagnostic_msgs/msg/DiagnosticArray",
+              "stream", "with every rotor command", "—",
+              "mode (0 nominal, i three-rotor law for failed Mi), law status flags, transversal_error m, "
+              "speed m/s, arc_length m, yaw_rate rad/s, det_D, saturated m1..m4",
+              "path_follower", "plant_simulator (run end), users"),
+    TopicSpec("path", "/ftquad/path", "nav_msgs/msg/Path", "latched", "once at start", WORLD_FRAME,
+              "desired path σ(λ) sampled, positions m (orientation identity)", "path_follower", "users"),
+    TopicSpec("sim_status", "/ftquad/sim_status", "diagnostic_msgs/msg/DiagnosticArray", "latched",
+              "at start, every ~1 s of wall time, at the end", "—",
+              "state (waiting/running/ended), end reason, tick, sim_time s, real_time_factor",
+              "plant_simulator", "scenario runner, users"),
+)
+
+#: Topic specs by key.
+TOPICS: dict[str, TopicSpec] = {t.key: t for t in _TOPIC_LIST}
+
+#: Services: (name, type, what it does).
+SERVICES = (
+    ("/fault_manager/inject", "std_srvs/srv/Trigger",
+     "inject the fault of the parameters fault.rotor / fault.health at the next tick"),
+    ("/fault_manager/recover", "std_srvs/srv/Trigger",
+     "restore every rotor's health to 1 at the next tick (announced as recovery)"),
+)
+
+
+def topic(key: str) -> TopicSpec:
+    """The spec of topic ``key``; KeyError names the known keys."""
+    try:
+        return TOPICS[key]
+    except KeyError:
+        raise KeyError(f"unknown topic key {key!r}; known: {', '.join(TOPICS)}") from None
+
+
+def markdown_table() -> str:
+    """The contract as a markdown table (for the README)."""
+    lines = [
+        "| topic | type | QoS | published | frame | units / content | publisher → subscribers |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for t in _TOPIC_LIST:
+        lines.append(
+            f"| `{t.name}` | `{t.type_name}` | {t.qos_text} | {t.rate} | `{t.frame}` | {t.units} | "
+            f"{t.publisher} → {t.subscribers} |"
+        )
+    lines += ["", "| service | type | effect |", "| --- | --- | --- |"]
+    for name, type_name, what in SERVICES:
+        lines.append(f"| `{name}` | `{type_name}` | {what} |")
+    return "\n".join(lines)
