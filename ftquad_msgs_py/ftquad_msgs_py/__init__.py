@@ -1,0 +1,30 @@
+"""ftquad topic contract: topic names, message types, QoS, frames, units and converters.
+
+``topics`` names every topic (``TOPICS``, ``markdown_table()``), ``records`` holds the plain
+records carried as diagnostic key-values, ``converters`` turns core arrays into messages and back.
+"""
+
+from .records import (
+    ControllerStatusRecord,
+    DiagnosisRecord,
+    FaultStatusRecord,
+    RotorHealthRecord,
+    SimStatusRecord,
+)
+from .topics import BODY_FRAME, LATCHED_QOS, ROTOR_NAMES, STREAM_QOS, TOPICS, WORLD_FRAME, markdown_table, topic
+
+__all__ = [
+    "BODY_FRAME",
+    "WORLD_FRAME",
+    "ROTOR_NAMES",
+    "TOPICS",
+    "STREAM_QOS",
+    "LATCHED_QOS",
+    "topic",
+    "markdown_table",
+    "RotorHealthRecord",
+    "DiagnosisRecord",
+    "FaultStatusRecord",
+    "ControllerStatusRecord",
+    "SimStatusRecord",
+]

@@ -7,14 +7,16 @@ Foxglove) reads them without ftquad installed. Why each type:
 * ``nav_msgs/Odometry`` for the measured vehicle state: the standard vehicle-state message, with
   the world frame (``header.frame_id`` = ``odom_ned``) for the pose and the body frame
   (``child_frame_id`` = ``base_link_frd``) for the twist, exactly as REP-105/REP-147 and the
-  message's own comments require. Orientation is a unit quaternion, so it cannot carry the
-  ZYX Euler angles bit-exactly (nor an unwrapped yaw of a spinning vehicle).
-* ``sensor_msgs/JointState`` for per-rotor thrusts and for the exact 12-state: it is the
-  common_interfaces message that is stamped, names every entry (``m1``..``m4``, or ``phi`` ...
-  ``vz``) and carries float64 arrays without any conversion. Rotor thrusts go in ``effort``
-  (the field JointState reserves for actuator force/torque); the state goes in ``position``.
+  message's own comments require. The ground truth uses the same type (as simulators do).
+  The quaternion costs a few ulp per conversion (measured: a 20 s paper run through Odometry
+  differs from the headless run by 3e-15 m), far below the 1e-9 m lockstep target, so the
+  controller reads Odometry like any ROS consumer and no private state topic is needed; yaw is
+  unwrapped against the previous sample.
+* ``sensor_msgs/JointState`` for per-rotor thrusts: the common_interfaces message that is
+  stamped, names every entry (``m1``..``m4``) and carries float64 arrays without conversion.
+  Thrusts go in ``effort`` (the field JointState reserves for actuator force/torque), N.
   ``std_msgs/Float64MultiArray`` was rejected: it has no stamp, which lockstep needs to pair a
-  command with the state it answers.
+  command with the state it answers, and no names.
 * ``geometry_msgs/WrenchStamped`` for the commanded body wrench: force and torque in one stamped
   message, in the body frame ``base_link_frd``. Thrust acts along −z_body: force = (0, 0, −τf).
 * ``diagnostic_msgs/DiagnosticArray`` (one ``DiagnosticStatus`` with key-values) for the fault
@@ -47,8 +49,7 @@ __all__ = [
     "WORLD_FRAME",
     "BODY_FRAME",
     "ROTOR_NAMES",
-    "STATE_NAMES",
-    "STREAM_DEPTH",
+        "STREAM_DEPTH",
     "STREAM_QOS",
     "LATCHED_QOS",
     "CLOCK_QOS",
@@ -65,8 +66,6 @@ WORLD_FRAME = "odom_ned"
 BODY_FRAME = "base_link_frd"
 #: Rotor names in the seed's numbering (eq. 2): M1, M3 spin one way, M2, M4 the other.
 ROTOR_NAMES = ("m1", "m2", "m3", "m4")
-#: The seed's state order x = (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż).
-STATE_NAMES = ("phi", "theta", "psi", "p", "q", "r", "x", "y", "z", "vx", "vy", "vz")
 
 #: History depth of the per-tick streams.
 STREAM_DEPTH = 1000
@@ -148,14 +147,10 @@ _TOPIC_LIST = (
               "pose: position m, orientation unit quaternion (body FRD in world NED); "
               "twist in the body frame: linear m/s, angular (p, q, r) rad/s. Measured (noise included)",
               "plant_simulator", "fault_manager, users"),
-    TopicSpec("state", "/ftquad/state", "sensor_msgs/msg/JointState", "stream", "every control tick",
-              WORLD_FRAME,
-              "position = measured 12-state (φ, θ, ψ rad; p, q, r rad/s; x, y, z m; vx, vy, vz m/s world), "
-              "names phi..vz; bit-exact (no quaternion), unwrapped yaw",
-              "plant_simulator", "path_follower"),
-    TopicSpec("true_state", "/ftquad/true_state", "sensor_msgs/msg/JointState", "stream", "every control tick",
-              WORLD_FRAME, "as /ftquad/state, without sensor noise (simulation ground truth)",
-              "plant_simulator", "scenario runner, recorder"),
+    TopicSpec("ground_truth", "/ftquad/ground_truth/odom", "nav_msgs/msg/Odometry", "stream",
+              "every control tick", f"{WORLD_FRAME} → {BODY_FRAME}",
+              "as /ftquad/odom, without sensor noise (simulation ground truth)",
+              "plant_simulator", "scenario runner, recorder, users"),
     TopicSpec("rotor_cmd", "/ftquad/rotor_cmd", "sensor_msgs/msg/JointState", "stream",
               "once per state received (stamp = the state's stamp)", BODY_FRAME,
               "effort = commanded thrust of m1..m4, N", "path_follower", "plant_simulator, fault_manager"),
@@ -221,8 +216,9 @@ def markdown_table() -> str:
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for t in _TOPIC_LIST:
+        frame = t.frame if t.frame == "—" else f"`{t.frame}`"
         lines.append(
-            f"| `{t.name}` | `{t.type_name}` | {t.qos_text} | {t.rate} | `{t.frame}` | {t.units} | "
+            f"| `{t.name}` | `{t.type_name}` | {t.qos_text} | {t.rate} | {frame} | {t.units} | "
             f"{t.publisher} → {t.subscribers} |"
         )
     lines += ["", "| service | type | effect |", "| --- | --- | --- |"]

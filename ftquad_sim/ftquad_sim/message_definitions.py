@@ -145,7 +145,7 @@ def _idl_dependencies(text: str) -> list[str]:
     return sorted({m.group(1) for m in _IDL_INCLUDE.finditer(text)})
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _read_spec(type_name: str, extension: str) -> tuple[str, tuple[str, ...]]:
     pkg, ns, name = split_type_name(type_name)
     path = find_interface_file(pkg, ns, name, extension)
@@ -209,7 +209,7 @@ def type_description_hash(type_name: str) -> str:
     raise MessageDefinitionError(f"{path}: no type hash for {full}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(type_name: str) -> MessageDefinition:
     """Schema encoding, text and type hash of a message type (cached).
 

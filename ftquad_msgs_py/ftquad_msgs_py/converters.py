@@ -1,0 +1,363 @@
+"""Converters between the math core's arrays and the contract's messages.
+
+Exactness: every converter here round-trips bit-exactly (array → message → array gives the same
+float64 values) except the odometry orientation and body-frame velocity, which go through a unit
+quaternion and a rotation: a few ulp (~1e-16 rad, ~1e-15 m/s), with yaw unwrapped against a
+reference so a spinning vehicle's ψ stays continuous. Through a closed loop this stays at the
+1e-15 m level (see ftquad_msgs_py.topics).
+
+Stamps: sim time is an integer number of nanoseconds (``builtin_interfaces/Time`` sec + nanosec);
+the plant computes tick k's stamp as ``k * period_ns``, and lockstep pairs messages by equal stamps.
+"""
+
+from __future__ import annotations
+
+import array
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .records import RECORD_TYPES
+from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
+
+__all__ = [
+    "ConversionError",
+    "time_from_ns",
+    "ns_from_time",
+    "clock_message",
+    "quaternion_from_euler",
+    "euler_from_quaternion",
+    "odometry_from_state",
+    "state_from_odometry",
+    "rotor_message",
+    "rotors_from_message",
+    "wrench_message",
+    "wrench_from_message",
+    "path_message",
+    "points_from_path",
+    "record_message",
+    "record_from_message",
+]
+
+_NS = 1_000_000_000
+
+
+class ConversionError(ValueError):
+    """A message that does not fit the contract; the message says which field and why."""
+
+
+# --- time ------------------------------------------------------------------------------------
+
+def time_from_ns(ns: int) -> Time:
+    """builtin_interfaces/Time from integer nanoseconds (≥ 0)."""
+    ns = int(ns)
+    if ns < 0:
+        raise ConversionError(f"stamp: sim time must be ≥ 0 ns, got {ns}")
+    return Time(sec=ns // _NS, nanosec=ns % _NS)
+
+
+def ns_from_time(stamp: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def clock_message(ns: int) -> Clock:
+    return Clock(clock=time_from_ns(ns))
+
+
+# --- attitude --------------------------------------------------------------------------------
+
+def quaternion_from_euler(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of R = Rz(ψ) Ry(θ) Rx(φ) (body FRD → world NED), w ≥ 0."""
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    return x, y, z, w
+
+
+def _wrap_near(angle: float, reference: float) -> float:
+    """The angle ≡ ``angle`` (mod 2π) closest to ``reference``."""
+    return reference + math.remainder(angle - reference, 2 * math.pi)
+
+
+def euler_from_quaternion(x: float, y: float, z: float, w: float,
+                          yaw_reference: float | None = None) -> tuple[float, float, float]:
+    """ZYX Euler angles (φ, θ, ψ) of a unit quaternion; ψ unwrapped next to ``yaw_reference``.
+
+    Raises ConversionError for a quaternion that is not finite or far from unit norm.
+    """
+    n2 = x * x + y * y + z * z + w * w
+    if not math.isfinite(n2) or abs(n2 - 1.0) > 1e-6:
+        raise ConversionError(f"orientation: expected a unit quaternion, got norm² {n2!r}")
+    s = 1.0 / math.sqrt(n2)
+    x, y, z, w = x * s, y * s, z * s, w * s
+    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    if yaw_reference is not None and math.isfinite(yaw_reference):
+        psi = _wrap_near(psi, yaw_reference)
+    return phi, theta, psi
+
+
+def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
+    c1, s1 = math.cos(phi), math.sin(phi)
+    c2, s2 = math.cos(theta), math.sin(theta)
+    c3, s3 = math.cos(psi), math.sin(psi)
+    return np.array([
+        [c2 * c3, s1 * s2 * c3 - c1 * s3, c1 * s2 * c3 + s1 * s3],
+        [c2 * s3, s1 * s2 * s3 + c1 * c3, c1 * s2 * s3 - s1 * c3],
+        [-s2, s1 * c2, c1 * c2],
+    ])
+
+
+def _state_vector(state: Sequence[float], what: str) -> np.ndarray:
+    x = np.asarray(state, dtype=float).reshape(-1)
+    if x.shape != (12,):
+        raise ConversionError(f"{what}: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
+    return x
+
+
+# --- odometry (users, tools) ------------------------------------------------------------------
+
+def odometry_from_state(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_FRAME,
+                        child_frame_id: str = BODY_FRAME) -> Odometry:
+    """nav_msgs/Odometry of a 12-state: pose in the world frame, twist in the body frame.
+
+    twist.linear = Rᵀ v (world velocity expressed in body FRD), twist.angular = (p, q, r).
+    Covariances are left zero (unknown).
+    """
+    x = _state_vector(state, "state")
+    msg = Odometry()
+    msg.header.stamp = time_from_ns(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = float(x[6]), float(x[7]), float(x[8])
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = quaternion_from_euler(x[0], x[1], x[2])
+    v_body = _rotation(x[0], x[1], x[2]).T @ x[9:12]
+    t = msg.twist.twist
+    t.linear.x, t.linear.y, t.linear.z = (float(v) for v in v_body)
+    t.angular.x, t.angular.y, t.angular.z = float(x[3]), float(x[4]), float(x[5])
+    return msg
+
+
+def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np.ndarray:
+    """The 12-state of an Odometry message (inverse of :func:`odometry_from_state`, to a few ulp).
+
+    Args:
+        yaw_reference: ψ is unwrapped to the value closest to it (the previous yaw), rad.
+    Raises ConversionError for wrong frames or a non-unit quaternion.
+    """
+    if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BODY_FRAME:
+        raise ConversionError(
+            f"odometry frames: expected {WORLD_FRAME!r} → {BODY_FRAME!r}, got "
+            f"{msg.header.frame_id!r} → {msg.child_frame_id!r}"
+        )
+    o = msg.pose.pose.orientation
+    phi, theta, psi = euler_from_quaternion(o.x, o.y, o.z, o.w, yaw_reference)
+    t = msg.twist.twist
+    v_world = _rotation(phi, theta, psi) @ np.array([t.linear.x, t.linear.y, t.linear.z])
+    p = msg.pose.pose.position
+    return np.array([phi, theta, psi, t.angular.x, t.angular.y, t.angular.z, p.x, p.y, p.z, *v_world])
+
+
+# --- rotors and wrench ------------------------------------------------------------------------
+
+def _doubles(values: np.ndarray) -> array.array:
+    return array.array("d", np.ascontiguousarray(values, dtype=np.float64).tobytes())
+
+
+def _named(msg: JointState, names: Sequence[str], values, what: str, field: str) -> np.ndarray:
+    got = list(msg.name)
+    vals = np.frombuffer(values, dtype=np.float64) if isinstance(values, array.array) else np.asarray(values, float)
+    if len(vals) != len(got):
+        raise ConversionError(f"{what}: {len(got)} names but {len(vals)} {field} values")
+    if got == list(names):
+        return vals.copy()
+    try:
+        order = [got.index(n) for n in names]
+    except ValueError:
+        missing = [n for n in names if n not in got]
+        raise ConversionError(f"{what}: missing entries {missing}; expected names {list(names)}") from None
+    return vals[order].copy()
+
+
+def rotor_message(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> JointState:
+    """sensor_msgs/JointState with name = m1..m4 and effort = thrusts, N (bit-exact)."""
+    f = np.asarray(thrusts, dtype=float).reshape(-1)
+    if f.shape != (4,):
+        raise ConversionError(f"rotor thrusts: expected 4 values (m1..m4), got shape {f.shape}")
+    msg = JointState()
+    msg.header.stamp = time_from_ns(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.name = list(ROTOR_NAMES)
+    msg.effort = _doubles(f)
+    return msg
+
+
+def rotors_from_message(msg: JointState) -> np.ndarray:
+    """(m1, m2, m3, m4) thrusts of a rotor JointState, N (by name)."""
+    return _named(msg, ROTOR_NAMES, msg.effort, "rotor thrusts", "effort")
+
+
+def wrench_message(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> WrenchStamped:
+    """WrenchStamped of (τf, τp, τq, τr): force (0, 0, −τf) N, torque (τp, τq, τr) N·m, body FRD."""
+    w = np.asarray(wrench, dtype=float).reshape(-1)
+    if w.shape != (4,):
+        raise ConversionError(f"wrench: expected (τf, τp, τq, τr), got shape {w.shape}")
+    msg = WrenchStamped()
+    msg.header.stamp = time_from_ns(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.wrench.force.z = -float(w[0])
+    msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = float(w[1]), float(w[2]), float(w[3])
+    return msg
+
+
+def wrench_from_message(msg: WrenchStamped) -> np.ndarray:
+    """(τf, τp, τq, τr) of a :func:`wrench_message` (bit-exact)."""
+    f, t = msg.wrench.force, msg.wrench.torque
+    if f.x != 0.0 or f.y != 0.0:
+        raise ConversionError(f"wrench: a quadrotor's force is along z_body only, got force ({f.x}, {f.y}, {f.z})")
+    return np.array([-f.z, t.x, t.y, t.z])
+
+
+# --- path -------------------------------------------------------------------------------------
+
+def path_message(points: np.ndarray, stamp_ns: int, frame_id: str = WORLD_FRAME) -> Path:
+    """nav_msgs/Path through ``points`` (n, 3), m; identity orientations."""
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        raise ConversionError(f"path: expected finite points of shape (n, 3), got shape {pts.shape}")
+    msg = Path()
+    msg.header.stamp = time_from_ns(stamp_ns)
+    msg.header.frame_id = frame_id
+    for x, y, z in pts:
+        pose = PoseStamped()
+        pose.header = msg.header
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = float(x), float(y), float(z)
+        pose.pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg
+
+
+def points_from_path(msg: Path) -> np.ndarray:
+    """(n, 3) positions of a Path, m."""
+    return np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in msg.poses]).reshape(-1, 3)
+
+
+# --- records as DiagnosticArray -------------------------------------------------------------
+
+def _encode(value) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (tuple, list)):
+        return ",".join(_encode(v) for v in value)
+    raise ConversionError(f"cannot encode {value!r} as a diagnostic value")
+
+
+def _decoder(type_text: str):
+    t = type_text.replace(" ", "")
+    optional = t.endswith("|None")
+    base = t[: -len("|None")] if optional else t
+
+    def scalar(kind: str):
+        if kind == "float":
+            return float
+        if kind == "int":
+            return int
+        if kind == "str":
+            return str
+        if kind == "bool":
+            def parse_bool(text: str) -> bool:
+                if text not in ("true", "false"):
+                    raise ValueError(f"expected true or false, got {text!r}")
+                return text == "true"
+            return parse_bool
+        raise ConversionError(f"unsupported record field type {type_text!r}")
+
+    if base.startswith("tuple["):
+        item = scalar(base[len("tuple["):].split(",")[0])
+
+        def parse_tuple(text: str):
+            return tuple(item(v) for v in text.split(",")) if text else ()
+        parse = parse_tuple
+    else:
+        parse = scalar(base)
+    if optional:
+        return lambda text: None if text == "none" else parse(text)
+    return parse
+
+
+_DECODERS: dict[type, dict[str, object]] = {}
+
+
+def _decoders(cls) -> dict[str, object]:
+    if cls not in _DECODERS:
+        _DECODERS[cls] = {f.name: _decoder(str(f.type)) for f in dataclasses.fields(cls) if f.name != "stamp_ns"}
+    return _DECODERS[cls]
+
+
+def record_message(record, hardware_id: str = "ftquad") -> DiagnosticArray:
+    """A DiagnosticArray with one DiagnosticStatus holding the record's fields as key-values."""
+    status = DiagnosticStatus()
+    status.level = bytes([record.level()])
+    status.name = record.NAME
+    status.message = record.summary()
+    status.hardware_id = hardware_id
+    status.values = [
+        KeyValue(key=f.name, value=_encode(getattr(record, f.name)))
+        for f in dataclasses.fields(record) if f.name != "stamp_ns"
+    ]
+    msg = DiagnosticArray()
+    msg.header.stamp = time_from_ns(record.stamp_ns)
+    msg.status = [status]
+    return msg
+
+
+def record_from_message(msg: DiagnosticArray, expected: type | None = None):
+    """The record of a :func:`record_message` (its class chosen by the status name).
+
+    Raises ConversionError naming the status, key and value that do not parse.
+    """
+    if len(msg.status) != 1:
+        raise ConversionError(f"diagnostic record: expected exactly one DiagnosticStatus, got {len(msg.status)}")
+    status = msg.status[0]
+    cls = RECORD_TYPES.get(status.name)
+    if cls is None:
+        raise ConversionError(f"diagnostic record: unknown status name {status.name!r}; known: {sorted(RECORD_TYPES)}")
+    if expected is not None and cls is not expected:
+        raise ConversionError(f"diagnostic record: expected {expected.NAME!r}, got {status.name!r}")
+    decoders = _decoders(cls)
+    kwargs = {}
+    for kv in status.values:
+        parse = decoders.get(kv.key)
+        if parse is None:
+            continue  # unknown keys are tolerated (newer publishers)
+        try:
+            kwargs[kv.key] = parse(kv.value)
+        except ValueError as exc:
+            raise ConversionError(f"{status.name}: key {kv.key!r} has value {kv.value!r}: {exc}") from None
+    return cls(stamp_ns=ns_from_time(msg.header.stamp), **kwargs)

@@ -1,0 +1,724 @@
+"""Load a bag into numpy arrays keyed by topic and field.
+
+``load_bag(path)`` returns a :class:`Bag`: ``bag["/ftquad/odom"]["pose.pose.position.x"]`` is a
+(N,) float64 array, ``bag["/ftquad/odom"].log_time`` the (N,) int64 receive times, ns.
+
+How it is fast. Messages are decoded from their CDR bytes with numpy, not one by one: messages of
+a topic whose layout is the same (same length, same string and sequence lengths; ftquad's
+odometry, states, rotor thrusts, wrenches and clock all are) are stacked into one (N, bytes)
+matrix and every field is one strided view of it. The layout is computed once per group from the
+schema stored in the bag (so the loader needs no message package installed), and the group is
+checked by comparing every row's length prefixes with the first row's. DiagnosticArray (whose
+key-value strings change length every message) has a dedicated parser that yields one array per
+key, typed from the ftquad record definitions when the status name is one of them.
+
+Field names are dotted paths of the message definition: ``header.stamp.sec``,
+``pose.covariance`` (N, 36). A sequence (or fixed array) of messages adds a dimension to the
+fields under it: a Path's ``poses.pose.position.x`` is (N, M). When messages of one topic differ
+in such a length, the field is an object array of per-message arrays.
+
+Derived fields (ftquad conventions: world NED, body FRD, ZYX Euler angles):
+
+- every type with a header: ``time`` = header stamp, s; Clock: ``time`` = the clock, s;
+- nav_msgs/Odometry: ``position`` (N, 3) m, ``quaternion`` (N, 4) x, y, z, w, ``euler`` (N, 3)
+  φ, θ, ψ rad (ψ unwrapped), ``velocity_body`` (N, 3) m/s (the twist, body frame), ``velocity``
+  (N, 3) m/s world (R(q) v_body), ``body_rates`` (N, 3) p, q, r rad/s;
+- sensor_msgs/JointState: ``names`` (the joint names of the first message) and, when all messages
+  have them, ``position.<name>``, ``velocity.<name>``, ``effort.<name>`` (N,) (so rotor thrusts are
+  ``effort.m1`` ... and the 12-state is ``position.phi`` ...);
+- geometry_msgs/WrenchStamped: ``force``, ``torque`` (N, 3);
+- nav_msgs/Path: ``points`` (N, M, 3) (object array of (M, 3) if M varies);
+- diagnostic_msgs/DiagnosticArray: ``level``, ``name``, ``message``, ``hardware_id`` and one array
+  per key-value key (floats for numbers with NaN for ``none``, bools, ints, strings, (N, k) for
+  comma-separated tuples of ftquad records).
+
+Errors: a missing, empty or corrupt bag raises :class:`~ftquad_sim.bag_reader.BagError` with the
+path and the problem. A truncated file (recorder killed) loads up to its last complete chunk;
+``Bag.truncated`` and ``Bag.warnings`` say so.
+
+No rclpy import.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import re
+import struct
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bag_reader import BagError, BagReader, BagTopic
+
+__all__ = ["Bag", "TopicData", "BagError", "load_bag", "parse_schema", "SchemaError",
+           "decode_cdr_messages", "euler_from_quaternions"]
+
+_LOG = logging.getLogger(__name__)
+
+# ---------------------------------------------------------------------------------------------
+# .msg schema parsing (from the text stored in the bag)
+# ---------------------------------------------------------------------------------------------
+
+_PRIMITIVE: dict[str, tuple[str, int]] = {  # type -> (numpy dtype, size = alignment)
+    "bool": ("?", 1), "byte": ("u1", 1), "char": ("u1", 1), "int8": ("i1", 1), "uint8": ("u1", 1),
+    "int16": ("<i2", 2), "uint16": ("<u2", 2), "int32": ("<i4", 4), "uint32": ("<u4", 4),
+    "int64": ("<i8", 8), "uint64": ("<u8", 8), "float32": ("<f4", 4), "float64": ("<f8", 8),
+}
+_STRING = ("string", "wstring")
+_SEPARATOR = re.compile(r"^={10,}\s*$", re.M)
+_FIELD = re.compile(
+    r"^\s*(?P<type>[A-Za-z][A-Za-z0-9_/]*)(?:<=\d+)?(?P<array>\[(?:<=)?\d*\])?\s+(?P<name>[A-Za-z][A-Za-z0-9_]*)"
+    r"(?P<rest>.*)$")
+
+
+class SchemaError(ValueError):
+    """A schema the loader cannot parse or a message that does not fit its schema."""
+
+
+@dataclass(frozen=True)
+class _Field:
+    name: str
+    base: str                 # primitive name, 'string'/'wstring', or 'pkg/Type'
+    array: str | None         # None, 'fixed', 'sequence'
+    size: int                 # fixed array length (0 otherwise)
+
+
+def _resolve(base: str, package: str, known: Mapping[str, Any]) -> str:
+    if base in _PRIMITIVE or base in _STRING:
+        return base
+    if "/" in base:
+        parts = base.split("/")
+        return f"{parts[0]}/{parts[-1]}"
+    if base == "Header" and f"{package}/Header" not in known:
+        return "std_msgs/Header"
+    return f"{package}/{base}"
+
+
+def parse_schema(type_name: str, text: str) -> dict[str, list[_Field]]:
+    """Field lists of the root type and of every ``MSG:`` section of a ros2msg schema text.
+
+    Keys are ``pkg/Type`` (no ``/msg/``). Constants are skipped.
+    """
+    parts = type_name.split("/")
+    if len(parts) < 2:
+        raise SchemaError(f"type name {type_name!r} not understood")
+    sections: list[tuple[str, str]] = []
+    chunks = _SEPARATOR.split(text)
+    sections.append((f"{parts[0]}/{parts[-1]}", chunks[0]))
+    for chunk in chunks[1:]:
+        body = chunk.lstrip("\n")
+        first, _, rest = body.partition("\n")
+        if not first.startswith("MSG:"):
+            raise SchemaError(f"{type_name}: schema section does not start with 'MSG:' ({first[:40]!r})")
+        name = first[4:].strip()
+        p = name.split("/")
+        sections.append((f"{p[0]}/{p[-1]}", rest))
+    raw: dict[str, list[tuple[str, str | None, int, str]]] = {}
+    for name, body in sections:
+        fields = []
+        for line in body.splitlines():
+            line = line.split("#", 1)[0].rstrip()
+            if not line.strip():
+                continue
+            m = _FIELD.match(line)
+            if not m:
+                raise SchemaError(f"{name}: cannot parse definition line {line.strip()!r}")
+            rest = m.group("rest")
+            if rest.lstrip().startswith("="):
+                continue  # constant
+            if m.group("name").isupper() and "=" in rest:
+                continue
+            arr = m.group("array")
+            kind, size = None, 0
+            if arr:
+                inner = arr[1:-1]
+                if inner and not inner.startswith("<="):
+                    kind, size = "fixed", int(inner)
+                else:
+                    kind = "sequence"
+            fields.append((m.group("type"), kind, size, m.group("name")))
+        raw[name] = fields
+    out: dict[str, list[_Field]] = {}
+    for name, fields in raw.items():
+        package = name.split("/")[0]
+        out[name] = [_Field(fname, _resolve(base, package, raw), kind, size)
+                     for base, kind, size, fname in fields]
+    for name, fields in out.items():
+        for f in fields:
+            if f.base not in _PRIMITIVE and f.base not in _STRING and f.base not in out:
+                raise SchemaError(f"{type_name}: {name}.{f.name} has type {f.base}, not defined in the schema")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# CDR layout walking and vectorized extraction
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class _Layout:
+    prefixes: list[int] = field(default_factory=list)                   # offsets of uint32 lengths
+    leaves: dict[str, tuple[str, list[tuple[int, int]], bool]] = field(default_factory=dict)
+    # path -> (dtype, [(offset, count)], scalar); strings use dtype 'str' and count = byte length
+
+
+def _align(offset: int, n: int) -> int:
+    # CDR (XCDR1) aligns relative to the end of the 4-byte encapsulation header.
+    rel = offset - 4
+    return offset + (-rel) % n
+
+
+class _Walker:
+    def __init__(self, types: dict[str, list[_Field]], root: str) -> None:
+        self.types = types
+        self.root = root
+
+    def walk(self, data: bytes) -> _Layout:
+        if len(data) < 4:
+            raise SchemaError("message shorter than the CDR encapsulation header")
+        if data[0] != 0 or data[1] != 1:
+            raise SchemaError(f"CDR encapsulation {data[:2].hex()} not supported (little-endian CDR only)")
+        self.data = data
+        self.layout = _Layout()
+        end = self._struct(self.root, 4, "", True)
+        if end > len(data):
+            raise SchemaError(f"message of {len(data)} bytes is shorter than its layout ({end})")
+        return self.layout
+
+    def _u32(self, offset: int) -> tuple[int, int]:
+        offset = _align(offset, 4)
+        if offset + 4 > len(self.data):
+            raise SchemaError("message ends inside a length prefix")
+        self.layout.prefixes.append(offset)
+        return struct.unpack_from("<I", self.data, offset)[0], offset + 4
+
+    def _leaf(self, path: str, dtype: str, offset: int, count: int, scalar: bool) -> None:
+        entry = self.layout.leaves.get(path)
+        if entry is None:
+            self.layout.leaves[path] = (dtype, [(offset, count)], scalar)
+        else:
+            entry[1].append((offset, count))
+            if scalar:
+                self.layout.leaves[path] = (entry[0], entry[1], False)
+
+    def _string(self, path: str, offset: int, scalar: bool) -> int:
+        n, offset = self._u32(offset)
+        if n == 0:  # not written by Fast CDR, tolerated
+            self._leaf(path, "str", offset, 0, scalar)
+            return offset
+        self._leaf(path, "str", offset, n - 1, scalar)
+        return offset + n
+
+    def _struct(self, type_name: str, offset: int, prefix: str, scalar: bool) -> int:
+        fields = self.types[type_name]
+        if not fields:  # empty message: one uint8 placeholder
+            return offset + 1
+        for f in fields:
+            path = f"{prefix}{f.name}"
+            if f.array is None:
+                offset = self._value(f.base, path, offset, scalar)
+                continue
+            if f.array == "fixed":
+                count = f.size
+            else:
+                count, offset = self._u32(offset)
+            if f.base in _PRIMITIVE:
+                dtype, size = _PRIMITIVE[f.base]
+                if count:
+                    offset = _align(offset, size)
+                self._leaf(path, dtype, offset, count, False)
+                offset += count * size
+            else:
+                if count == 0:
+                    self._touch(f.base, path)
+                for _ in range(count):
+                    offset = self._value(f.base, path, offset, False)
+        return offset
+
+    def _touch(self, base: str, path: str) -> None:
+        """Declare the leaves under an empty sequence (so the field exists, with 0 columns)."""
+        if base in _PRIMITIVE:
+            self.layout.leaves.setdefault(path, (_PRIMITIVE[base][0], [], False))
+        elif base in _STRING:
+            self.layout.leaves.setdefault(path, ("str", [], False))
+        else:
+            for f in self.types[base]:
+                self._touch(f.base, f"{path}.{f.name}")
+
+    def _value(self, base: str, path: str, offset: int, scalar: bool) -> int:
+        if base in _PRIMITIVE:
+            dtype, size = _PRIMITIVE[base]
+            offset = _align(offset, size)
+            self._leaf(path, dtype, offset, 1, scalar)
+            return offset + size
+        if base == "string":
+            return self._string(path, offset, scalar)
+        if base == "wstring":
+            raise SchemaError("wstring fields are not supported by the fast loader")
+        return self._struct(base, offset, path + ".", scalar)
+
+
+def _extract(layout: _Layout, rows: np.ndarray) -> dict[str, np.ndarray]:
+    """Arrays of every leaf for a (n, L) uint8 matrix of same-layout messages."""
+    n = rows.shape[0]
+    out: dict[str, np.ndarray] = {}
+    for path, (dtype, places, scalar) in layout.leaves.items():
+        if dtype == "str":
+            cols = []
+            for offset, length in places:
+                if length == 0:
+                    cols.append(np.full(n, "", dtype=object))
+                    continue
+                raw = np.ascontiguousarray(rows[:, offset:offset + length]).view(f"S{length}").reshape(n)
+                cols.append(np.char.decode(raw, "utf-8", "replace").astype(object))
+            if scalar:
+                out[path] = cols[0]
+            else:
+                out[path] = np.stack(cols, axis=1) if cols else np.empty((n, 0), dtype=object)
+            continue
+        dt = np.dtype(dtype)
+        if dtype == "?":
+            dt = np.dtype("u1")
+        size = dt.itemsize
+        total = sum(c for _, c in places)
+        if scalar:
+            offset, _ = places[0]
+            arr = np.ascontiguousarray(rows[:, offset:offset + size]).view(dt).reshape(n)
+        elif len(places) == 1:
+            offset, count = places[0]
+            arr = np.ascontiguousarray(rows[:, offset:offset + size * count]).view(dt).reshape(n, count)
+        elif total == 0:
+            arr = np.empty((n, 0), dtype=dt)
+        else:
+            idx = np.concatenate([o + np.arange(c * size) for o, c in places])
+            arr = np.ascontiguousarray(rows[:, idx]).view(dt).reshape(n, total)
+        out[path] = arr.astype(bool) if dtype == "?" else arr
+    return out
+
+
+def decode_cdr_messages(type_name: str, schema_text: str, datas: list[bytes]) -> dict[str, np.ndarray]:
+    """Field arrays of CDR messages of one type (see the module doc for names and shapes).
+
+    :param type_name: ``pkg/msg/Type``
+    :param schema_text: its ros2msg definition (as stored in the bag)
+    :param datas: the messages' CDR bytes, in order
+    :raises SchemaError: if the schema cannot be parsed or a message does not fit it
+    """
+    types = parse_schema(type_name, schema_text)
+    parts = type_name.split("/")
+    walker = _Walker(types, f"{parts[0]}/{parts[-1]}")
+    n = len(datas)
+    if n == 0:
+        return {}
+    lengths = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+    groups: list[tuple[np.ndarray, dict[str, np.ndarray]]] = []
+    for length in np.unique(lengths):
+        index = np.flatnonzero(lengths == length)
+        if len(index) == n:
+            blob = b"".join(datas)
+        else:
+            blob = b"".join([datas[i] for i in index])
+        rows = np.frombuffer(blob, dtype=np.uint8).reshape(len(index), int(length))
+        remaining = np.arange(len(index))
+        while len(remaining):
+            first = remaining[0]
+            layout = walker.walk(bytes(rows[first]))
+            if layout.prefixes:
+                cols = (np.asarray(layout.prefixes)[:, None] + np.arange(4)).ravel()
+                cols = np.concatenate([[0, 1], cols])
+            else:
+                cols = np.array([0, 1])
+            sub_rows = rows[remaining]
+            same = np.all(sub_rows[:, cols] == rows[first, cols], axis=1)
+            members = remaining[same]
+            groups.append((index[members], _extract(layout, sub_rows[same])))
+            remaining = remaining[~same]
+    return _merge(groups, n)
+
+
+def _merge(groups: list[tuple[np.ndarray, dict[str, np.ndarray]]], n: int) -> dict[str, np.ndarray]:
+    if len(groups) == 1:
+        index, fields = groups[0]
+        order = np.argsort(index, kind="stable")
+        return {k: v[order] for k, v in fields.items()}
+    keys: list[str] = []
+    for _, fields in groups:
+        for k in fields:
+            if k not in keys:
+                keys.append(k)
+    out: dict[str, np.ndarray] = {}
+    for k in keys:
+        parts = [(idx, f.get(k)) for idx, f in groups]
+        if all(v is not None for _, v in parts) and len({(v.shape[1:], v.dtype) for _, v in parts}) == 1:
+            sample = parts[0][1]
+            arr = np.empty((n, *sample.shape[1:]), dtype=sample.dtype)
+            for idx, v in parts:
+                arr[idx] = v
+        else:
+            arr = np.empty(n, dtype=object)
+            for idx, v in parts:
+                if v is None:
+                    continue
+                for j, i in enumerate(idx):
+                    arr[i] = v[j]
+        out[k] = arr
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# DiagnosticArray: a dedicated parser
+# ---------------------------------------------------------------------------------------------
+
+_U32 = struct.Struct("<I")
+_STAMP = struct.Struct("<iI")
+
+
+def _diagnostic_rows(datas: list[bytes]) -> Iterator[tuple[int, int, list[tuple[int, str, str, str, list[tuple[str, str]]]]]]:
+    unpack = _U32.unpack_from
+    for data in datas:
+        if data[:2] != b"\x00\x01":
+            raise SchemaError(f"CDR encapsulation {data[:2].hex()} not supported")
+        sec, nsec = _STAMP.unpack_from(data, 4)
+        off = 12
+        n = unpack(data, off)[0]
+        off += 4 + n
+        off += (-(off - 4)) % 4
+        count = unpack(data, off)[0]
+        off += 4
+        statuses = []
+        for _ in range(count):
+            level = data[off]
+            off += 1
+            strings = []
+            for _s in range(3):
+                off += (-(off - 4)) % 4
+                n = unpack(data, off)[0]
+                strings.append(data[off + 4:off + 3 + n].decode("utf-8", "replace"))
+                off += 4 + n
+            off += (-(off - 4)) % 4
+            nkv = unpack(data, off)[0]
+            off += 4
+            kvs = []
+            for _k in range(nkv):
+                pair = []
+                for _s in range(2):
+                    off += (-(off - 4)) % 4
+                    n = unpack(data, off)[0]
+                    pair.append(data[off + 4:off + 3 + n].decode("utf-8", "replace"))
+                    off += 4 + n
+                kvs.append((pair[0], pair[1]))
+            statuses.append((level, strings[0], strings[1], strings[2], kvs))
+        yield sec, nsec, statuses
+
+
+def _record_field_types(status_name: str) -> dict[str, str]:
+    try:
+        from ftquad_msgs_py.records import RECORD_TYPES
+    except ImportError:
+        return {}
+    cls = RECORD_TYPES.get(status_name)
+    if cls is None:
+        return {}
+    return {f.name: str(f.type).replace(" ", "") for f in dataclasses.fields(cls)}
+
+
+def _typed_column(values: list[str | None], type_text: str | None) -> np.ndarray:
+    """A column of key-value strings as the most specific array."""
+    def as_float(v: str | None) -> float:
+        if v is None or v == "none":
+            return np.nan
+        return float(v)
+
+    base = (type_text or "").removesuffix("|None")
+    if base.startswith("tuple["):
+        item = base[len("tuple["):].split(",")[0]
+        rows = [v.split(",") if v else [] for v in values if v is not None]
+        widths = {len(r) for r in rows}
+        if len(widths) == 1 and len(rows) == len(values):
+            if item == "bool":
+                return np.array([[x == "true" for x in r] for r in rows], dtype=bool).reshape(len(rows), -1)
+            if item in ("float", "int"):
+                return np.array([[float(x) for x in r] for r in rows], dtype=float).reshape(len(rows), -1)
+        return np.array(values, dtype=object)
+    if base == "bool":
+        if all(v in ("true", "false") for v in values):
+            return np.array([v == "true" for v in values], dtype=bool)
+    if base == "int":
+        try:
+            return np.array([int(v) for v in values], dtype=np.int64)
+        except (TypeError, ValueError):
+            pass
+    if base == "str":
+        return np.array(["" if v is None else v for v in values], dtype=object)
+    if base in ("float", "int") or not base:
+        try:
+            arr = np.array([as_float(v) for v in values], dtype=float)
+            if not base and all(v is not None and re.fullmatch(r"-?\d+", v) for v in values):
+                return arr.astype(np.int64)
+            return arr
+        except ValueError:
+            pass
+        if not base and all(v in ("true", "false") for v in values):
+            return np.array([v == "true" for v in values], dtype=bool)
+    return np.array(["" if v is None else v for v in values], dtype=object)
+
+
+def decode_diagnostic_arrays(datas: list[bytes]) -> dict[str, np.ndarray]:
+    """Fields of DiagnosticArray messages: stamp, per-status level/name/message/hardware_id and
+    one array per key-value key. With one status per message the keys are plain (``mode``);
+    otherwise they are prefixed with the status name (``ftquad/diagnosis/mode``)."""
+    rows = list(_diagnostic_rows(datas))
+    n = len(rows)
+    out: dict[str, np.ndarray] = {
+        "header.stamp.sec": np.array([r[0] for r in rows], dtype=np.int32),
+        "header.stamp.nanosec": np.array([r[1] for r in rows], dtype=np.uint32),
+        "status_count": np.array([len(r[2]) for r in rows], dtype=np.int64),
+    }
+    single = all(len(r[2]) == 1 for r in rows)
+    names: list[str] = []
+    columns: dict[tuple[str, str], list[str | None]] = {}
+    for i, (_s, _ns, statuses) in enumerate(rows):
+        for level, name, message, hardware_id, kvs in statuses:
+            if name not in names:
+                names.append(name)
+            for key, value in (("level", level), ("name", name), ("message", message),
+                               ("hardware_id", hardware_id), *kvs):
+                col = columns.get((name, key))
+                if col is None:
+                    col = columns[(name, key)] = [None] * n
+                col[i] = value
+    for (name, key), values in columns.items():
+        label = key if single else f"{name}/{key}"
+        if single and key in out:
+            label = f"values.{key}"
+        if key == "level":
+            out[label] = np.array([-1 if v is None else int(v) for v in values], dtype=np.int16)
+        elif key in ("name", "message", "hardware_id"):
+            out[label] = np.array(["" if v is None else v for v in values], dtype=object)
+        else:
+            out[label] = _typed_column(values, _record_field_types(name).get(key))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Derived fields
+# ---------------------------------------------------------------------------------------------
+
+def euler_from_quaternions(q: np.ndarray, unwrap: bool = True) -> np.ndarray:
+    """ZYX Euler angles (φ, θ, ψ) of unit quaternions (x, y, z, w), shape (N, 4) -> (N, 3), rad.
+
+    R = Rz(ψ) Ry(θ) Rx(φ) maps body FRD to world NED. ψ is unwrapped along N when ``unwrap``.
+    """
+    q = np.asarray(q, dtype=float)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q / np.where(norm > 0, norm, 1.0), -1, 0)
+    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    if unwrap and psi.ndim == 1 and len(psi) > 1:
+        psi = np.unwrap(psi)
+    return np.stack([phi, theta, psi], axis=-1)
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) v for quaternions (N, 4) x, y, z, w and vectors (N, 3)."""
+    u = q[:, :3]
+    w = q[:, 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _stack(fields: dict[str, np.ndarray], prefix: str, names: Iterable[str]) -> np.ndarray | None:
+    cols = [fields.get(f"{prefix}{n}") for n in names]
+    if any(c is None or c.dtype == object for c in cols):
+        return None
+    return np.stack(cols, axis=-1).astype(float)
+
+
+def _derive(type_name: str, fields: dict[str, np.ndarray]) -> None:
+    if "header.stamp.sec" in fields and fields["header.stamp.sec"].dtype != object:
+        fields["time"] = fields["header.stamp.sec"].astype(np.float64) + fields["header.stamp.nanosec"] * 1e-9
+    short = type_name.replace("/msg/", "/")
+    if short == "rosgraph_msgs/Clock":
+        fields["time"] = fields["clock.sec"].astype(np.float64) + fields["clock.nanosec"] * 1e-9
+    elif short == "nav_msgs/Odometry":
+        pos = _stack(fields, "pose.pose.position.", "xyz")
+        quat = _stack(fields, "pose.pose.orientation.", "xyzw")
+        vel = _stack(fields, "twist.twist.linear.", "xyz")
+        rates = _stack(fields, "twist.twist.angular.", "xyz")
+        if pos is not None:
+            fields["position"] = pos
+        if quat is not None:
+            fields["quaternion"] = quat
+            fields["euler"] = euler_from_quaternions(quat)
+        if vel is not None:
+            fields["velocity_body"] = vel
+            if quat is not None:
+                fields["velocity"] = _rotate(quat, vel)
+        if rates is not None:
+            fields["body_rates"] = rates
+    elif short == "sensor_msgs/JointState":
+        names = fields.get("name")
+        if names is not None and len(names) and names.dtype == object and names.ndim == 2:
+            first = tuple(names[0])
+            fields["names"] = np.array(first, dtype=object)
+            if all(tuple(r) == first for r in names):
+                for array_name in ("position", "velocity", "effort"):
+                    arr = fields.get(array_name)
+                    if arr is not None and arr.dtype != object and arr.shape[1] == len(first):
+                        for j, joint in enumerate(first):
+                            fields[f"{array_name}.{joint}"] = arr[:, j]
+    elif short == "geometry_msgs/WrenchStamped":
+        force = _stack(fields, "wrench.force.", "xyz")
+        torque = _stack(fields, "wrench.torque.", "xyz")
+        if force is not None:
+            fields["force"] = force
+        if torque is not None:
+            fields["torque"] = torque
+    elif short == "nav_msgs/Path":
+        xs = [fields.get(f"poses.pose.position.{c}") for c in "xyz"]
+        if all(x is not None for x in xs):
+            if all(x.dtype != object for x in xs):
+                fields["points"] = np.stack(xs, axis=-1)
+            else:
+                pts = np.empty(len(xs[0]), dtype=object)
+                for i in range(len(pts)):
+                    pts[i] = np.stack([np.asarray(x[i], dtype=float) for x in xs], axis=-1)
+                fields["points"] = pts
+
+
+# ---------------------------------------------------------------------------------------------
+# Public containers
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class TopicData(Mapping):
+    """The arrays of one topic. A mapping field name -> array (all with N rows).
+
+    :param name: topic name
+    :param type: ``pkg/msg/Type``
+    :param log_time: (N,) int64, receive time, ns (sim time for ftquad recordings)
+    :param publish_time: (N,) int64, ns
+    :param fields: field name -> (N, ...) array
+    """
+
+    name: str
+    type: str
+    log_time: np.ndarray
+    publish_time: np.ndarray
+    fields: dict[str, np.ndarray]
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self.fields[key]
+        except KeyError:
+            near = [k for k in self.fields if key in k][:8]
+            hint = f"; similar: {', '.join(near)}" if near else ""
+            raise KeyError(f"{self.name} has no field {key!r}{hint}") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.fields)
+
+    def __len__(self) -> int:
+        return len(self.fields)
+
+    @property
+    def count(self) -> int:
+        """Number of messages N."""
+        return int(len(self.log_time))
+
+    @property
+    def time(self) -> np.ndarray:
+        """(N,) s: the header stamp (or the clock), else the log time."""
+        if "time" in self.fields:
+            return self.fields["time"]
+        return self.log_time * 1e-9
+
+    @property
+    def log_time_s(self) -> np.ndarray:
+        return self.log_time * 1e-9
+
+
+@dataclass
+class Bag(Mapping):
+    """A loaded bag: a mapping topic name -> :class:`TopicData`.
+
+    :param path: the bag directory (or file)
+    :param files: its .mcap files
+    :param metadata: the ``rosbag2_bagfile_information`` of metadata.yaml (``None`` without one)
+    :param truncated: some file had no summary and was read up to its last complete chunk
+    :param warnings: what went wrong while reading (truncation, undecodable topics)
+    """
+
+    path: Path
+    files: list[Path]
+    metadata: dict[str, Any] | None
+    topics: dict[str, TopicData]
+    truncated: bool = False
+    warnings: list[str] = field(default_factory=list)
+    messages: int = 0
+
+    def __getitem__(self, topic: str) -> TopicData:
+        try:
+            return self.topics[topic]
+        except KeyError:
+            raise KeyError(f"bag {self.path} has no topic {topic!r}; topics: {', '.join(self.topics)}") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.topics)
+
+    def __len__(self) -> int:
+        return len(self.topics)
+
+
+def _decode_topic(topic: BagTopic, datas: list[bytes]) -> dict[str, np.ndarray]:
+    short = topic.type.replace("/msg/", "/")
+    if short == "diagnostic_msgs/DiagnosticArray":
+        return decode_diagnostic_arrays(datas)
+    if topic.schema_encoding != "ros2msg":
+        raise SchemaError(f"schema encoding {topic.schema_encoding!r} is not supported (ros2msg only)")
+    return decode_cdr_messages(topic.type, topic.schema_text, datas)
+
+
+def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
+    """Load a bag (directory, its metadata.yaml, or one .mcap file) into arrays.
+
+    :param path: the bag
+    :param topics: only these topics (all if ``None``); unknown names raise :class:`BagError`
+    :raises BagError: missing, empty or corrupt bag, or an unknown topic asked for
+    """
+    reader = BagReader(path)
+    if topics is not None:
+        topics = list(topics)
+        unknown = [t for t in topics if t not in reader.topics]
+        if unknown:
+            raise BagError(f"bag {reader.path} has no topic {', '.join(unknown)}; "
+                           f"topics: {', '.join(reader.topics) or 'none'}")
+    raw = reader.raw_by_topic(topics)
+    warnings = list(reader.warnings)
+    out: dict[str, TopicData] = {}
+    total = 0
+    for name, msgs in raw.items():
+        topic = reader.topics[name]
+        log_time = np.fromiter((m.log_time for m in msgs), dtype=np.int64, count=len(msgs))
+        publish_time = np.fromiter((m.publish_time for m in msgs), dtype=np.int64, count=len(msgs))
+        order = np.argsort(log_time, kind="stable")
+        if np.any(order != np.arange(len(order))):
+            msgs = [msgs[i] for i in order]
+            log_time, publish_time = log_time[order], publish_time[order]
+        try:
+            fields = _decode_topic(topic, [m.data for m in msgs]) if msgs else {}
+            _derive(topic.type, fields)
+        except (SchemaError, struct.error, IndexError, ValueError) as exc:
+            msg = f"{name} ({topic.type}): not decoded: {exc}"
+            warnings.append(msg)
+            _LOG.warning(msg)
+            fields = {}
+        total += len(msgs)
+        out[name] = TopicData(name=name, type=topic.type, log_time=log_time, publish_time=publish_time,
+                              fields=fields)
+    return Bag(path=reader.path, files=reader.files, metadata=reader.metadata, topics=out,
+               truncated=reader.truncated, warnings=warnings, messages=total)
