@@ -4,6 +4,7 @@
 records carried as diagnostic key-values, ``converters`` turns core arrays into messages and back.
 """
 
+from .node_main import make_executor, run_node
 from .records import (
     ControllerStatusRecord,
     DiagnosisRecord,
@@ -27,4 +28,6 @@ __all__ = [
     "FaultStatusRecord",
     "ControllerStatusRecord",
     "SimStatusRecord",
+    "make_executor",
+    "run_node",
 ]

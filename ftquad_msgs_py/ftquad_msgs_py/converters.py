@@ -127,7 +127,8 @@ def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
 def _state_vector(state: Sequence[float], what: str) -> np.ndarray:
     x = np.asarray(state, dtype=float).reshape(-1)
     if x.shape != (12,):
-        raise ConversionError(f"{what}: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
+        raise ConversionError(
+            f"{what}: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
     return x
 
 

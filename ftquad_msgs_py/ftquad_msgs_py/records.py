@@ -164,6 +164,7 @@ class ControllerStatusRecord:
         transversal_error: |y − σ(λ*)|, m.
         speed: speed along the path dπ/dt, m/s.
         arc_length: π, m.
+        lam: closest-point parameter λ* of the path (NaN when the projection failed).
         yaw_rate: ψ̇, rad/s.
         det: det D of the active law's decoupling matrix.
         saturated: which rotor commands were clipped to the limits (m1..m4).
@@ -178,6 +179,7 @@ class ControllerStatusRecord:
     transversal_error: float = 0.0
     speed: float = 0.0
     arc_length: float = 0.0
+    lam: float = 0.0
     yaw_rate: float = 0.0
     det: float = 0.0
     saturated: tuple[bool, ...] = (False, False, False, False)

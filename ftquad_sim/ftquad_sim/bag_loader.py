@@ -42,6 +42,7 @@ No rclpy import.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import re
 import struct
@@ -261,23 +262,31 @@ class _Walker:
         return self._struct(base, offset, path + ".", scalar)
 
 
+def _strings(rows: np.ndarray, places: list[tuple[int, int]], scalar: bool) -> np.ndarray:
+    """(n,) or (n, len(places)) object array of the strings at ``places`` [(offset, length)]."""
+    n = rows.shape[0]
+    out = np.empty((n, len(places)), dtype=object)
+    by_length: dict[int, list[int]] = {}
+    for j, (_offset, length) in enumerate(places):
+        by_length.setdefault(length, []).append(j)
+    for length, columns in by_length.items():
+        if length == 0:
+            out[:, columns] = ""
+            continue
+        starts = np.array([places[j][0] for j in columns])
+        idx = (starts[:, None] + np.arange(length)).ravel()
+        raw = np.ascontiguousarray(rows[:, idx]).view(f"S{length}").reshape(n, len(columns))
+        out[:, columns] = np.char.decode(raw, "utf-8", "replace")
+    return out[:, 0] if scalar else out
+
+
 def _extract(layout: _Layout, rows: np.ndarray) -> dict[str, np.ndarray]:
     """Arrays of every leaf for a (n, L) uint8 matrix of same-layout messages."""
     n = rows.shape[0]
     out: dict[str, np.ndarray] = {}
     for path, (dtype, places, scalar) in layout.leaves.items():
         if dtype == "str":
-            cols = []
-            for offset, length in places:
-                if length == 0:
-                    cols.append(np.full(n, "", dtype=object))
-                    continue
-                raw = np.ascontiguousarray(rows[:, offset:offset + length]).view(f"S{length}").reshape(n)
-                cols.append(np.char.decode(raw, "utf-8", "replace").astype(object))
-            if scalar:
-                out[path] = cols[0]
-            else:
-                out[path] = np.stack(cols, axis=1) if cols else np.empty((n, 0), dtype=object)
+            out[path] = _strings(rows, places, scalar)
             continue
         dt = np.dtype(dtype)
         if dtype == "?":
@@ -293,7 +302,13 @@ def _extract(layout: _Layout, rows: np.ndarray) -> dict[str, np.ndarray]:
         elif total == 0:
             arr = np.empty((n, 0), dtype=dt)
         else:
-            idx = np.concatenate([o + np.arange(c * size) for o, c in places])
+            counts = {c for _, c in places}
+            if len(counts) == 1:
+                c = counts.pop()
+                starts = np.fromiter((o for o, _ in places), dtype=np.int64, count=len(places))
+                idx = (starts[:, None] + np.arange(c * size)).ravel()
+            else:
+                idx = np.concatenate([o + np.arange(c * size) for o, c in places])
             arr = np.ascontiguousarray(rows[:, idx]).view(dt).reshape(n, total)
         out[path] = arr.astype(bool) if dtype == "?" else arr
     return out
@@ -376,7 +391,10 @@ _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 
 
-def _diagnostic_rows(datas: list[bytes]) -> Iterator[tuple[int, int, list[tuple[int, str, str, str, list[tuple[str, str]]]]]]:
+_Status = tuple[int, str, str, str, list[tuple[str, str]]]
+
+
+def _diagnostic_rows(datas: list[bytes]) -> Iterator[tuple[int, int, list[_Status]]]:
     unpack = _U32.unpack_from
     for data in datas:
         if data[:2] != b"\x00\x01":
@@ -414,62 +432,174 @@ def _diagnostic_rows(datas: list[bytes]) -> Iterator[tuple[int, int, list[tuple[
         yield sec, nsec, statuses
 
 
-def _record_field_types(status_name: str) -> dict[str, str]:
+@functools.cache
+def _record_types() -> dict[str, type]:
+    """The ftquad record classes by status name ({} without the ftquad_msgs_py package)."""
     try:
         from ftquad_msgs_py.records import RECORD_TYPES
-    except ImportError:
+    except Exception as exc:  # noqa: BLE001 - missing or broken package: parse untyped
+        _LOG.debug("ftquad record types not available (%s); key-values typed by their text", exc)
         return {}
-    cls = RECORD_TYPES.get(status_name)
+    return dict(RECORD_TYPES)
+
+
+def _record_field_types(status_name: str) -> dict[str, str]:
+    cls = _record_types().get(status_name)
     if cls is None:
         return {}
     return {f.name: str(f.type).replace(" ", "") for f in dataclasses.fields(cls)}
 
 
-def _typed_column(values: list[str | None], type_text: str | None) -> np.ndarray:
-    """A column of key-value strings as the most specific array."""
-    def as_float(v: str | None) -> float:
-        if v is None or v == "none":
-            return np.nan
-        return float(v)
+def _typed_column(values: np.ndarray, type_text: str | None) -> np.ndarray:
+    """A column of key-value texts (``S`` bytes array, N) as the most specific array.
 
+    ``type_text`` is the ftquad record field type (``float``, ``int | None``, ``tuple[bool, ...]``)
+    when known; otherwise ints, then floats (``none`` -> NaN), then booleans are tried.
+    """
     base = (type_text or "").removesuffix("|None")
     if base.startswith("tuple["):
         item = base[len("tuple["):].split(",")[0]
-        rows = [v.split(",") if v else [] for v in values if v is not None]
+        rows = [v.split(b",") if v else [] for v in values.tolist()]
         widths = {len(r) for r in rows}
-        if len(widths) == 1 and len(rows) == len(values):
+        if len(widths) == 1 and item in ("bool", "float", "int"):
+            flat = np.array([x for r in rows for x in r], dtype=values.dtype if len(rows) else "S1")
+            width = widths.pop()
             if item == "bool":
-                return np.array([[x == "true" for x in r] for r in rows], dtype=bool).reshape(len(rows), -1)
-            if item in ("float", "int"):
-                return np.array([[float(x) for x in r] for r in rows], dtype=float).reshape(len(rows), -1)
-        return np.array(values, dtype=object)
-    if base == "bool":
-        if all(v in ("true", "false") for v in values):
-            return np.array([v == "true" for v in values], dtype=bool)
-    if base == "int":
-        try:
-            return np.array([int(v) for v in values], dtype=np.int64)
-        except (TypeError, ValueError):
-            pass
+                return (flat == b"true").reshape(len(rows), width)
+            flat = np.where(flat == b"none", b"nan", flat)
+            try:
+                return flat.astype(float).reshape(len(rows), width)
+            except ValueError:
+                pass
+        return np.array([v.decode("utf-8", "replace") for v in values.tolist()], dtype=object)
     if base == "str":
-        return np.array(["" if v is None else v for v in values], dtype=object)
-    if base in ("float", "int") or not base:
+        return np.char.decode(values, "utf-8", "replace").astype(object)
+    if base == "bool" or not base:
+        is_bool = (values == b"true") | (values == b"false")
+        if base == "bool" or (len(values) and bool(np.all(is_bool))):
+            if np.all(is_bool):
+                return values == b"true"
+    if base == "int" or not base:
         try:
-            arr = np.array([as_float(v) for v in values], dtype=float)
-            if not base and all(v is not None and re.fullmatch(r"-?\d+", v) for v in values):
-                return arr.astype(np.int64)
-            return arr
+            return values.astype(np.int64)
         except ValueError:
             pass
-        if not base and all(v in ("true", "false") for v in values):
-            return np.array([v == "true" for v in values], dtype=bool)
-    return np.array(["" if v is None else v for v in values], dtype=object)
+    if base in ("float", "int") or not base:
+        try:
+            return np.where(values == b"none", b"nan", values).astype(np.float64)
+        except ValueError:
+            pass
+    return np.char.decode(values, "utf-8", "replace").astype(object)
+
+
+class _Gather:
+    """Vectorized little-endian CDR reads at per-message offsets into one concatenated blob."""
+
+    def __init__(self, datas: list[bytes]) -> None:
+        self.blob = np.frombuffer(b"".join(datas), dtype=np.uint8)
+        lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
+        self.base = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        self.end = self.base + lengths
+
+    def u32(self, rel: np.ndarray, base: np.ndarray, end: np.ndarray) -> np.ndarray:
+        if np.any(base + rel + 4 > end):
+            raise SchemaError("message ends inside a length prefix")
+        idx = (base + rel)[:, None] + np.arange(4)
+        return np.ascontiguousarray(self.blob[idx]).view("<u4").reshape(len(rel)).astype(np.int64)
+
+    def texts(self, start: np.ndarray, length: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """(N,) ``S`` array of the byte strings blob[base+start : base+start+length]."""
+        width = int(length.max()) if len(length) else 0
+        if width == 0:
+            return np.zeros(len(start), dtype="S1")
+        cols = np.arange(width)
+        idx = np.minimum((base + start)[:, None] + cols, len(self.blob) - 1)
+        raw = self.blob[idx] * (cols < length[:, None])
+        return np.ascontiguousarray(raw, dtype=np.uint8).view(f"S{width}").reshape(len(start))
+
+
+def _align4(rel: np.ndarray) -> np.ndarray:
+    return rel + (-(rel - 4)) % 4
+
+
+def _diagnostic_vectorized(datas: list[bytes]) -> dict[str, np.ndarray] | None:
+    """Fields of DiagnosticArrays that all have the same status and key-value counts and keys,
+    read for all messages at once; ``None`` if they do not (the caller falls back)."""
+    g = _Gather(datas)
+    n = len(datas)
+    base, end = g.base, g.end
+    if np.any(end - base < 16) or np.any(g.blob[base] != 0) or np.any(g.blob[base + 1] != 1):
+        return None
+    out: dict[str, np.ndarray] = {}
+    sec = g.u32(np.full(n, 4), base, end).astype(np.uint32).view(np.int32)
+    out["header.stamp.sec"] = sec.astype(np.int32)
+    out["header.stamp.nanosec"] = g.u32(np.full(n, 8), base, end).astype(np.uint32)
+    flen = g.u32(np.full(n, 12), base, end)
+    out["header.frame_id"] = np.char.decode(g.texts(np.full(n, 16), np.maximum(flen - 1, 0), base),
+                                            "utf-8", "replace").astype(object)
+    rel = _align4(16 + flen)
+    counts = g.u32(rel, base, end)
+    rel = rel + 4
+    if np.any(counts != counts[0]):
+        return None
+    out["status_count"] = counts
+    statuses = []
+    for _ in range(int(counts[0])):
+        status: dict[str, np.ndarray] = {}
+        status["level"] = g.blob[base + rel].astype(np.int16)
+        rel = rel + 1
+        for key in ("name", "message", "hardware_id"):
+            rel = _align4(rel)
+            length = g.u32(rel, base, end)
+            status[key] = g.texts(rel + 4, np.maximum(length - 1, 0), base)
+            rel = rel + 4 + length
+        rel = _align4(rel)
+        nkv = g.u32(rel, base, end)
+        rel = rel + 4
+        if np.any(nkv != nkv[0]):
+            return None
+        if np.any(status["name"] != status["name"][0]):
+            return None
+        kvs: list[tuple[bytes, np.ndarray]] = []
+        for _k in range(int(nkv[0])):
+            pair = []
+            for _s in range(2):
+                rel = _align4(rel)
+                length = g.u32(rel, base, end)
+                pair.append(g.texts(rel + 4, np.maximum(length - 1, 0), base))
+                rel = rel + 4 + length
+            key_text = pair[0]
+            if np.any(key_text != key_text[0]):
+                return None
+            kvs.append((bytes(key_text[0]), pair[1]))
+        statuses.append((status, kvs))
+    if np.any(base + rel > end):
+        return None
+    single = len(statuses) == 1
+    for status, kvs in statuses:
+        name = status["name"][0].decode("utf-8", "replace") if n else ""
+        prefix = "" if single else f"{name}/"
+        out[f"{prefix}level"] = status["level"]
+        for key in ("name", "message", "hardware_id"):
+            out[f"{prefix}{key}"] = np.char.decode(status[key], "utf-8", "replace").astype(object)
+        types = _record_field_types(name)
+        for key_bytes, values in kvs:
+            key = key_bytes.decode("utf-8", "replace")
+            label = f"{prefix}{key}"
+            if label in out:
+                label = f"{prefix}values.{key}"
+            out[label] = _typed_column(values, types.get(key))
+    return out
 
 
 def decode_diagnostic_arrays(datas: list[bytes]) -> dict[str, np.ndarray]:
     """Fields of DiagnosticArray messages: stamp, per-status level/name/message/hardware_id and
     one array per key-value key. With one status per message the keys are plain (``mode``);
     otherwise they are prefixed with the status name (``ftquad/diagnosis/mode``)."""
+    if datas:
+        fast = _diagnostic_vectorized(datas)
+        if fast is not None:
+            return fast
     rows = list(_diagnostic_rows(datas))
     n = len(rows)
     out: dict[str, np.ndarray] = {
@@ -478,28 +608,29 @@ def decode_diagnostic_arrays(datas: list[bytes]) -> dict[str, np.ndarray]:
         "status_count": np.array([len(r[2]) for r in rows], dtype=np.int64),
     }
     single = all(len(r[2]) == 1 for r in rows)
-    names: list[str] = []
-    columns: dict[tuple[str, str], list[str | None]] = {}
+    columns: dict[tuple[str, str], list] = {}
+    record_names: dict[str, str] = {}
     for i, (_s, _ns, statuses) in enumerate(rows):
         for level, name, message, hardware_id, kvs in statuses:
-            if name not in names:
-                names.append(name)
+            group = "" if single else name
+            record_names.setdefault(group, name)
             for key, value in (("level", level), ("name", name), ("message", message),
                                ("hardware_id", hardware_id), *kvs):
-                col = columns.get((name, key))
+                col = columns.get((group, key))
                 if col is None:
-                    col = columns[(name, key)] = [None] * n
+                    col = columns[(group, key)] = [None] * n
                 col[i] = value
-    for (name, key), values in columns.items():
-        label = key if single else f"{name}/{key}"
-        if single and key in out:
-            label = f"values.{key}"
+    for (group, key), values in columns.items():
+        label = f"{group}/{key}" if group else key
+        if label in out:
+            label = f"{group}/values.{key}" if group else f"values.{key}"
         if key == "level":
             out[label] = np.array([-1 if v is None else int(v) for v in values], dtype=np.int16)
         elif key in ("name", "message", "hardware_id"):
             out[label] = np.array(["" if v is None else v for v in values], dtype=object)
         else:
-            out[label] = _typed_column(values, _record_field_types(name).get(key))
+            texts = np.array([b"none" if v is None else v.encode("utf-8") for v in values])
+            out[label] = _typed_column(texts, _record_field_types(record_names[group]).get(key))
     return out
 
 
@@ -701,23 +832,25 @@ def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
     warnings = list(reader.warnings)
     out: dict[str, TopicData] = {}
     total = 0
-    for name, msgs in raw.items():
+    for name, lists in raw.items():
         topic = reader.topics[name]
-        log_time = np.fromiter((m.log_time for m in msgs), dtype=np.int64, count=len(msgs))
-        publish_time = np.fromiter((m.publish_time for m in msgs), dtype=np.int64, count=len(msgs))
-        order = np.argsort(log_time, kind="stable")
-        if np.any(order != np.arange(len(order))):
-            msgs = [msgs[i] for i in order]
+        datas = lists["data"]
+        n = len(datas)
+        log_time = np.array(lists["log_time"], dtype=np.int64).reshape(n)
+        publish_time = np.array(lists["publish_time"], dtype=np.int64).reshape(n)
+        if n > 1 and np.any(np.diff(log_time) < 0):
+            order = np.argsort(log_time, kind="stable")
+            datas = [datas[i] for i in order]
             log_time, publish_time = log_time[order], publish_time[order]
         try:
-            fields = _decode_topic(topic, [m.data for m in msgs]) if msgs else {}
+            fields = _decode_topic(topic, datas) if n else {}
             _derive(topic.type, fields)
-        except (SchemaError, struct.error, IndexError, ValueError) as exc:
+        except (SchemaError, struct.error, IndexError, ValueError, UnicodeDecodeError) as exc:
             msg = f"{name} ({topic.type}): not decoded: {exc}"
             warnings.append(msg)
             _LOG.warning(msg)
             fields = {}
-        total += len(msgs)
+        total += n
         out[name] = TopicData(name=name, type=topic.type, log_time=log_time, publish_time=publish_time,
                               fields=fields)
     return Bag(path=reader.path, files=reader.files, metadata=reader.metadata, topics=out,

@@ -22,8 +22,7 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Footer, Message, Metadata, Schema, Statistics
-from mcap.stream_reader import StreamReader
+from mcap.records import Attachment, Channel, Metadata, Schema
 
 from .bag_writer import parse_qos_profiles
 
@@ -55,7 +54,7 @@ class BagTopic:
     :param type: ``pkg/msg/Type`` (the schema name)
     :param schema_encoding: ``ros2msg`` normally
     :param schema_text: the full definition stored in the bag
-    :param offered_qos_profiles: QoS profile dicts from the channel metadata
+    :param qos_text: ``offered_qos_profiles`` of the channel metadata (YAML text)
     :param type_hash: ``RIHS01_...`` from the channel metadata (may be ``""``)
     :param message_count: messages found (summary statistics, or counted while reading)
     """
@@ -64,9 +63,17 @@ class BagTopic:
     type: str
     schema_encoding: str
     schema_text: str
-    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    qos_text: str = ""
     type_hash: str = ""
     message_count: int = 0
+
+    @property
+    def offered_qos_profiles(self) -> list[dict[str, Any]]:
+        """The QoS profiles of the channel metadata (``[]`` if absent or unreadable)."""
+        try:
+            return parse_qos_profiles(self.qos_text)
+        except (ValueError, TypeError, RuntimeError):
+            return []
 
 
 @dataclass(frozen=True)
@@ -103,7 +110,7 @@ def bag_files(path: str | Path) -> tuple[Path, list[Path], dict[str, Any] | None
         import yaml
 
         try:
-            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            doc = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
             metadata = doc["rosbag2_bagfile_information"]
         except (yaml.YAMLError, TypeError, KeyError, UnicodeDecodeError) as exc:
             _LOG.warning("%s is not a rosbag2 metadata file (%s); reading the .mcap files directly",
@@ -132,18 +139,161 @@ def bag_files(path: str | Path) -> tuple[Path, list[Path], dict[str, Any] | None
     return p, files, metadata
 
 
-class _FileContents:
-    """Schemas, channels and (for sequential reads) messages of one .mcap file."""
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+_CHUNK = struct.Struct("<QQQII")
+_U64 = struct.Struct("<Q")
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+_OP_CHUNK, _OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x06, 0x09, 0x0C, 0x0F
 
-    def __init__(self, path: Path) -> None:
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    raise McapError(f"unsupported chunk compression {compression!r}")
+
+
+def _parse(record_type, body: bytes):
+    from io import BytesIO
+
+    from mcap.data_stream import ReadDataStream
+
+    return record_type.read(ReadDataStream(BytesIO(body)))
+
+
+@dataclass
+class _ChannelMessages:
+    log_time: list[int] = field(default_factory=list)
+    publish_time: list[int] = field(default_factory=list)
+    sequence: list[int] = field(default_factory=list)
+    data: list[bytes] = field(default_factory=list)
+    order: list[int] = field(default_factory=list)  # position in the file, over all channels
+
+
+class _FileScan:
+    """Everything readable in one .mcap file, by one sequential pass over its records.
+
+    Stops at the data-section end (summary not needed), or at the first record that is cut
+    short or cannot be decoded (``complete`` False, ``problem`` says why).
+    """
+
+    def __init__(self, path: Path, messages: bool = True) -> None:
         self.path = path
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
+        self.messages: dict[int, _ChannelMessages] = {}
         self.counts: dict[int, int] = {}
         self.metadata: list[Metadata] = []
-        self.indexed = False
-        self.truncated = False
+        self.attachments: list[Attachment] = []
+        self.complete = False
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
         self.problem = ""
+        self.stopped_at = 0
+        self.size = 0
+        self._keep = messages
+        self._next = 0
+        try:
+            with open(path, "rb") as f:
+                buf = f.read()
+        except OSError as exc:
+            raise BagError(f"cannot read {path}: {exc.strerror}") from None
+        self.size = len(buf)
+        self._scan(buf)
+
+    def _records(self, buf: bytes, pos: int, end: int, top: bool) -> int:
+        """Handle the records in buf[pos:end]; returns where it stopped."""
+        unpack_record = _RECORD.unpack_from
+        unpack_message = _MESSAGE.unpack_from
+        keep = self._keep
+        while pos + 9 <= end:
+            op, length = unpack_record(buf, pos)
+            body = pos + 9
+            stop = body + length
+            if stop > end:
+                if top:
+                    self.problem = (f"record (opcode 0x{op:02x}) of {length} bytes at byte {pos} runs past "
+                                    f"the end of the file ({end} bytes)")
+                else:
+                    self.problem = f"chunk record at {pos} runs past the chunk's end"
+                return pos
+            if op == _OP_MESSAGE:
+                channel_id, sequence, log_time, publish_time = unpack_message(buf, body)
+                self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
+                if self.start_ns is None or log_time < self.start_ns:
+                    self.start_ns = log_time
+                if self.end_ns is None or log_time > self.end_ns:
+                    self.end_ns = log_time
+                if keep:
+                    bucket = self.messages.get(channel_id)
+                    if bucket is None:
+                        bucket = self.messages[channel_id] = _ChannelMessages()
+                    bucket.log_time.append(log_time)
+                    bucket.publish_time.append(publish_time)
+                    bucket.sequence.append(sequence)
+                    bucket.data.append(buf[body + 22:stop])
+                    bucket.order.append(self._next)
+                    self._next += 1
+            elif op == _OP_CHUNK and top:
+                _start, _end, usize, _crc, clen = _CHUNK.unpack_from(buf, body)
+                p = body + _CHUNK.size
+                compression = buf[p:p + clen].decode("utf-8")
+                p += clen
+                dlen = _U64.unpack_from(buf, p)[0]
+                p += 8
+                if p + dlen > stop:
+                    self.problem = f"chunk at byte {pos}: data length {dlen} exceeds the record"
+                    return pos
+                inner = _decompress(compression, buf[p:p + dlen], usize)
+                counts_before = dict(self.counts)
+                lengths_before = {cid: len(b.data) for cid, b in self.messages.items()}
+                got = self._records(inner, 0, len(inner), top=False)
+                if got != len(inner):
+                    # A damaged chunk: drop what was taken from it, report, stop.
+                    self.counts = counts_before
+                    for cid, bucket in self.messages.items():
+                        n = lengths_before.get(cid, 0)
+                        del bucket.log_time[n:], bucket.publish_time[n:], bucket.sequence[n:]
+                        del bucket.data[n:], bucket.order[n:]
+                    self.problem = f"chunk at byte {pos} is damaged ({self.problem})"
+                    return pos
+            elif op == _OP_SCHEMA:
+                record = _parse(Schema, buf[body:stop])
+                self.schemas.setdefault(record.id, record)
+            elif op == _OP_CHANNEL:
+                record = _parse(Channel, buf[body:stop])
+                self.channels.setdefault(record.id, record)
+            elif op == _OP_METADATA and top:
+                self.metadata.append(_parse(Metadata, buf[body:stop]))
+            elif op == _OP_ATTACHMENT and top:
+                self.attachments.append(_parse(Attachment, buf[body:stop]))
+            elif op in (_OP_DATA_END, _OP_FOOTER) and top:
+                self.complete = True
+                return stop
+            pos = stop
+        if top and pos < end:
+            self.problem = f"{end - pos} stray bytes at the end"
+        return pos
+
+    def _scan(self, buf: bytes) -> None:
+        if len(buf) < len(_MAGIC) or buf[:8] != _MAGIC:
+            raise BagError(f"{self.path} is not an MCAP file (bad magic {buf[:8]!r})")
+        if len(buf) < 17 or buf[8] != _OP_HEADER:
+            raise BagError(f"{self.path} is corrupt: no MCAP header record after the magic")
+        try:
+            self.stopped_at = self._records(buf, 8, len(buf), top=True)
+        except _READ_ERRORS as exc:
+            self.problem = f"{type(exc).__name__}: {exc}"
+        if not self.complete and not self.problem:
+            self.problem = "no data-end record (file cut short)"
 
 
 class BagReader:
@@ -157,163 +307,144 @@ class BagReader:
         self.path, self.files, self.metadata = bag_files(path)
         self.truncated_files: list[Path] = []
         self.warnings: list[str] = []
-        self._contents = [self._scan(f) for f in self.files]
         self.topics: dict[str, BagTopic] = {}
-        for contents in self._contents:
-            for cid, ch in contents.channels.items():
-                schema = contents.schemas.get(ch.schema_id)
-                topic = self.topics.get(ch.topic)
-                if topic is None:
-                    qos_text = ch.metadata.get("offered_qos_profiles", "")
-                    try:
-                        qos = parse_qos_profiles(qos_text)
-                    except (ValueError, TypeError, RuntimeError):
-                        qos = []
-                    topic = BagTopic(
-                        name=ch.topic,
-                        type=schema.name if schema else "",
-                        schema_encoding=schema.encoding if schema else "",
-                        schema_text=schema.data.decode("utf-8", "replace") if schema else "",
-                        offered_qos_profiles=qos,
-                        type_hash=ch.metadata.get("topic_type_hash", ""),
-                    )
-                    self.topics[ch.topic] = topic
-                topic.message_count += contents.counts.get(cid, 0)
+        self._indexed: dict[Path, bool] = {}
+        #: first and last log time of the bag, ns (None if it has no message)
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        for f in self.files:
+            schemas, channels, counts = self._summary(f)
+            for cid, ch in channels.items():
+                self._add_topic(ch, schemas.get(ch.schema_id), counts.get(cid, 0))
+
+    def _add_topic(self, ch: Channel, schema: Schema | None, count: int) -> None:
+        topic = self.topics.get(ch.topic)
+        if topic is None:
+            topic = BagTopic(
+                name=ch.topic,
+                type=schema.name if schema else "",
+                schema_encoding=schema.encoding if schema else "",
+                schema_text=schema.data.decode("utf-8", "replace") if schema else "",
+                qos_text=ch.metadata.get("offered_qos_profiles", ""),
+                type_hash=ch.metadata.get("topic_type_hash", ""),
+            )
+            self.topics[ch.topic] = topic
+        topic.message_count += count
+
+    def _summary(self, path: Path) -> tuple[dict[int, Schema], dict[int, Channel], dict[int, int]]:
+        """Schemas, channels and counts: from the summary, else by a sequential pass."""
+        try:
+            with open(path, "rb") as f:
+                head = f.read(len(_MAGIC))
+                if head != _MAGIC:
+                    raise BagError(f"{path} is not an MCAP file (bad magic {head[:8]!r})")
+                f.seek(0)
+                summary = SeekingReader(f).get_summary()
+        except BagError:
+            raise
+        except OSError as exc:
+            if not path.is_file():
+                raise BagError(f"cannot read {path}: {exc.strerror}") from None
+            summary = None
+        except _READ_ERRORS:
+            summary = None
+        if summary is not None and summary.statistics is not None:
+            self._indexed[path] = True
+            if summary.statistics.message_count:
+                self._extend(summary.statistics.message_start_time, summary.statistics.message_end_time)
+            return dict(summary.schemas), dict(summary.channels), dict(summary.statistics.channel_message_counts)
+        scan = _FileScan(path, messages=False)
+        self._note_truncation(scan)
+        if scan.start_ns is not None:
+            self._extend(scan.start_ns, scan.end_ns)
+        return scan.schemas, scan.channels, scan.counts
+
+    def _extend(self, start: int, end: int) -> None:
+        self.start_ns = start if self.start_ns is None else min(self.start_ns, start)
+        self.end_ns = end if self.end_ns is None else max(self.end_ns, end)
+
+    def _note_truncation(self, scan: _FileScan) -> None:
+        if scan.path in self.truncated_files:
+            return
+        self.truncated_files.append(scan.path)
+        n = sum(scan.counts.values())
+        msg = (f"{scan.path.name}: no summary (recording not finalized); read sequentially: {n} "
+               f"messages in complete chunks, up to byte {scan.stopped_at} of {scan.size} "
+               f"({scan.problem or 'complete data section'})")
+        self.warnings.append(msg)
+        _LOG.warning(msg)
 
     @property
     def truncated(self) -> bool:
-        """Whether some file had no summary (read sequentially up to its last complete record)."""
+        """Whether some file had no summary (read sequentially up to its last complete chunk)."""
         return bool(self.truncated_files)
 
     @property
     def message_count(self) -> int:
         return sum(t.message_count for t in self.topics.values())
 
-    def _check_magic(self, path: Path) -> None:
-        try:
-            with open(path, "rb") as f:
-                head = f.read(len(_MAGIC))
-        except OSError as exc:
-            raise BagError(f"cannot read {path}: {exc.strerror}") from None
-        if len(head) < len(_MAGIC):
-            raise BagError(f"{path} is empty or shorter than an MCAP header")
-        if head != _MAGIC:
-            raise BagError(f"{path} is not an MCAP file (bad magic {head[:8]!r})")
+    def _scans(self) -> Iterator[_FileScan]:
+        for path in self.files:
+            scan = _FileScan(path)
+            if not scan.complete and not self._indexed.get(path):
+                self._note_truncation(scan)
+            elif not scan.complete:
+                raise BagError(f"{path} is corrupt: {scan.problem}")
+            yield scan
 
-    def _scan(self, path: Path) -> _FileContents:
-        """Schemas, channels, counts: from the summary, or by a sequential pass."""
-        self._check_magic(path)
-        contents = _FileContents(path)
-        try:
-            with open(path, "rb") as f:
-                summary = SeekingReader(f).get_summary()
-        except _READ_ERRORS:
-            summary = None
-        if summary is not None and summary.statistics is not None and summary.chunk_indexes:
-            contents.indexed = True
-            contents.schemas = dict(summary.schemas)
-            contents.channels = dict(summary.channels)
-            contents.counts = dict(summary.statistics.channel_message_counts)
-            return contents
-        # No usable summary: one sequential pass to find what is readable.
-        for _ in self._sequential(contents, count_only=True):
-            pass
-        return contents
-
-    def _sequential(self, contents: _FileContents, count_only: bool = False,
-                    topics: set[str] | None = None) -> Iterator[tuple[Channel, Message]]:
-        """Records of a file in file order until the end or the first unreadable record."""
-        path = contents.path
-        counting = count_only
-        if counting:
-            contents.counts = {}
-        footer_seen = False
-        with open(path, "rb") as f:
-            records = StreamReader(f, record_size_limit=1 << 32).records
-            while True:
-                try:
-                    record = next(records)
-                except StopIteration:
-                    break
-                except _READ_ERRORS as exc:
-                    if counting:
-                        contents.truncated = True
-                        contents.problem = f"{type(exc).__name__}: {exc}".rstrip(": ")
-                        if path not in self.truncated_files:
-                            self.truncated_files.append(path)
-                            n = sum(contents.counts.values())
-                            msg = (f"{path.name}: no summary; read sequentially, {n} messages up to "
-                                   f"byte {f.tell()} of {path.stat().st_size} "
-                                   f"(stopped at {contents.problem or 'end of data'})")
-                            self.warnings.append(msg)
-                            _LOG.warning(msg)
-                    break
-                if isinstance(record, Message):
-                    ch = contents.channels.get(record.channel_id)
-                    if ch is None:
-                        continue
-                    if counting:
-                        contents.counts[record.channel_id] = contents.counts.get(record.channel_id, 0) + 1
-                    elif topics is None or ch.topic in topics:
-                        yield ch, record
-                elif isinstance(record, Schema):
-                    contents.schemas.setdefault(record.id, record)
-                elif isinstance(record, Channel):
-                    contents.channels.setdefault(record.id, record)
-                elif isinstance(record, Metadata) and counting:
-                    contents.metadata.append(record)
-                elif isinstance(record, (Footer, Statistics)):
-                    footer_seen = footer_seen or isinstance(record, Footer)
-        if counting and not footer_seen and not contents.truncated:
-            contents.truncated = True
-            self.truncated_files.append(path)
-            msg = f"{path.name}: no footer; read sequentially, all records complete"
-            self.warnings.append(msg)
-            _LOG.warning(msg)
+    def raw_by_topic(self, topics: Iterable[str] | None = None) -> dict[str, dict[str, list]]:
+        """Per topic: lists ``log_time``, ``publish_time``, ``sequence``, ``data``, in file order."""
+        wanted = set(topics) if topics is not None else None
+        out: dict[str, dict[str, list]] = {
+            name: {"log_time": [], "publish_time": [], "sequence": [], "data": []}
+            for name in self.topics if wanted is None or name in wanted}
+        for scan in self._scans():
+            for cid, bucket in scan.messages.items():
+                ch = scan.channels.get(cid)
+                if ch is None or ch.topic not in out:
+                    continue
+                dest = out[ch.topic]
+                dest["log_time"].extend(bucket.log_time)
+                dest["publish_time"].extend(bucket.publish_time)
+                dest["sequence"].extend(bucket.sequence)
+                dest["data"].extend(bucket.data)
+        return out
 
     def messages(self, topics: Iterable[str] | None = None,
                  log_time_order: bool = True) -> Iterator[RawMessage]:
-        """The stored messages, file by file.
+        """The stored messages, file by file (each file read whole, one at a time).
 
         :param topics: only these topics (all if ``None``)
-        :param log_time_order: sort by log time within each file (else file order, faster)
+        :param log_time_order: sort by log time within each file (ties in file order), else
+            file order
         """
         wanted = set(topics) if topics is not None else None
-        for contents in self._contents:
-            if contents.indexed:
-                try:
-                    with open(contents.path, "rb") as f:
-                        reader = SeekingReader(f)
-                        for _schema, ch, m in reader.iter_messages(
-                                topics=sorted(wanted) if wanted is not None else None,
-                                log_time_order=log_time_order):
-                            yield RawMessage(ch.topic, m.log_time, m.publish_time, m.data, m.sequence)
-                except _READ_ERRORS as exc:
-                    raise BagError(f"{contents.path}: corrupt ({type(exc).__name__}: {exc})") from None
-                continue
-            stream = ((ch, m) for ch, m in self._sequential(contents, topics=wanted))
-            if log_time_order:
-                stream = iter(sorted(stream, key=lambda cm: cm[1].log_time))
-            for ch, m in stream:
-                yield RawMessage(ch.topic, m.log_time, m.publish_time, m.data, m.sequence)
+        for scan in self._scans():
+            items: list[tuple[int, int, RawMessage]] = []
+            for cid, bucket in scan.messages.items():
+                ch = scan.channels.get(cid)
+                if ch is None or (wanted is not None and ch.topic not in wanted):
+                    continue
+                items.extend(
+                    (lt if log_time_order else 0, order, RawMessage(ch.topic, lt, pt, d, sq))
+                    for lt, pt, sq, d, order in zip(bucket.log_time, bucket.publish_time, bucket.sequence,
+                                                    bucket.data, bucket.order, strict=True))
+            items.sort(key=lambda item: (item[0], item[1]))
+            for _, _, message in items:
+                yield message
 
-    def raw_by_topic(self, topics: Iterable[str] | None = None) -> dict[str, list[Message]]:
-        """All messages grouped per topic, in file order (fast path for the loader)."""
-        wanted = set(topics) if topics is not None else None
-        out: dict[str, list[Message]] = {name: [] for name in self.topics
-                                         if wanted is None or name in wanted}
-        for contents in self._contents:
-            if contents.indexed:
+    def attachments(self) -> list[Attachment]:
+        """The MCAP attachments of all files (``name``, ``media_type``, ``data``), in file order."""
+        out: list[Attachment] = []
+        for path in self.files:
+            if self._indexed.get(path):
                 try:
-                    with open(contents.path, "rb") as f:
-                        for _schema, ch, m in SeekingReader(f).iter_messages(
-                                topics=sorted(out), log_time_order=False):
-                            out[ch.topic].append(m)
-                except _READ_ERRORS as exc:
-                    raise BagError(f"{contents.path}: corrupt ({type(exc).__name__}: {exc})") from None
-            else:
-                for ch, m in self._sequential(contents, topics=set(out)):
-                    out[ch.topic].append(m)
+                    with open(path, "rb") as f:
+                        out.extend(SeekingReader(f).iter_attachments())
+                    continue
+                except _READ_ERRORS:
+                    pass
+            out.extend(_FileScan(path, messages=False).attachments)
         return out
 
     def recorded_topics(self, include_service_events: bool = False) -> list[str]:

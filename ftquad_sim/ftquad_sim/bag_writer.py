@@ -146,7 +146,7 @@ def parse_qos_profiles(text: str) -> list[dict[str, Any]]:
 
     if not text or not text.strip():
         return []
-    data = yaml.safe_load(text)
+    data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     if not data:
         return []
     if not isinstance(data, list):
@@ -474,9 +474,10 @@ class BagWriter:
             _LOG.warning("negative log time %d on %s written as 0", log_time_ns, topic)
             log_time_ns = 0
         publish = log_time_ns if publish_time_ns is None else max(0, int(publish_time_ns))
-        if self.max_file_duration_ns and self._current.start_ns is not None and (
-                log_time_ns - self._current.start_ns >= self.max_file_duration_ns):
-            self._split()
+        if self.max_file_duration_ns:
+            starts = [t for t in (self._current.start_ns, self._pending_start) if t is not None]
+            if starts and log_time_ns - min(starts) >= self.max_file_duration_ns:
+                self._split()
         self._mcap.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=bytes(data),
                                publish_time=publish, sequence=int(sequence) & 0xFFFFFFFF)
         t.pending += 1
@@ -488,6 +489,17 @@ class BagWriter:
                                                                               log_time_ns)
         if self._pending_bytes >= self.chunk_size:
             self.flush()
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream",
+                       log_time_ns: int = 0) -> None:
+        """Store a file in the current .mcap (an MCAP attachment; rosbag2 ignores them, Foxglove
+        and the ``mcap`` tools list them). ftquad stores the run's parameters this way."""
+        self._check_open()
+        self.flush()
+        now = time.time_ns()
+        self._mcap.add_attachment(create_time=now, log_time=int(log_time_ns), name=name, media_type=media_type,
+                                  data=bytes(data))
+        self._stream.flush()
 
     def flush(self) -> None:
         """Close the open chunk (if it has messages), hand the bytes to the kernel, and rewrite

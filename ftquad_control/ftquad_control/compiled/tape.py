@@ -1,0 +1,192 @@
+"""Sympy expressions as Taylor tapes: one compiled evaluator for every path and speed profile.
+
+A tape lists the nodes of an expression DAG in evaluation order; node i holds an opcode, up to two
+argument nodes and a number. :func:`eval_tape` runs the nodes on jets (one
+:mod:`~ftquad_control.compiled.taylor` operation per node: add, Cauchy product, or an elementary
+function composed with its Taylor coefficients), so one evaluation gives an expression and all its
+time derivatives up to the jets' order. For σ(λ) this replaces the symbolic derivative table:
+evaluated on the jet λ0 + h, the tape returns σ⁽ʲ⁾(λ0)/j! for every j at once.
+
+Why a tape and not generated code: numba compiles a function once per distinct callee, and cannot
+cache a kernel specialized on a function argument (the type is the function object), so generated
+per-path code would recompile the whole law stack for every path in every process; first-class
+function pointers avoid that but cost ~0.2 µs per call with array arguments. A tape is data, so the
+kernels compile once (cached on disk) for all paths, user expressions included.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+import sympy
+
+from . import taylor
+from ._numba import jit
+
+__all__ = ["Tape", "TapeError", "build_tape", "empty_tape", "eval_tape"]
+
+# Opcodes. a, b: argument nodes; value: the number of CONST / ADDC / SCALE / POW / POWI, the
+# variable index of VAR.
+CONST, VAR, ADD, ADDC, MUL, SCALE, POWI, POW, POWJ = 0, 1, 2, 3, 4, 5, 6, 7, 8
+SIN, COS, TAN, EXP, LOG, ATAN, SINH, COSH, TANH = 9, 10, 11, 12, 13, 14, 15, 16, 17
+
+_FUNCTIONS = {
+    sympy.sin: SIN,
+    sympy.cos: COS,
+    sympy.tan: TAN,
+    sympy.exp: EXP,
+    sympy.log: LOG,
+    sympy.atan: ATAN,
+    sympy.sinh: SINH,
+    sympy.cosh: COSH,
+    sympy.tanh: TANH,
+}
+
+
+class TapeError(ValueError):
+    """An expression with a node the tape does not support."""
+
+
+class Tape(NamedTuple):
+    """Nodes of an expression DAG and the nodes that are its outputs."""
+
+    op: np.ndarray  # (n,) int64
+    a: np.ndarray  # (n,) int64
+    b: np.ndarray  # (n,) int64
+    value: np.ndarray  # (n,) float64
+    outputs: np.ndarray  # (m,) int64
+
+
+class _Builder:
+    def __init__(self, variables: Sequence[str]):
+        self.variables = {name: i for i, name in enumerate(variables)}
+        self.nodes: list[tuple[int, int, int, float]] = []
+        self.memo: dict = {}
+
+    def node(self, op: int, a: int = -1, b: int = -1, value: float = 0.0) -> int:
+        key = (op, a, b, value)
+        if key not in self.memo:
+            self.memo[key] = len(self.nodes)
+            self.nodes.append(key)
+        return self.memo[key]
+
+    def const(self, value: float) -> int:
+        return self.node(CONST, value=float(value))
+
+    def visit(self, expr: sympy.Expr) -> int:
+        if expr.is_Symbol:
+            if expr.name not in self.variables:
+                raise TapeError(f"unknown variable {expr.name!r} (expected one of {sorted(self.variables)})")
+            return self.node(VAR, value=float(self.variables[expr.name]))
+        if expr.is_number:
+            value = complex(expr)
+            if value.imag != 0:
+                raise TapeError(f"complex constant {expr}")
+            return self.const(value.real)
+        if expr.is_Add:
+            constant, terms = expr.as_coeff_add()
+            index = self.visit(terms[0])
+            for term in terms[1:]:
+                index = self.node(ADD, index, self.visit(term))
+            return self.node(ADDC, index, value=float(constant)) if constant != 0 else index
+        if expr.is_Mul:
+            coeff, factors = expr.as_coeff_mul()
+            index = self.visit(factors[0])
+            for factor in factors[1:]:
+                index = self.node(MUL, index, self.visit(factor))
+            return self.node(SCALE, index, value=float(coeff)) if coeff != 1 else index
+        if expr.is_Pow:
+            base, exponent = expr.as_base_exp()
+            if exponent.is_number:
+                e = float(exponent)
+                if e.is_integer() and 0 <= e <= 4:
+                    return self.node(POWI, self.visit(base), value=e)
+                return self.node(POW, self.visit(base), value=e)
+            if base.is_number:  # c**x = exp(x log c), as jets.Jet.__rpow__
+                return self.node(EXP, self.node(SCALE, self.visit(exponent), value=float(sympy.log(base))))
+            return self.node(POWJ, self.visit(base), self.visit(exponent))
+        if expr.func in _FUNCTIONS and len(expr.args) == 1:
+            return self.node(_FUNCTIONS[expr.func], self.visit(expr.args[0]))
+        raise TapeError(f"unsupported expression node {expr.func.__name__} in {expr}")
+
+
+def build_tape(exprs: Sequence[sympy.Expr], variables: Sequence[str]) -> Tape:
+    """The tape of several expressions over ``variables`` (shared subexpressions become one node)."""
+    builder = _Builder(variables)
+    outputs = [builder.visit(sympy.sympify(e)) for e in exprs]
+    nodes = builder.nodes
+    return Tape(
+        op=np.array([n[0] for n in nodes], dtype=np.int64),
+        a=np.array([n[1] for n in nodes], dtype=np.int64),
+        b=np.array([n[2] for n in nodes], dtype=np.int64),
+        value=np.array([n[3] for n in nodes], dtype=np.float64),
+        outputs=np.array(outputs, dtype=np.int64),
+    )
+
+
+def empty_tape() -> Tape:
+    """A tape with no nodes (placeholder where a path has no s(y))."""
+    return Tape(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+
+
+@jit
+def eval_tape(tape, inputs, n, work, ts):
+    """Evaluate every node on jets of n coefficients; variable i is the jet ``inputs[i]``.
+
+    Node i's jet is left in ``work[i]`` (work: (≥ nodes, MAX_COEFFS)); the outputs are the rows
+    ``work[tape.outputs[j]]``.
+    """
+    for i in range(tape.op.shape[0]):
+        op = tape.op[i]
+        out = work[i]
+        v = tape.value[i]
+        if op == CONST:
+            for k in range(n):
+                out[k] = 0.0
+            out[0] = v
+            continue
+        if op == VAR:
+            src = inputs[int(v)]
+            for k in range(n):
+                out[k] = src[k]
+            continue
+        x = work[tape.a[i]]
+        if op == ADD:
+            y = work[tape.b[i]]
+            for k in range(n):
+                out[k] = x[k] + y[k]
+        elif op == ADDC:
+            for k in range(n):
+                out[k] = x[k]
+            out[0] += v
+        elif op == MUL:
+            taylor.mul(x, work[tape.b[i]], out, n)
+        elif op == SCALE:
+            for k in range(n):
+                out[k] = v * x[k]
+        elif op == POWI:
+            taylor.power_int(x, int(v), out, n, ts)
+        elif op == POW:
+            taylor.power(x, v, out, n, ts)
+        elif op == POWJ:
+            taylor.power_jet(x, work[tape.b[i]], out, n, ts)
+        elif op == SIN:
+            taylor.sin(x, out, n, ts)
+        elif op == COS:
+            taylor.cos(x, out, n, ts)
+        elif op == TAN:
+            taylor.tan(x, out, n, ts)
+        elif op == EXP:
+            taylor.exp(x, out, n, ts)
+        elif op == LOG:
+            taylor.log(x, out, n, ts)
+        elif op == ATAN:
+            taylor.atan(x, out, n, ts)
+        elif op == SINH:
+            taylor.sinh(x, out, n, ts)
+        elif op == COSH:
+            taylor.cosh(x, out, n, ts)
+        else:  # TANH
+            taylor.tanh(x, out, n, ts)

@@ -1,0 +1,235 @@
+"""``path_follower``: the path-following controller as a ROS 2 node.
+
+A thin adapter around :class:`ftquad_control.path_follower.PathFollower`: one ``step`` per
+odometry message received, answered with ``/ftquad/rotor_cmd`` (stamped with the odometry's
+stamp, which is how the lockstep plant pairs them), ``/ftquad/wrench_cmd`` and
+``/ftquad/controller_status``. It runs the nominal law until ``/ftquad/diagnosis`` announces a
+failed rotor, then the three-rotor law for that rotor; the switch is bumpless because both laws
+share the follower's thrust compensator (τf, τ̇f). A recovery announcement (rotor 0) switches back.
+
+In lockstep (``sim.lockstep`` and ``lockstep.wait_for_fault_manager``) the state of tick k is
+answered once the diagnosis of tick k has arrived, so the switch happens at the same tick as in
+the headless runner. A repeated state stamp (the plant resending a tick) is answered from the
+cache, never stepped twice.
+
+It never publishes NaN: a state that is non-finite or breaks the contract is not answered (the
+status says why); a singular linearization is reported in the status (law status flags and a
+note) and the follower's command stays finite and within the rotor limits. No new odometry for
+``controller.stale_timeout`` s of wall time is reported as stale.
+
+    ros2 run ftquad_control path_follower --ros-args --params-file config/paper.yaml
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from ftquad_msgs_py import TOPICS, ControllerStatusRecord, DiagnosisRecord, run_node
+from ftquad_msgs_py import converters as cv
+
+from .headless import build_follower
+from .ros_params import NodeParameters, RosParameterError
+from .transverse_feedback import LawStatus
+
+__all__ = ["PathFollowerNode", "main", "PATH_SAMPLES"]
+
+#: Points of the /ftquad/path message.
+PATH_SAMPLES = 2000
+
+
+class PathFollowerNode(Node):
+    """The path follower. Raises RosParameterError for invalid parameters."""
+
+    def __init__(self, **kwargs):
+        super().__init__("path_follower", **kwargs)
+        self.params = NodeParameters(self, live_keys={"controller.stale_timeout"}, on_change=self._on_params)
+        sc = self.params.scenario
+        self.scenario = sc
+        self.settings = self.params.settings
+        self.follower = build_follower(sc, size=1)
+        self.wait_diagnosis = self.settings.lockstep and self.settings.wait_for_fault_manager
+
+        self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
+                     for key in ("rotor_cmd", "wrench_cmd", "controller_status", "path")}
+        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].qos)
+        self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name, self._on_diagnosis,
+                                 TOPICS["diagnosis"].qos)
+
+        self._yaw_reference = float(sc.initial_state[2])
+        self._pending: dict[int, object] = {}  # stamp → odometry message
+        self._diagnoses: dict[int, DiagnosisRecord] = {}
+        self._latest_diagnosis: DiagnosisRecord | None = None
+        self._last_stamp = -1
+        self._cache: tuple | None = None
+        self._last_odom_wall: float | None = None
+        self._stale_reported = False
+        self._last_flags = 0
+        self.steps = 0
+        self.step_time = 0.0  # wall time spent in PathFollower.step, s
+        self.switches: list[tuple[float, int]] = []  # (sim time, new mode)
+        self._publish_path()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self._on_watchdog, clock=steady)
+        self.get_logger().info(
+            f"path {sc.path.name}, law {sc.law}, T = {sc.control_period} s; "
+            + ("lockstep with the fault manager" if self.wait_diagnosis else "answering every state at once"))
+
+    # --- setup --------------------------------------------------------------------------------
+
+    def _on_params(self, changed, validated) -> None:
+        self.settings = validated.settings
+
+    def _publish_path(self) -> None:
+        path = self.scenario.path
+        lo, hi = path.lambda_range
+        points = np.asarray(path.sample(np.linspace(lo, hi, PATH_SAMPLES)), dtype=float)
+        points = points[np.all(np.isfinite(points), axis=1)]
+        self._pub["path"].publish(cv.path_message(points, 0))
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def _on_diagnosis(self, msg) -> None:
+        try:
+            record = cv.record_from_message(msg, DiagnosisRecord)
+        except cv.ConversionError as exc:
+            self.get_logger().error(f"ignoring a diagnosis message: {exc}", throttle_duration_sec=1.0)
+            return
+        if record.announced_rotor not in (0, 1, 2, 3, 4):
+            self.get_logger().error(f"ignoring a diagnosis announcing rotor {record.announced_rotor} (not 0..4)",
+                                    throttle_duration_sec=1.0)
+            return
+        if self._latest_diagnosis is None or record.stamp_ns >= self._latest_diagnosis.stamp_ns:
+            self._latest_diagnosis = record
+        if self.wait_diagnosis and record.stamp_ns > self._last_stamp:
+            self._diagnoses[record.stamp_ns] = record
+            self._try_step()
+
+    def _on_odom(self, msg) -> None:
+        stamp = cv.ns_from_time(msg.header.stamp)
+        self._last_odom_wall = time.monotonic()
+        if self._stale_reported:
+            self._stale_reported = False
+            self.get_logger().info("odometry is back")
+        if stamp == self._last_stamp and self._cache is not None:
+            for key, out in zip(("controller_status", "wrench_cmd", "rotor_cmd"), self._cache, strict=True):
+                self._pub[key].publish(out)
+            return
+        if stamp < self._last_stamp:
+            self.get_logger().warning(f"ignoring odometry older than the last one answered "
+                                      f"({stamp * 1e-9:.6g} s < {self._last_stamp * 1e-9:.6g} s)",
+                                      throttle_duration_sec=1.0)
+            return
+        self._pending[stamp] = msg
+        self._try_step()
+
+    def _on_watchdog(self) -> None:
+        if self._last_odom_wall is None or self._stale_reported:
+            return
+        age = time.monotonic() - self._last_odom_wall
+        if age > self.settings.stale_timeout:
+            self._stale_reported = True
+            note = f"stale odometry: no new state for {age:.3g} s (controller.stale_timeout = " \
+                   f"{self.settings.stale_timeout} s); no command sent until it resumes"
+            self.get_logger().warning(note)
+            self._publish_status_only(self._last_stamp if self._last_stamp >= 0 else 0, note)
+
+    # --- stepping -----------------------------------------------------------------------------
+
+    def _try_step(self) -> None:
+        while self._pending:
+            if not self.wait_diagnosis:
+                stamp = max(self._pending)  # answer the newest state; older ones are stale
+                msg = self._pending[stamp]
+                self._pending.clear()
+                self._step(stamp, msg, self._latest_diagnosis)
+                return
+            stamp = min(self._pending)
+            diagnosis = self._diagnoses.get(stamp)
+            if diagnosis is None:
+                return  # wait for the fault manager's word on this tick
+            msg = self._pending.pop(stamp)
+            self._step(stamp, msg, diagnosis)
+            for old in [k for k in self._diagnoses if k <= stamp]:
+                del self._diagnoses[old]
+
+    def _apply_announcement(self, diagnosis: DiagnosisRecord | None, stamp: int) -> None:
+        if diagnosis is None or not self.scenario.law == "fault_tolerant" and diagnosis.announced_rotor:
+            return
+        rotor = diagnosis.announced_rotor
+        if rotor != int(self.follower.mode[0]):
+            self.follower.announce_fault(rotor)
+            self.switches.append((stamp * 1e-9, rotor))
+            what = f"three-rotor law for failed M{rotor}" if rotor else "nominal law (recovery announced)"
+            self.get_logger().warning(f"switching to the {what} at t = {stamp * 1e-9:.6g} s")
+
+    def _step(self, stamp: int, msg, diagnosis: DiagnosisRecord | None) -> None:
+        self._last_stamp = stamp
+        self._apply_announcement(diagnosis, stamp)
+        try:
+            state = cv.state_from_odometry(msg, self._yaw_reference)
+        except cv.ConversionError as exc:
+            self._refuse(stamp, f"odometry breaks the contract: {exc}")
+            return
+        if not np.all(np.isfinite(state)):
+            self._refuse(stamp, "non-finite odometry")
+            return
+        start = time.perf_counter()
+        cmd = self.follower.step(state[None, :])
+        self.step_time += time.perf_counter() - start
+        self.steps += 1
+        self._yaw_reference = float(state[2])
+        thrusts = cmd.rotor_thrusts[0]
+        flags = int(cmd.status[0])
+        note = ""
+        if flags:
+            note = f"law status: {LawStatus(flags).describe()}"
+            if flags != self._last_flags:
+                self.get_logger().warning(f"t = {stamp * 1e-9:.6g} s: {note}")
+        elif self._last_flags:
+            self.get_logger().info(f"t = {stamp * 1e-9:.6g} s: linearization regular again")
+        self._last_flags = flags
+        if not np.all(np.isfinite(thrusts)):  # the follower already guarantees this; never send NaN
+            self._refuse(stamp, "the law produced a non-finite command")
+            return
+        wrench = np.nan_to_num(cmd.wrench[0], nan=0.0, posinf=0.0, neginf=0.0)
+        record = ControllerStatusRecord(
+            stamp_ns=stamp,
+            mode=int(cmd.mode[0]),
+            law_status=flags,
+            transversal_error=float(cmd.distance[0]),
+            speed=float(cmd.speed[0]),
+            arc_length=float(cmd.arc_length[0]),
+            lam=float(self.follower.lam[0]),
+            yaw_rate=float(cmd.yaw_rate[0]),
+            det=float(cmd.det[0]),
+            saturated=tuple(bool(s) for s in cmd.saturated[0]),
+            holding=False,
+            note=note,
+        )
+        out = (cv.record_message(record), cv.wrench_message(wrench, stamp), cv.rotor_message(thrusts, stamp))
+        self._cache = out
+        # Status first: the plant checks divergence on it; the command releases the next tick.
+        for key, message in zip(("controller_status", "wrench_cmd", "rotor_cmd"), out, strict=True):
+            self._pub[key].publish(message)
+
+    def _refuse(self, stamp: int, note: str) -> None:
+        self.get_logger().error(f"t = {stamp * 1e-9:.6g} s: {note}; no command sent", throttle_duration_sec=1.0)
+        self._publish_status_only(stamp, note)
+
+    def _publish_status_only(self, stamp: int, note: str) -> None:
+        record = ControllerStatusRecord(stamp_ns=max(stamp, 0), mode=int(self.follower.mode[0]), holding=True,
+                                        transversal_error=0.0, note=note)
+        self._pub["controller_status"].publish(cv.record_message(record))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("path_follower", PathFollowerNode, RosParameterError, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

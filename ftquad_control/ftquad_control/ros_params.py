@@ -1,0 +1,457 @@
+"""ROS 2 parameters of the ftquad nodes: the params-file keys, declared with descriptors.
+
+Every node declares the same flat keys (``vehicle.mass``, ``controller.period``, ...) that
+``config/*.yaml`` holds and the headless runner reads, so one params file configures every node
+(``--ros-args --params-file config/paper.yaml``). Validation is the core's own
+(:meth:`ftquad_control.scenario.Scenario.from_params`, :class:`ftquad_sim.diagnosis.DiagnoserParams`)
+plus :class:`RosSettings` for the keys that only the ROS nodes read (lockstep, pacing, staleness).
+
+* Scenario keys are declared *statically typed and without a default* unless the params file or
+  ``-p`` sets them: the core's defaults apply (some depend on others, e.g. the path type), and
+  each descriptor's description states them.
+* An integer where a double is expected (``mass: 4``) is accepted as that double; any other type
+  mismatch, an out-of-range value or an inconsistent set is a :class:`RosParameterError` naming
+  the parameter and the accepted range: nodes log it and exit with status 2.
+* Keys in the params file that no node knows are warned about (typos).
+* At runtime, a change is validated the same way and rejected with
+  ``SetParametersResult(successful=False, reason=...)``; keys a node reads only at startup are
+  rejected with a reason saying so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ftquad_sim.diagnosis import DiagnoserParams
+from ftquad_sim.vehicle import ParameterError
+
+from .scenario import Scenario, ScenarioError
+
+__all__ = [
+    "ParamSpec",
+    "PARAMS",
+    "RosParameterError",
+    "RosSettings",
+    "NodeParameters",
+    "declare_parameters",
+    "validate",
+    "ANNOUNCE_MODES",
+]
+
+ANNOUNCE_MODES = ("injected", "diagnosed")
+
+
+class RosParameterError(ValueError):
+    """Invalid node parameters; the message names the parameter and the accepted values."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter.
+
+    Attributes:
+        key: flat name (``section.field``).
+        kind: "double", "integer", "bool", "string", "double_array" or "string_array".
+        default: value when not set; None: not set (the core's default applies).
+        description: meaning, unit, default.
+        lo, hi: inclusive range for the descriptor (numbers only), or None.
+        constraints: the accepted values in words (descriptor ``additional_constraints``).
+    """
+
+    key: str
+    kind: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    constraints: str = ""
+
+
+_D, _I, _B, _S, _DA, _SA = "double", "integer", "bool", "string", "double_array", "string_array"
+
+
+def _p(key, kind, default, description, lo=None, hi=None, constraints=""):
+    return ParamSpec(key, kind, default, description, lo, hi, constraints)
+
+
+#: Every parameter an ftquad node accepts. Scenario keys (default None) follow
+#: ftquad_control.scenario; the others are read only by the ROS nodes.
+PARAMS: tuple[ParamSpec, ...] = (
+    _p("scenario.name", _S, None, "Scenario name used in reports (default: the params file's stem)."),
+    # vehicle (ftquad_sim.vehicle.VehicleParams)
+    _p("vehicle.mass", _D, None, "m, kg (default 4.493).", 0.0, None, "> 0"),
+    _p("vehicle.inertia_x", _D, None, "I_x, kg·m² (default 0.177).", 0.0, None, "> 0; triangle inequality"),
+    _p("vehicle.inertia_y", _D, None, "I_y, kg·m² (default 0.177).", 0.0, None, "> 0; triangle inequality"),
+    _p("vehicle.inertia_z", _D, None, "I_z, kg·m² (default 0.344).", 0.0, None, "> 0; triangle inequality"),
+    _p("vehicle.arm_length", _D, None, "l, centre of mass to rotor, m (default 0.1).", 0.0, None, "> 0"),
+    _p("vehicle.gravity", _D, None, "g, m/s² (default 9.8).", 0.0, None, "> 0"),
+    _p("vehicle.translational_drag", _D, None, "k_t, N·s/m (default 0.12).", 0.0, None, "≥ 0"),
+    _p("vehicle.rotational_drag", _D, None, "k_r, N·m·s/rad (default 0.074).", 0.0, None, "≥ 0"),
+    _p("vehicle.drag_thrust_ratio", _D, None, "d, rotor yaw torque per thrust, m (default 0.016).", 0.0, None, "> 0"),
+    # rotors (ftquad_sim.rotors.RotorParams)
+    _p("rotors.limited", _B, None, "Apply rotors.thrust_min/max (default true)."),
+    _p("rotors.thrust_min", _D, None, "Lowest rotor thrust, N (default unbounded).", None, None, "< thrust_max"),
+    _p("rotors.thrust_max", _D, None, "Highest rotor thrust, N (default unbounded).", None, None, "> thrust_min"),
+    _p("rotors.time_constant", _D, None, "First-order motor lag, s (default 0: none).", 0.0, None, "≥ 0"),
+    # sensor noise (ftquad_sim.plant.NoiseParams)
+    _p("noise.attitude", _D, None, "Std of measured Euler angles, rad (default 0).", 0.0, None, "≥ 0"),
+    _p("noise.body_rate", _D, None, "Std of measured body rates, rad/s (default 0).", 0.0, None, "≥ 0"),
+    _p("noise.position", _D, None, "Std of measured position, m (default 0).", 0.0, None, "≥ 0"),
+    _p("noise.velocity", _D, None, "Std of measured velocity, m/s (default 0).", 0.0, None, "≥ 0"),
+    _p("noise.seed", _I, None, "Noise generator seed (default 0).", 0, 2**31 - 1, "≥ 0"),
+    # path (ftquad_control.paths.path_from_params)
+    _p("path.type", _S, None, "paper_curve, line, circle, helix or expression (default paper_curve).",
+       constraints="one of paper_curve, line, circle, helix, expression"),
+    _p("path.lambda_min", _D, None, "Lowest path parameter λ searched (default −100)."),
+    _p("path.lambda_max", _D, None, "Highest path parameter λ searched (default 100)."),
+    _p("path.point", _DA, None, "line: a point on it, m (default [0, 0, 0]).", constraints="3 numbers"),
+    _p("path.direction", _DA, None, "line: direction (default [1, 0, 0]).", constraints="3 numbers, non-zero"),
+    _p("path.center", _DA, None, "circle/helix: centre, m (circle default [0, 0, −2], helix [0, 0, 0]).",
+       constraints="3 numbers"),
+    _p("path.radius", _D, None, "circle/helix: radius, m (default 2).", 0.0, None, "> 0"),
+    _p("path.climb", _D, None, "helix: m of z per rad (default −0.2).", constraints="non-zero"),
+    _p("path.sigma", _SA, None, "expression: σ(lam) as 3 expressions.", constraints="3 expressions of lam"),
+    _p("path.s", _SA, None, "expression: s(y1, y2, y3) as 2 expressions (default: derived).",
+       constraints="2 expressions of y1, y2, y3"),
+    _p("path.closed", _B, None, "expression: the curve is closed (default false)."),
+    _p("path.period", _D, None, "expression, closed: λ-period.", 0.0, None, "> 0"),
+    _p("path.reference_axis", _DA, None, "expression: axis fixing the normal frame (default [0, 0, 1]).",
+       constraints="3 numbers"),
+    # speed (ftquad_control.speed_profile)
+    _p("speed.profile", _S, None, "constant or expression (default constant).", constraints="constant, expression"),
+    _p("speed.value", _D, None, "constant profile: speed along the path, m/s (default 0.3)."),
+    _p("speed.expression", _S, None, "expression profile: speed as a function of arc length s."),
+    # initial state
+    _p("initial.position", _DA, None, "x, y, z in world NED, m (default [0, 0.9, 0]).", constraints="3 numbers"),
+    _p("initial.attitude", _DA, None, "φ, θ, ψ, rad (default [0, 0, 0]).", constraints="3 numbers"),
+    _p("initial.velocity", _DA, None, "ẋ, ẏ, ż in world NED, m/s (default [0, 0, 0]).", constraints="3 numbers"),
+    _p("initial.body_rates", _DA, None, "p, q, r, rad/s (default [0, 0, 0]).", constraints="3 numbers"),
+    _p("initial.thrust_ratio", _D, None, "τf(0) / (m g) (default 1).", 0.0, 10.0, "in (0, 10]"),
+    # fault schedule
+    _p("fault.rotor", _I, None, "Rotor that fails, 1..4; 0 no fault (default 0).", 0, 4, "0..4"),
+    _p("fault.time", _D, None, "Injection time, s (default 0).", 0.0, None, "≥ 0"),
+    _p("fault.health", _D, None, "Remaining effectiveness after the fault, 0 total loss (default 0).", 0.0, 1.0,
+       "[0, 1]"),
+    _p("fault.detection_delay", _D, None,
+       "announce: injected — delay from injection to announcement, s (default 0).", 0.0, None, "≥ 0"),
+    _p("fault.recovery_time", _D, -1.0, "Time the failed rotor recovers (health 1), s; < 0 never (ROS only).",
+       constraints="< 0 (never) or > fault.time"),
+    # diagnoser (ftquad_sim.diagnosis)
+    _p("diagnoser.announce", _S, "injected",
+       "injected: announce at injection + fault.detection_delay (the seed's assumption); "
+       "diagnosed: announce what the residual detector finds.", constraints="injected, diagnosed"),
+    _p("diagnoser.window", _I, None, "W, control periods in the residual window (default 10).", 1, 100000, "≥ 1"),
+    _p("diagnoser.persistence", _I, None, "P, consecutive ticks the test must hold (default 3).", 1, 100000, "≥ 1"),
+    _p("diagnoser.min_loss", _D, None, "Lowest lost thrust fraction announced (default 0.5).", 0.0, 1.0, "(0, 1]"),
+    _p("diagnoser.min_match", _D, None, "Lowest explained residual fraction (default 0.8).", 0.0, 1.0, "[0, 1]"),
+    _p("diagnoser.min_significance", _D, None, "Lowest significance, noise stds (default 8).", 0.0, None, "≥ 0"),
+    _p("diagnoser.body_rate_noise", _D, None, "σ of measured body rates assumed, rad/s (default noise.body_rate).",
+       0.0, None, "≥ 0"),
+    _p("diagnoser.residual_floor", _D, None, "Model-error allowance per period, rad/s (default 1e-4).", 0.0, None,
+       "> 0"),
+    _p("diagnoser.substeps", _I, None, "RK4 steps per period of the prediction (default 2).", 1, 1000, "≥ 1"),
+    # controller
+    _p("controller.law", _S, None, "fault_tolerant or nominal_only (default fault_tolerant).",
+       constraints="fault_tolerant, nominal_only"),
+    _p("controller.period", _D, None, "Control period T, s (default 0.002).", 0.0, 1.0,
+       "(0, 1], a whole multiple of sim.step, a whole number of ns"),
+    _p("controller.transversal_poles", _DA, None, "Poles of each transversal chain, 1/s (4 negative numbers)."),
+    _p("controller.tangential_poles", _DA, None, "Poles of the speed chain, 1/s (3 negative numbers)."),
+    _p("controller.yaw_poles", _DA, None, "Poles of the yaw chain (nominal law), 1/s (2 negative numbers)."),
+    _p("controller.yaw_reference", _D, None, "ψ reference of the nominal law, rad (default 0)."),
+    _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
+    _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
+    _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),
+    _p("controller.min_normalized_det", _D, None, "DECOUPLING_SINGULAR below this normalized det D (default 1e-9).",
+       0.0, 1.0),
+    _p("controller.stale_timeout", _D, 0.5,
+       "Wall time without a new state after which the follower reports stale odometry, s (ROS only).",
+       0.0, None, "> 0"),
+    # simulation
+    _p("sim.step", _D, None, "Plant RK4 step, s (default 0.001).", 0.0, 0.1, "(0, 0.1]"),
+    _p("sim.duration", _D, None, "Scenario length, s (default 60).", 0.0, 1e6, "(0, 1e6]"),
+    _p("sim.divergence_distance", _D, None, "Run ends as diverged beyond this transversal error, m (default 50).",
+       0.0, None, "> 0"),
+    _p("sim.lockstep", _B, True, "true: the plant advances when every peer answered the latest tick; "
+       "false: paced by sim.real_time_factor."),
+    _p("sim.real_time_factor", _D, 1.0, "Paced mode: sim seconds per wall second.", 0.0, 1000.0, "(0, 1000]"),
+    _p("sim.autostart", _B, True, "The plant starts as soon as its peers are up; false: it waits for a call of "
+       "its ~/start service (std_srvs/Trigger), e.g. until a recorder is subscribed."),
+    _p("sim.exit_on_end", _B, False, "The plant node exits (status 0 completed, 1 otherwise) when the run ends."),
+    # lockstep
+    _p("lockstep.wait_for_fault_manager", _B, True,
+       "Lockstep: the plant waits for the fault manager's rotor health and the follower for its diagnosis "
+       "every tick (false: run without a fault manager)."),
+    _p("lockstep.timeout", _D, 10.0, "Lockstep: wall time to wait for a tick's answers before ending the run, s.",
+       0.0, None, "> 0"),
+    _p("lockstep.startup_timeout", _D, 60.0, "Lockstep: wall time to wait for the peers' first answers, s.",
+       0.0, None, "> 0"),
+    _p("lockstep.resend_period", _D, 0.5, "Lockstep: a tick not answered within this wall time is sent again, s.",
+       0.0, None, "> 0"),
+)
+
+PARAM_BY_KEY: dict[str, ParamSpec] = {p.key: p for p in PARAMS}
+
+
+@dataclass(frozen=True)
+class RosSettings:
+    """The keys only the ROS nodes read, validated."""
+
+    announce: str = "injected"
+    recovery_time: float = -1.0
+    lockstep: bool = True
+    real_time_factor: float = 1.0
+    exit_on_end: bool = False
+    autostart: bool = True
+    wait_for_fault_manager: bool = True
+    lockstep_timeout: float = 10.0
+    startup_timeout: float = 60.0
+    resend_period: float = 0.5
+    stale_timeout: float = 0.5
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], scenario: Scenario) -> RosSettings:
+        def get(key):
+            value = params.get(key)
+            return PARAM_BY_KEY[key].default if value is None else value
+
+        announce = get("diagnoser.announce")
+        if announce not in ANNOUNCE_MODES:
+            raise RosParameterError(
+                f"diagnoser.announce: unknown mode {announce!r}; accepted: {', '.join(ANNOUNCE_MODES)}")
+        settings = cls(
+            announce=announce,
+            recovery_time=float(get("fault.recovery_time")),
+            lockstep=bool(get("sim.lockstep")),
+            real_time_factor=float(get("sim.real_time_factor")),
+            exit_on_end=bool(get("sim.exit_on_end")),
+            autostart=bool(get("sim.autostart")),
+            wait_for_fault_manager=bool(get("lockstep.wait_for_fault_manager")),
+            lockstep_timeout=float(get("lockstep.timeout")),
+            startup_timeout=float(get("lockstep.startup_timeout")),
+            resend_period=float(get("lockstep.resend_period")),
+            stale_timeout=float(get("controller.stale_timeout")),
+        )
+        positive = {
+            "sim.real_time_factor": settings.real_time_factor,
+            "lockstep.timeout": settings.lockstep_timeout,
+            "lockstep.startup_timeout": settings.startup_timeout,
+            "lockstep.resend_period": settings.resend_period,
+            "controller.stale_timeout": settings.stale_timeout,
+        }
+        for key, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise RosParameterError(f"{key}: must be a finite number > 0, got {value!r}")
+        if settings.real_time_factor > 1000:
+            raise RosParameterError(f"sim.real_time_factor: must be in (0, 1000], got {settings.real_time_factor!r}")
+        if not math.isfinite(settings.recovery_time):
+            raise RosParameterError(f"fault.recovery_time: must be finite, got {settings.recovery_time!r}")
+        if settings.recovery_time >= 0 and scenario.fault.active and settings.recovery_time <= scenario.fault.time:
+            raise RosParameterError(
+                f"fault.recovery_time: must be < 0 (never) or > fault.time = {scenario.fault.time} s, "
+                f"got {settings.recovery_time}"
+            )
+        period_ns = scenario.control_period * 1e9
+        if abs(period_ns - round(period_ns)) > 1e-6 * max(1.0, period_ns):
+            raise RosParameterError(
+                f"controller.period: must be a whole number of nanoseconds (sim time is stamped in ns), "
+                f"got {scenario.control_period!r} s"
+            )
+        return settings
+
+
+@dataclass
+class Validated:
+    """The result of validating a flat parameter set."""
+
+    scenario: Scenario
+    diagnoser: DiagnoserParams
+    settings: RosSettings
+    params: dict[str, Any]
+
+
+def validate(params: Mapping[str, Any], name: str = "scenario") -> Validated:
+    """Validate a flat parameter dict the way every node does; RosParameterError names the problem."""
+    flat = {k: v for k, v in params.items() if v is not None}
+    try:
+        scenario = Scenario.from_params(flat, name=name)
+        diagnoser = DiagnoserParams.from_params(flat)
+    except (ScenarioError, ParameterError) as exc:
+        raise RosParameterError(str(exc)) from None
+    settings = RosSettings.from_params(flat, scenario)
+    return Validated(scenario, diagnoser, settings, flat)
+
+
+def _descriptor(spec: ParamSpec):
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+    types = {
+        _D: ParameterType.PARAMETER_DOUBLE,
+        _I: ParameterType.PARAMETER_INTEGER,
+        _B: ParameterType.PARAMETER_BOOL,
+        _S: ParameterType.PARAMETER_STRING,
+        _DA: ParameterType.PARAMETER_DOUBLE_ARRAY,
+        _SA: ParameterType.PARAMETER_STRING_ARRAY,
+    }
+    d = ParameterDescriptor(name=spec.key, type=types[spec.kind], description=spec.description,
+                            additional_constraints=spec.constraints)
+    if spec.kind == _D and (spec.lo is not None or spec.hi is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(-math.inf if spec.lo is None else spec.lo),
+            to_value=float(math.inf if spec.hi is None else spec.hi), step=0.0)]
+    elif spec.kind == _I and spec.lo is not None and spec.hi is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    return d
+
+
+def _ros_type(spec: ParamSpec):
+    from rclpy.parameter import Parameter
+
+    return {
+        _D: Parameter.Type.DOUBLE,
+        _I: Parameter.Type.INTEGER,
+        _B: Parameter.Type.BOOL,
+        _S: Parameter.Type.STRING,
+        _DA: Parameter.Type.DOUBLE_ARRAY,
+        _SA: Parameter.Type.STRING_ARRAY,
+    }[spec.kind]
+
+
+def _coerce(spec: ParamSpec, value):
+    """An integer (list) given for a double (list) parameter, as that double (list); else unchanged."""
+    if spec.kind == _D and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if spec.kind == _DA and isinstance(value, (list, tuple)) and all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value):
+        return [float(v) for v in value]
+    return value
+
+
+def _value(param) -> Any:
+    from rclpy.parameter import Parameter
+
+    if param.type_ == Parameter.Type.NOT_SET:
+        return None
+    value = param.value
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        value = list(value.tolist() if hasattr(value, "tolist") else value)
+    return value
+
+
+class NodeParameters:
+    """Declares every ftquad parameter on a node, validates them, and guards runtime changes.
+
+    Args:
+        node: the rclpy node.
+        live_keys: keys the node applies while running; a change to any other key is rejected.
+        on_change: called with (changed {key: value}, Validated) after an accepted change.
+
+    Attributes:
+        validated: the current :class:`Validated` set.
+    Raises RosParameterError at construction for invalid parameters.
+    """
+
+    def __init__(self, node, live_keys: Iterable[str] = (),
+                 on_change: Callable[[dict[str, Any], Validated], None] | None = None):
+        self.node = node
+        self.live_keys = frozenset(live_keys)
+        self.on_change = on_change
+        flat = declare_parameters(node)
+        self.validated = validate(flat, name=flat.get("scenario.name") or "scenario")
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+        self._pending: tuple[dict[str, Any], Validated] | None = None
+
+    @property
+    def scenario(self) -> Scenario:
+        return self.validated.scenario
+
+    @property
+    def settings(self) -> RosSettings:
+        return self.validated.settings
+
+    @property
+    def diagnoser(self) -> DiagnoserParams:
+        return self.validated.diagnoser
+
+    def _on_set(self, parameters):
+        from rcl_interfaces.msg import SetParametersResult
+
+        changed = {}
+        for param in parameters:
+            if param.name not in PARAM_BY_KEY:
+                continue  # use_sim_time and other rclpy parameters
+            if param.name not in self.live_keys:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{param.name}: read at startup only by {self.node.get_name()}; restart the node "
+                           f"(with --params-file / -p) to change it",
+                )
+            changed[param.name] = _coerce(PARAM_BY_KEY[param.name], _value(param))
+        if not changed:
+            return SetParametersResult(successful=True)
+        candidate = dict(self.validated.params)
+        for key, value in changed.items():
+            if value is None:
+                candidate.pop(key, None)
+            else:
+                candidate[key] = value
+        try:
+            validated = validate(candidate, name=self.validated.scenario.name)
+        except RosParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending = (changed, validated)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, parameters):
+        if self._pending is None:
+            return
+        changed, validated = self._pending
+        self._pending = None
+        self.validated = validated
+        if self.on_change is not None:
+            self.on_change(changed, validated)
+
+
+def declare_parameters(node) -> dict[str, Any]:
+    """Declare every key of :data:`PARAMS` on ``node``; return the flat dict of the set ones.
+
+    Warns about params-file keys no ftquad node knows. Raises RosParameterError for a value of
+    the wrong type or out of the descriptor's range.
+    """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.parameter import Parameter
+
+    overrides = getattr(node, "_parameter_overrides", {})
+    unknown = sorted(k for k in overrides if k not in PARAM_BY_KEY and k not in ("use_sim_time",)
+                     and not k.startswith(("qos_overrides.", "start_type_description_service")))
+    for key in unknown:
+        node.get_logger().warning(f"parameter {key!r} is not an ftquad parameter (typo?); ignored")
+    flat: dict[str, Any] = {}
+    for spec in PARAMS:
+        if spec.key in overrides:
+            ov = overrides[spec.key]
+            coerced = _coerce(spec, ov.value)
+            if coerced is not ov.value:
+                overrides[spec.key] = Parameter(spec.key, value=coerced)
+        try:
+            if spec.default is None:
+                param = node.declare_parameter(spec.key, _ros_type(spec), _descriptor(spec))
+            else:
+                param = node.declare_parameter(spec.key, spec.default, _descriptor(spec))
+        except InvalidParameterTypeException as exc:
+            raise RosParameterError(f"{spec.key}: expected a {spec.kind.replace('_', ' ')}: {exc}") from None
+        except InvalidParameterValueException:
+            given = overrides[spec.key].value if spec.key in overrides else spec.default
+            lo = "-inf" if spec.lo is None else spec.lo
+            hi = "inf" if spec.hi is None else spec.hi
+            raise RosParameterError(
+                f"{spec.key}: {given!r} is out of range [{lo}, {hi}]"
+                + (f" ({spec.constraints})" if spec.constraints else "")) from None
+        value = _value(param)
+        if value is not None:
+            flat[spec.key] = value
+    return flat

@@ -1,0 +1,595 @@
+"""``ftquad_run``: run the whole ROS 2 system on one params file and report its metrics.
+
+    ftquad_run config/paper.yaml --json runs/ros_paper/metrics.json
+    ftquad_run config/midflight_fault.yaml --set diagnoser.announce=diagnosed --in-process
+    ftquad_run config/paper.yaml --set sim.duration=5 --compare-headless
+
+The plant simulator, the fault manager and the path follower run as three separate processes,
+started as a user would with ``ros2 run`` (``python -m <module> --ros-args --params-file FILE
+-p use_sim_time:=true``, same interpreter and environment), or with ``--in-process`` as three
+nodes in one executor. The runner's own node subscribes to the topics it needs, starts the plant
+(``sim.autostart: false`` + the ``/plant_simulator/start`` service) once every publisher is
+matched — so no sample is lost — waits for ``/ftquad/sim_status`` to say the run ended, prints
+the metrics table of the headless runner (``ftquad_control.metrics``), writes the same keys as
+``ftquad_headless --json`` (plus ``ros_*`` keys) and exits 0 only if the run completed.
+
+``--record DIR`` also records the run to an MCAP bag with ``ftquad_sim.bag_recorder_node``
+(started first; the plant starts once it is subscribed to every ftquad topic).
+``--compare-headless`` runs ``ftquad_control.headless.simulate`` on the same scenario and reports
+the largest position difference (and fails above 1e-9 m in lockstep with ``announce: injected``).
+
+Exit status: 0 completed; 1 the run failed (diverged, non-finite, lockstep timeout, a node
+crashed, samples lost, mismatch with the headless run); 2 bad arguments or parameters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .cli_common import fail, parse_overrides
+from .headless import RunEnd, RunResult
+from .metrics import format_metrics_table, run_metrics
+from .ros_params import RosParameterError, validate
+from .run_report import expected_hover_yaw_rate
+from .scenario import CONFIG_DIR, ScenarioError, load_params_file
+
+__all__ = ["main", "run_scenario", "RosRun", "NODE_MODULES", "RECORDER_MODULE", "EQUALITY_TOLERANCE"]
+
+#: The three nodes: (node name, module run with ``python -m``).
+NODE_MODULES = (
+    ("plant_simulator", "ftquad_sim.plant_simulator_node"),
+    ("fault_manager", "ftquad_sim.fault_manager_node"),
+    ("path_follower", "ftquad_control.path_follower_node"),
+)
+#: The MCAP recorder started by ``--record`` (its ``output`` parameter is the bag directory).
+RECORDER_MODULE = "ftquad_sim.bag_recorder_node"
+RECORDER_NODE = "bag_recorder"
+#: Positions of a lockstep ROS run and the headless run agree to this, m.
+EQUALITY_TOLERANCE = 1e-9
+
+_EXIT_LABELS = {e.label: e for e in RunEnd}
+
+
+class RunnerError(RuntimeError):
+    """The system could not be run (a node failed to start, a timeout); the message says why."""
+
+
+@dataclass
+class RosRun:
+    """What a ROS run produced.
+
+    Attributes:
+        result: the histories as a headless :class:`RunResult` (state from the ground truth).
+        metrics: the headless metrics plus ``ros_*`` keys.
+        exit_status: the plant's end reason (``completed``, ``diverged``, ``non_finite``,
+            ``lockstep_timeout``, ...) or ``runner_error``.
+        fault_status: the last FaultStatusRecord (None if none arrived).
+        problems: why the run counts as failed (empty if it succeeded).
+        log_dir: where the node processes' output went (multi-process).
+    """
+
+    result: RunResult | None
+    metrics: dict[str, Any]
+    exit_status: str
+    fault_status: Any
+    problems: list[str] = field(default_factory=list)
+    log_dir: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+# --- the runner's node ------------------------------------------------------------------------
+
+def _make_collector():
+    from rclpy.node import Node
+
+    from ftquad_msgs_py import TOPICS, ControllerStatusRecord, FaultStatusRecord, SimStatusRecord
+    from ftquad_msgs_py import converters as cv
+
+    class Collector(Node):
+        """Subscribes to the run's topics and keeps every sample by stamp."""
+
+        TOPIC_KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status",
+                      "fault_status", "sim_status")
+
+        def __init__(self):
+            super().__init__("ftquad_run", parameter_overrides=[], start_parameter_services=False)
+            self.truth: dict[int, np.ndarray] = {}
+            self.commands: dict[int, np.ndarray] = {}
+            self.thrusts: dict[int, np.ndarray] = {}
+            self.wrenches: dict[int, np.ndarray] = {}
+            self.status: dict[int, ControllerStatusRecord] = {}
+            self.fault_status: FaultStatusRecord | None = None
+            self.sim_status: SimStatusRecord | None = None
+            self.bad: list[str] = []
+            self._yaw: float | None = None
+            handlers = {
+                "ground_truth": self._on_truth,
+                "rotor_cmd": lambda m: self.commands.__setitem__(cv.ns_from_time(m.header.stamp),
+                                                                 cv.rotors_from_message(m)),
+                "rotor_thrust": lambda m: self.thrusts.__setitem__(cv.ns_from_time(m.header.stamp),
+                                                                   cv.rotors_from_message(m)),
+                "wrench_cmd": lambda m: self.wrenches.__setitem__(cv.ns_from_time(m.header.stamp),
+                                                                  cv.wrench_from_message(m)),
+                "controller_status": self._on_status,
+                "fault_status": self._on_fault,
+                "sim_status": self._on_sim,
+            }
+            for key in self.TOPIC_KEYS:
+                spec = TOPICS[key]
+                self.create_subscription(spec.msg_type, spec.name, self._guard(key, handlers[key]), spec.qos)
+            self.start_client = None
+
+        def _guard(self, key, handler):
+            def callback(msg):
+                try:
+                    handler(msg)
+                except cv.ConversionError as exc:
+                    self.bad.append(f"{TOPICS[key].name}: {exc}")
+            return callback
+
+        def _on_truth(self, msg):
+            # The ground truth arrives in tick order; unwrap yaw against the previous tick.
+            stamp = cv.ns_from_time(msg.header.stamp)
+            previous = self.truth.get(max(self.truth)) if self.truth else None
+            ref = None if previous is None else float(previous[2])
+            self.truth[stamp] = cv.state_from_odometry(msg, ref)
+
+        def _on_status(self, msg):
+            record = cv.record_from_message(msg, ControllerStatusRecord)
+            if not record.holding and record.stamp_ns not in self.status:
+                self.status[record.stamp_ns] = record
+
+        def _on_fault(self, msg):
+            self.fault_status = cv.record_from_message(msg, FaultStatusRecord)
+
+        def _on_sim(self, msg):
+            record = cv.record_from_message(msg, SimStatusRecord)
+            if self.sim_status is None or record.state == "ended" or self.sim_status.state != "ended":
+                self.sim_status = record
+
+        def publishers_matched(self) -> list[str]:
+            """Topics the collector needs that have no publisher yet."""
+            return [TOPICS[k].name for k in self.TOPIC_KEYS if self.count_publishers(TOPICS[k].name) == 0]
+
+        def recorder_missing(self) -> list[str]:
+            """ftquad topics with a publisher that the recorder does not subscribe to yet."""
+            missing = []
+            for spec in TOPICS.values():
+                if self.count_publishers(spec.name) == 0:
+                    missing.append(spec.name)
+                    continue
+                nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(spec.name)}
+                if RECORDER_NODE not in nodes:
+                    missing.append(spec.name)
+            return missing
+
+    return Collector()
+
+
+# --- helpers ----------------------------------------------------------------------------------
+
+def _set_nested(tree: dict, key: str, value) -> None:
+    parts = key.split(".")
+    for part in parts[:-1]:
+        tree = tree.setdefault(part, {})
+    tree[parts[-1]] = value
+
+
+def effective_params_file(params_file: str, overrides: dict, directory: str) -> str:
+    """A params file with the overrides applied under ``/**`` (or the original file if none)."""
+    forced = {"sim.autostart": False}
+    data = yaml.safe_load(FilePath(params_file).read_text()) or {}
+    section = data.setdefault("/**", {}).setdefault("ros__parameters", {})
+    for key, value in {**overrides, **forced}.items():
+        _set_nested(section, key, value)
+    out = FilePath(directory) / FilePath(params_file).name
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(out)
+
+
+def _node_args(params_file: str, use_sim_time: bool) -> list[str]:
+    return ["--ros-args", "--params-file", params_file, "-p", f"use_sim_time:={'true' if use_sim_time else 'false'}"]
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.setdefault("ROS_LOG_DIR", str(FilePath("runs/ros_logs").resolve()))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float = 10.0) -> dict[str, int | None]:
+    """SIGINT each child (by its pid), then SIGTERM / SIGKILL the ones still running."""
+    for _, proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    codes = {}
+    for name, proc in procs:
+        try:
+            codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+            try:
+                codes[name] = proc.wait(timeout=3.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                codes[name] = proc.wait()
+    return codes
+
+
+def _tail(path: FilePath, lines: int = 15) -> str:
+    try:
+        text = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join("    " + line for line in text[-lines:])
+
+
+# --- the run ----------------------------------------------------------------------------------
+
+def run_scenario(params_file: str, overrides: dict | None = None, in_process: bool = False,
+                 record: str | None = None, timeout: float | None = None, compare_headless: bool = False,
+                 log_dir: str | None = None, progress=None, executor_kind: str | None = None) -> RosRun:
+    """Run the system once; see the module docstring. ``progress(text)`` gets status lines."""
+    import rclpy
+
+    overrides = dict(overrides or {})
+    flat = load_params_file(params_file)
+    flat.update(overrides)
+    validated = validate(flat, name=FilePath(params_file).stem)
+    scenario = validated.scenario
+    T = scenario.control_period
+    period_ns = int(round(T * 1e9))
+    steps = int(round(scenario.duration / T))
+    if timeout is None:
+        timeout = 120.0 + 0.05 * steps
+    if record and importlib.util.find_spec(RECORDER_MODULE) is None:
+        raise RunnerError(f"--record: {RECORDER_MODULE} is not installed")
+    say = progress or (lambda text: None)
+
+    tmp = tempfile.TemporaryDirectory(prefix="ftquad_run_")
+    run_file = effective_params_file(params_file, overrides, tmp.name)
+    own_context = not rclpy.ok()
+    if own_context:
+        rclpy.init(args=[])
+    collector = _make_collector()
+    from std_srvs.srv import Trigger
+
+    start_client = collector.create_client(Trigger, "/plant_simulator/start")
+    procs: list[tuple[str, subprocess.Popen]] = []
+    nodes = []
+    recorder = None
+    problems: list[str] = []
+    exit_status = "runner_error"
+    wall_start = wall_end = None
+    logs = None
+
+    from ftquad_msgs_py import make_executor
+
+    executor = make_executor(executor_kind)
+    executor.add_node(collector)
+    try:
+        if in_process:
+            from ftquad_sim.fault_manager_node import FaultManagerNode
+            from ftquad_sim.plant_simulator_node import PlantSimulatorNode
+
+            from .path_follower_node import PathFollowerNode
+
+            if record:
+                from ftquad_sim.bag_recorder_node import BagRecorder
+                from rclpy.parameter import Parameter
+
+                recorder = BagRecorder(parameter_overrides=[Parameter("output", value=str(record)),
+                                                            Parameter("use_sim_time", value=True)])
+                executor.add_node(recorder)
+            # One executor waits on every entity of every node at each spin: leave out the
+            # parameter services (six per node; parameters are still validated and settable).
+            lean = {"start_parameter_services": False}
+            nodes = [
+                PlantSimulatorNode(cli_args=_node_args(run_file, False), **lean),
+                FaultManagerNode(cli_args=_node_args(run_file, True), **lean),
+                PathFollowerNode(cli_args=_node_args(run_file, True), **lean),
+            ]
+            for node in nodes:
+                executor.add_node(node)
+        else:
+            logs = FilePath(log_dir) if log_dir else FilePath(_child_env()["ROS_LOG_DIR"]) / "ftquad_run" / (
+                f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
+            logs.mkdir(parents=True, exist_ok=True)
+            env = _child_env()
+            launch = []
+            if record:
+                launch.append((RECORDER_NODE, [sys.executable, "-m", RECORDER_MODULE, "--ros-args",
+                                               "-p", f"output:={record}", "-p", "use_sim_time:=true"]))
+            exe = ["--executor", executor_kind] if executor_kind else []
+            for name, module in NODE_MODULES:
+                launch.append((name, [sys.executable, "-m", module, *exe,
+                                      *_node_args(run_file, name != "plant_simulator")]))
+            for name, cmd in launch:
+                out = open(logs / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+                procs.append((name, subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env)))
+            say(f"started {', '.join(f'{n} (pid {p.pid})' for n, p in procs)}; logs in {logs}")
+
+        def crashed() -> list[str]:
+            return [f"{n} exited with status {p.returncode} before the run ended" for n, p in procs
+                    if p.poll() is not None]
+
+        # 1. wait until every publisher is matched (and the recorder subscribed), then start
+        deadline = time.monotonic() + max(60.0, validated.settings.startup_timeout)
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            if crashed():
+                raise RunnerError("; ".join(crashed()))
+            missing = collector.publishers_matched()
+            if record and not missing:
+                missing = collector.recorder_missing()
+            if not missing and start_client.service_is_ready():
+                break
+            if time.monotonic() > deadline:
+                raise RunnerError(f"the nodes did not come up: still no {', '.join(missing) or 'start service'}")
+        future = start_client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        if not future.done() or not future.result().success:
+            why = future.result().message if future.done() else "no reply"
+            raise RunnerError(f"/plant_simulator/start failed: {why}")
+        wall_start = time.monotonic()
+        say(f"running {scenario.name!r}: {scenario.duration} s of sim time "
+            f"({'in one process' if in_process else 'three processes'}, "
+            f"{'lockstep' if validated.settings.lockstep else 'paced'})")
+        # 2. wait for the end
+        last_say = time.monotonic()
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            st = collector.sim_status
+            if st is not None and st.state == "ended":
+                break
+            if crashed():
+                raise RunnerError("; ".join(crashed()))
+            now = time.monotonic()
+            if now - wall_start > timeout:
+                raise RunnerError(f"the run did not end within --timeout {timeout:.0f} s of wall time")
+            if now - last_say > 5.0 and st is not None:
+                last_say = now
+                say(f"  t = {st.sim_time:.2f} s of {scenario.duration} s (real-time factor {st.real_time_factor:.2f})")
+        wall_end = time.monotonic()
+        st = collector.sim_status
+        exit_status = st.reason
+        # 3. let the last tick's messages arrive
+        last = st.tick * period_ns
+        grace = time.monotonic() + 5.0
+        while time.monotonic() < grace and not (last in collector.status and last in collector.thrusts
+                                                and last in collector.truth and collector.fault_status):
+            executor.spin_once(timeout_sec=0.05)
+        if st.reason != "completed":
+            problems.append(f"the run ended with {st.reason}: {st.detail}")
+    except RunnerError as exc:
+        problems.append(str(exc))
+    finally:
+        codes = _stop_processes(procs) if procs else {}
+        if recorder is not None:
+            recorder.close()
+        for node in [*nodes, *([recorder] if recorder else [])]:
+            executor.remove_node(node)
+            node.destroy_node()
+        if logs is not None and problems:
+            for name, _ in procs:
+                tail = _tail(logs / f"{name}.log")
+                if tail:
+                    problems.append(f"{name} log ({logs / (name + '.log')}):\n{tail}")
+        for name, code in codes.items():
+            if code not in (0, -signal.SIGINT, None) and exit_status != "runner_error":
+                problems.append(f"{name} exited with status {code}")
+    if collector.bad:
+        problems.append(f"{len(collector.bad)} message(s) broke the contract, first: {collector.bad[0]}")
+    result, metrics, more = _assemble(collector, scenario, validated, exit_status, period_ns)
+    problems.extend(more)
+    wall = (wall_end - wall_start) if (wall_start and wall_end) else None
+    metrics["wall_time_s"] = wall
+    metrics["real_time_factor"] = float(result.time[-1] / wall) if (wall and result is not None) else None
+    metrics["ros_runner"] = "in-process" if in_process else "multi-process"
+    metrics["ros_lockstep"] = validated.settings.lockstep
+    metrics["ros_exit_status"] = exit_status
+    if compare_headless and result is not None:
+        problems.extend(_compare_headless(result, scenario, validated, metrics))
+    collector.destroy_node()
+    executor.shutdown()
+    if own_context:
+        rclpy.try_shutdown()
+    tmp.cleanup()
+    return RosRun(result, metrics, exit_status, collector.fault_status, problems,
+                  None if logs is None else str(logs))
+
+
+def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
+    """Histories by tick → RunResult + metrics; lists lost samples as problems."""
+    problems: list[str] = []
+    st = collector.sim_status
+    if st is None or not collector.truth:
+        return None, {"exit_status": exit_status}, ["no data received"]
+    last = st.tick
+    # Truncate at the first tick the follower reported beyond the divergence distance (headless does).
+    end_label = exit_status if exit_status in _EXIT_LABELS else exit_status
+    for k in range(last + 1):
+        rec = collector.status.get(k * period_ns)
+        if rec is not None and rec.transversal_error > scenario.divergence_distance:
+            last = k
+            end_label = "diverged"
+            break
+    stamps = [k * period_ns for k in range(last + 1)]
+    sources = {
+        "/ftquad/ground_truth/odom": collector.truth,
+        "/ftquad/rotor_cmd": collector.commands,
+        "/ftquad/rotor_thrust": collector.thrusts,
+        "/ftquad/wrench_cmd": collector.wrenches,
+        "/ftquad/controller_status": collector.status,
+    }
+    for name, store in sources.items():
+        lost = [s for s in stamps if s not in store]
+        if lost:
+            problems.append(f"{name}: {len(lost)} of {len(stamps)} samples missing (first at {lost[0] * 1e-9:.6g} s)")
+    if problems:
+        return None, {"exit_status": end_label}, problems
+    status = [collector.status[s] for s in stamps]
+    time_ = np.arange(last + 1) * scenario.control_period
+    mode = np.array([r.mode for r in status], dtype=np.int64)
+    fs = collector.fault_status
+    fault_rotor = fs.injected_rotor if fs is not None else 0
+    fault_time = fs.injected_time if (fs is not None and fs.injected_time is not None) else math.nan
+    fault_health = fs.injected_health if fs is not None else 1.0
+    switched = np.flatnonzero((mode != 0) & (np.concatenate([[0], mode[:-1]]) == 0))
+    switch_time = float(time_[switched[0]]) if switched.size else math.nan
+    end = _EXIT_LABELS.get(end_label, RunEnd.NON_FINITE)
+    histories = dict(
+        time=time_,
+        state=np.array([collector.truth[s] for s in stamps])[:, None, :],
+        rotor_command=np.array([collector.commands[s] for s in stamps])[:, None, :],
+        rotor_thrust=np.array([collector.thrusts[s] for s in stamps])[:, None, :],
+        wrench=np.array([collector.wrenches[s] for s in stamps])[:, None, :],
+        mode=mode[:, None],
+        status=np.array([r.law_status for r in status], dtype=np.int64)[:, None],
+        distance=np.array([r.transversal_error for r in status])[:, None],
+        speed=np.array([r.speed for r in status])[:, None],
+        arc_length=np.array([r.arc_length for r in status])[:, None],
+        yaw_rate=np.array([r.yaw_rate for r in status])[:, None],
+        det=np.array([r.det for r in status])[:, None],
+        saturated=np.array([r.saturated for r in status], dtype=bool)[:, None, :],
+        fault_rotor=np.array([fault_rotor]),
+        fault_time=np.array([fault_time if fault_rotor else math.nan]),
+        fault_health=np.array([fault_health]),
+        switch_time=np.array([switch_time]),
+        lam=np.array([r.lam for r in status])[:, None],
+        end=[end],
+        scenario=scenario,
+    )
+    # Histories the ROS topics do not carry (none today) are NaN rather than a crash.
+    for f in dataclasses.fields(RunResult):
+        if f.name not in histories:
+            histories[f.name] = np.full((len(time_), 1), np.nan)
+    result = RunResult(**{k: v for k, v in histories.items() if k in {f.name for f in dataclasses.fields(RunResult)}})
+    desired = scenario.speed.derivatives(result.arc_length[:, 0])[0]
+    metrics = run_metrics(
+        time=result.time,
+        distance=result.distance[:, 0],
+        speed=result.speed[:, 0],
+        yaw_rate=result.yaw_rate[:, 0],
+        rotor_thrust=result.rotor_thrust[:, 0],
+        saturated=result.saturated[:, 0],
+        desired_speed=desired,
+        exit_status=end_label,
+        fault_rotor=int(fault_rotor),
+        fault_time=float(fault_time),
+        switch_time=switch_time,
+        expected_yaw_rate=expected_hover_yaw_rate(scenario),
+    )
+    if fs is not None:
+        metrics.update({
+            "ros_announce_mode": fs.announce_mode,
+            "ros_injected_rotor": fs.injected_rotor,
+            "ros_detected_rotor": fs.detected_rotor,
+            "ros_detected_time_s": fs.detected_time,
+            "ros_diagnoser_latency_s": fs.detection_latency,
+            "ros_false_alarms": fs.false_alarms,
+            "ros_detection_latency_bound_s": validated.diagnoser.latency_bound(scenario.control_period),
+        })
+        if fs.false_alarms:
+            problems.append(f"the diagnoser raised {fs.false_alarms} false alarm(s)")
+    return result, metrics, problems
+
+
+def _compare_headless(result: RunResult, scenario, validated, metrics: dict) -> list[str]:
+    from .headless import simulate
+
+    ref = simulate(scenario, duration=float(result.time[-1]))
+    n = min(len(ref.time), len(result.time))
+    diff = float(np.max(np.abs(ref.state[:n, 0, 6:9] - result.state[:n, 0, 6:9])))
+    metrics["ros_max_position_difference_m"] = diff
+    metrics["ros_compared_ticks"] = n
+    same_timeline = validated.settings.lockstep and validated.settings.announce == "injected"
+    if same_timeline and (diff > EQUALITY_TOLERANCE or len(ref.time) != len(result.time)):
+        return [f"the ROS run differs from the headless run by {diff:.3g} m (> {EQUALITY_TOLERANCE} m) "
+                f"over {n} ticks ({len(result.time)} vs {len(ref.time)} ticks)"]
+    return []
+
+
+# --- command line -----------------------------------------------------------------------------
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ftquad_run", description=__doc__.split("\n\n")[0])
+    parser.add_argument("params", nargs="?", default=str(CONFIG_DIR / "paper.yaml"),
+                        help="ROS 2 params file (default: config/paper.yaml)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a parameter, e.g. --set sim.duration=10 (repeatable)")
+    parser.add_argument("--in-process", action="store_true", help="run the three nodes in one executor")
+    parser.add_argument("--json", default=None, help="write the metrics as JSON to this file")
+    parser.add_argument("--record", default=None, metavar="DIR", help="record the run to an MCAP bag in DIR")
+    parser.add_argument("--compare-headless", action="store_true",
+                        help="also run the headless simulation and report the position difference")
+    parser.add_argument("--timeout", type=float, default=None, help="wall-time limit, s (default 120 + 50 ms/tick)")
+    parser.add_argument("--log-dir", default=None, help="folder for the node processes' output")
+    parser.add_argument("--executor", choices=("single", "events"), default=None,
+                        help="rclpy executor of every node: single (SingleThreadedExecutor, default) or events "
+                             "(the experimental EventsExecutor, about twice as fast); default $FTQUAD_EXECUTOR")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = parser.parse_args(argv)
+    try:
+        overrides = parse_overrides(args.set)
+    except ValueError as exc:
+        return fail(str(exc))
+    if args.record and FilePath(args.record).exists():
+        return fail(f"--record: {args.record} exists; choose a new bag directory")
+    progress = None if args.quiet else (lambda text: print(text, flush=True))
+    try:
+        run = run_scenario(args.params, overrides, in_process=args.in_process, record=args.record,
+                           timeout=args.timeout, compare_headless=args.compare_headless, log_dir=args.log_dir,
+                           progress=progress, executor_kind=args.executor)
+    except (ScenarioError, RosParameterError) as exc:
+        return fail(str(exc))
+    except RunnerError as exc:
+        return fail(str(exc), 1)
+    m = run.metrics
+    print(format_metrics_table(m, title=f"ftquad ROS run ({m.get('ros_runner')}): {args.params}"))
+    extra = [("real_time_factor", m.get("real_time_factor")), ("wall_time_s", m.get("wall_time_s"))]
+    if run.fault_status is not None and run.fault_status.injected_rotor:
+        fs = run.fault_status
+        extra += [("announce_mode", fs.announce_mode), ("injected", f"M{fs.injected_rotor} at {fs.injected_time} s"),
+                  ("detected", f"M{fs.detected_rotor} at {fs.detected_time} s" if fs.detected_rotor else "—"),
+                  ("diagnoser_latency_s", fs.detection_latency), ("false_alarms", fs.false_alarms)]
+    if "ros_max_position_difference_m" in m:
+        extra.append(("max_position_difference_vs_headless_m", m["ros_max_position_difference_m"]))
+    for key, value in extra:
+        text = f"{value:.6g}" if isinstance(value, float) else ("—" if value is None else str(value))
+        print(f"  {key.ljust(36)}{text}")
+    if args.record:
+        print(f"  recorded to {args.record}")
+    if args.json:
+        FilePath(args.json).parent.mkdir(parents=True, exist_ok=True)
+        FilePath(args.json).write_text(json.dumps(m, indent=2) + "\n")
+    if not run.ok:
+        for problem in run.problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,373 @@
+"""bag_recorder: record topics to a rosbag2-compatible MCAP bag (see :mod:`ftquad_sim.bag_writer`).
+
+Subscribes to every selected topic as serialized (raw CDR bytes, exactly what the publisher
+sent), with a QoS adapted to the publishers' offers as rosbag2 does (reliable only if every
+publisher is, transient-local only if every publisher is, so latched topics such as the path
+arrive), and writes each message with its receive time on the node's clock (sim time with
+``use_sim_time``, the default here) as log time.
+
+Topics: the ``topics`` parameter, or (empty, the default) every ``/ftquad/...`` topic plus
+``/clock``, found by polling the graph every ``discovery_period`` seconds; a topic is subscribed
+as soon as it has a publisher (its offered QoS is needed). Service-event and action topics,
+``/rosout`` and ``/parameter_events`` are left out unless named explicitly.
+
+Stopping: SIGINT (Ctrl-C) or SIGTERM closes the bag (summary, footer, final metadata.yaml). A
+SIGKILL leaves every chunk flushed so far readable: chunks close every ``flush_period`` seconds
+of wall time (and at ``chunk_size`` bytes), and metadata.yaml is rewritten after each.
+
+Parameters (read once at start; read-only afterwards):
+
+- ``output`` (string): bag directory; default ``ftquad_<YYYY_MM_DD-HH_MM_SS>`` in the cwd
+- ``topics`` (string[]): topics to record; ``[]`` = all ``topic_prefix`` topics + ``/clock``
+- ``topic_prefix`` (string, ``/ftquad/``): prefix for automatic selection
+- ``discovery_period`` (s, 0.25): graph polling period, wall time
+- ``queue_depth`` (int, 1000): subscription history depth
+- ``compression`` (``zstd`` | ``lz4`` | ``none``): chunk compression
+- ``chunk_size`` (bytes, 524288): chunk closes at this uncompressed size
+- ``flush_period`` (s, 0.5): longest wall time a message waits in an open chunk
+- ``max_bag_size`` (bytes, 0 = no split), ``max_bag_duration`` (s of log time, 0 = no split)
+- ``overwrite`` (bool, false): replace an existing output directory
+- ``params_files`` (string[]): files stored in the bag as MCAP attachments (the run's params
+  files, so the bag says which scenario it records; ``ftquad_analyze`` reads them)
+- ``custom_data`` (string[] ``KEY=VALUE``): the bag's metadata.yaml ``custom_data``
+
+Parameters given to the recorder that are not its own (e.g. the whole scenario when it is started
+with ``--params-file config/paper.yaml``) are stored too, as the attachment
+``ros_parameters.yaml`` (a ROS params file).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import os
+import signal
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag_writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
+
+__all__ = ["BagRecorder", "RecorderConfig", "select_topic", "adapt_request_qos", "import_message_type", "main"]
+
+_ALWAYS_EXCLUDED = ("/rosout", "/parameter_events")
+_EXCLUDED_SUFFIXES = ("/_service_event", "/_action/feedback", "/_action/status")
+
+
+@dataclass
+class RecorderConfig:
+    """Recorder settings (see the module doc for each)."""
+
+    output: str = ""
+    topics: tuple[str, ...] = ()
+    topic_prefix: str = "/ftquad/"
+    discovery_period: float = 0.25
+    queue_depth: int = 1000
+    compression: str = "zstd"
+    chunk_size: int = 512 * 1024
+    flush_period: float = 0.5
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
+    overwrite: bool = False
+    params_files: tuple[str, ...] = ()
+    custom_data: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.compression not in COMPRESSIONS:
+            raise ValueError(f"compression: {self.compression!r} is not one of {', '.join(COMPRESSIONS)}")
+        if not 0.01 <= self.discovery_period <= 60.0:
+            raise ValueError(f"discovery_period: {self.discovery_period} s not in [0.01, 60]")
+        if not 1 <= self.queue_depth <= 1_000_000:
+            raise ValueError(f"queue_depth: {self.queue_depth} not in [1, 1000000]")
+        if self.chunk_size < 1024:
+            raise ValueError(f"chunk_size: {self.chunk_size} bytes is below 1024")
+        if not 0.01 <= self.flush_period <= 3600.0:
+            raise ValueError(f"flush_period: {self.flush_period} s not in [0.01, 3600]")
+        if self.max_bag_size != 0 and self.max_bag_size < 1024:
+            raise ValueError(f"max_bag_size: {self.max_bag_size} bytes (0 for no split, else >= 1024)")
+        if self.max_bag_duration < 0:
+            raise ValueError(f"max_bag_duration: {self.max_bag_duration} s must be >= 0 (0 for no split)")
+        for t in self.topics:
+            if not t.startswith("/"):
+                raise ValueError(f"topics: {t!r} is not an absolute topic name")
+        for item in self.custom_data:
+            if "=" not in item or not item.split("=", 1)[0].strip():
+                raise ValueError(f"custom_data: {item!r} is not KEY=VALUE")
+        for f in self.params_files:
+            if not os.path.isfile(f):
+                raise ValueError(f"params_files: {f!r} is not a file")
+
+    def custom_data_dict(self) -> dict[str, str]:
+        return {k.strip(): v for k, v in (item.split("=", 1) for item in self.custom_data)}
+
+
+def select_topic(name: str, types: list[str], config: RecorderConfig) -> bool:
+    """Whether the recorder takes this topic."""
+    if config.topics:
+        return name in config.topics
+    if name in _ALWAYS_EXCLUDED or name.endswith(_EXCLUDED_SUFFIXES) or "/_action/" in name:
+        return False
+    if any(t.split("/")[1:2] == ["srv"] for t in types):
+        return False
+    return name == "/clock" or name.startswith(config.topic_prefix)
+
+
+def adapt_request_qos(offers: list[QoSProfile], depth: int) -> QoSProfile:
+    """The subscription QoS that connects to all offers (rosbag2's adapt_request_to_offers)."""
+    reliable = bool(offers) and all(o.reliability == ReliabilityPolicy.RELIABLE for o in offers)
+    transient = bool(offers) and all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE,
+    )
+
+
+def import_message_type(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if not installed)."""
+    parts = type_name.split("/")
+    if len(parts) != 3:
+        raise ImportError(f"message type {type_name!r} is not 'pkg/msg/Type'")
+    module = __import__(f"{parts[0]}.{parts[1]}", fromlist=[parts[2]])
+    return getattr(module, parts[2])
+
+
+def _default_output() -> str:
+    return "ftquad_" + datetime.datetime.now().strftime("%Y_%m_%d-%H_%M_%S")
+
+
+class BagRecorder(Node):
+    """Records selected topics into an MCAP bag. Call :meth:`close` (or destroy the node) to
+    finalize the bag.
+
+    :param config: settings; ``None`` reads them from the node's parameters
+    :param kwargs: passed to ``rclpy.node.Node`` (e.g. ``parameter_overrides``)
+    """
+
+    def __init__(self, config: RecorderConfig | None = None, node_name: str = "bag_recorder",
+                 **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        # Log times are sim time unless the user says otherwise: switch use_sim_time on when it
+        # was not given (command line, params file or constructor overrides).
+        overrides = getattr(self, "_parameter_overrides", {})
+        if "use_sim_time" not in overrides:
+            self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.config = config if config is not None else self._declare_config()
+        self.bag = BagWriter(
+            self.config.output or _default_output(),
+            compression=self.config.compression,
+            chunk_size=self.config.chunk_size,
+            max_file_size=self.config.max_bag_size,
+            max_file_duration_ns=int(round(self.config.max_bag_duration * 1e9)),
+            overwrite=self.config.overwrite,
+            custom_data=self.config.custom_data_dict(),
+        )
+        self._attach_parameters(overrides)
+        self._recording: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._received = 0
+        self.received_by_topic: dict[str, int] = {}
+        self._closed = False
+        self._warned_time_zero = False
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(self.config.discovery_period, self.discover, clock=steady)
+        self._flush_timer = self.create_timer(min(self.config.flush_period, 0.5) / 2, self._flush, clock=steady)
+        self.get_logger().info(
+            f"recording to {self.bag.path} ({self.config.compression} chunks; topics: "
+            f"{', '.join(self.config.topics) if self.config.topics else self.config.topic_prefix + '* and /clock'})")
+        self.discover()
+
+    # -- parameters ---------------------------------------------------------------------------
+
+    def _declare_config(self) -> RecorderConfig:
+        d = RecorderConfig()
+
+        def declare(name: str, default, description: str, **extra):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=description, read_only=True, **extra)).value
+
+        output = declare("output", d.output, "bag directory (default ftquad_<date-time> in the cwd)")
+        topics = self.declare_parameter(
+            "topics", Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description="topics to record; empty: every topic_prefix topic and /clock",
+                                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+                                dynamic_typing=False)).value
+        prefix = declare("topic_prefix", d.topic_prefix, "prefix of automatically recorded topics")
+        discovery = declare("discovery_period", d.discovery_period, "graph polling period, s (wall)",
+                            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)])
+        depth = declare("queue_depth", d.queue_depth, "subscription history depth",
+                        integer_range=[IntegerRange(from_value=1, to_value=1_000_000)])
+        compression = declare("compression", d.compression, "chunk compression: zstd, lz4 or none")
+        chunk = declare("chunk_size", d.chunk_size, "chunk size before compression, bytes",
+                        integer_range=[IntegerRange(from_value=1024, to_value=1 << 30)])
+        flush = declare("flush_period", d.flush_period,
+                        "longest wall time a message waits in an open chunk, s (bounds SIGKILL loss)",
+                        floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0)])
+        size = declare("max_bag_size", d.max_bag_size, "split at this file size, bytes (0: no split)")
+        duration = declare("max_bag_duration", d.max_bag_duration, "split at this log-time span, s (0: no split)")
+        overwrite = declare("overwrite", d.overwrite, "replace an existing output directory")
+        files = self.declare_parameter(
+            "params_files", Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description="files to store in the bag as attachments (params files)",
+                                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True)).value
+        custom = self.declare_parameter(
+            "custom_data", Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description="KEY=VALUE entries for metadata.yaml custom_data",
+                                type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True)).value
+        return RecorderConfig(
+            output=str(output), topics=tuple(topics or ()), topic_prefix=str(prefix),
+            discovery_period=float(discovery), queue_depth=int(depth), compression=str(compression),
+            chunk_size=int(chunk), flush_period=float(flush), max_bag_size=int(size),
+            max_bag_duration=float(duration), overwrite=bool(overwrite),
+            params_files=tuple(files or ()), custom_data=tuple(custom or ()))
+
+    def _attach_parameters(self, overrides: dict) -> None:
+        own = {f.name for f in dataclasses.fields(RecorderConfig)} | {"use_sim_time"}
+        foreign = {name: _plain(p.value) for name, p in overrides.items() if name not in own}
+        if foreign:
+            tree: dict[str, Any] = {}
+            for name, value in sorted(foreign.items()):
+                node = tree
+                *parents, leaf = name.split(".")
+                for part in parents:
+                    node = node.setdefault(part, {})
+                    if not isinstance(node, dict):
+                        break
+                else:
+                    node[leaf] = value
+            text = yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False)
+            self.bag.add_attachment("ros_parameters.yaml", text.encode(), "application/yaml")
+        for path in self.config.params_files:
+            with open(path, "rb") as f:
+                self.bag.add_attachment(os.path.basename(path), f.read(), "application/yaml")
+
+    # -- recording ----------------------------------------------------------------------------
+
+    @property
+    def recorded_topics(self) -> list[str]:
+        return list(self._recording)
+
+    @property
+    def received(self) -> int:
+        """Messages received and written so far."""
+        return self._received
+
+    def discover(self) -> None:
+        """Subscribe to every selected topic that has a publisher and is not recorded yet."""
+        if self._closed:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self._recording or name in self._skipped or not select_topic(name, types, self.config):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f"{name} has several types {types}; not recorded")
+                self._skipped.add(name)
+                continue
+            infos = [i for i in self.get_publishers_info_by_topic(name) if i.topic_type == types[0]]
+            if not infos:
+                continue  # wait for a publisher: its QoS decides ours
+            self._subscribe(name, types[0], [i.qos_profile for i in infos])
+
+    def _subscribe(self, name: str, type_name: str, offers: list[QoSProfile]) -> None:
+        try:
+            msg_type = import_message_type(type_name)
+            self.bag.create_topic(name, type_name, [qos_profile_to_dict(q) for q in offers])
+        except (ImportError, AttributeError) as exc:
+            self.get_logger().error(f"{name}: message type {type_name} not available ({exc}); not recorded")
+            self._skipped.add(name)
+            return
+        except BagWriterError as exc:
+            self.get_logger().error(f"{name}: {exc}; not recorded")
+            self._skipped.add(name)
+            return
+        qos = adapt_request_qos(offers, self.config.queue_depth)
+
+        def on_message(data: bytes, topic: str = name) -> None:
+            self._write(topic, data)
+
+        self._recording[name] = self.create_subscription(msg_type, name, on_message, qos, raw=True)
+        self.get_logger().info(
+            f"recording {name} [{type_name}] ({qos.reliability.short_key}, {qos.durability.short_key})")
+
+    def _write(self, topic: str, data: bytes) -> None:
+        if self._closed:
+            return
+        now = self.get_clock().now().nanoseconds
+        if now == 0 and not self._warned_time_zero and self.get_parameter("use_sim_time").value:
+            self._warned_time_zero = True
+            self.get_logger().warning(f"{topic}: message before the first /clock; logged at time 0")
+        try:
+            self.bag.write(topic, data, now)
+        except BagWriterError as exc:
+            self.get_logger().error(f"{topic}: {exc}")
+            return
+        self._received += 1
+        self.received_by_topic[topic] = self.received_by_topic.get(topic, 0) + 1
+
+    def _flush(self) -> None:
+        if not self._closed:
+            self.bag.flush_if_older(self.config.flush_period)
+
+    def close(self) -> None:
+        """Stop recording and finalize the bag (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for sub in self._recording.values():
+            self.destroy_subscription(sub)
+        self.bag.close()
+        counts = ", ".join(f"{n} {t.message_count}" for n, t in self.bag.topics.items())
+        self.get_logger().info(f"bag {self.bag.path} closed: {self.bag.message_count} messages ({counts})")
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
+
+
+def _plain(value: Any) -> Any:
+    """A parameter value as plain YAML data (arrays as lists)."""
+    if isinstance(value, (str, bool, int, float)) or value is None:
+        return value
+    return [_plain(v) for v in value]
+
+
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console entry point: record until SIGINT/SIGTERM, then finalize the bag."""
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, _terminate)
+    node = None
+    code = 0
+    try:
+        node = BagRecorder()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (BagWriterError, ValueError) as exc:
+        print(f"bag_recorder: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            finally:
+                node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""Compiled plant step: RK4 of the 12-state model with rotor lag, health and saturation counting.
+
+The same model and integration as :class:`ftquad_sim.plant.Plant` (``dynamics.state_derivative``,
+commands clipped to the rotor limits and counted, first-order motor lag, health scaling thrust and
+its yaw torque), for one vehicle per call in a compiled loop. :class:`CompiledPlant` is a drop-in
+``Plant`` whose :meth:`~CompiledPlant.step` runs it. Needs numba (``ftquad_control.compiled``
+decides when it is used).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .mixing import mixer_matrix
+from .plant import Plant
+from .rotors import RotorParams
+from .vehicle import VehicleParams
+
+__all__ = ["PlantConstants", "plant_constants", "PlantScratch", "new_plant_scratch", "plant_step", "CompiledPlant"]
+
+jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+
+
+class PlantConstants(NamedTuple):
+    mass: float
+    inertia_x: float
+    inertia_y: float
+    inertia_z: float
+    translational_drag: float
+    rotational_drag: float
+    gravity: float
+    mixer: np.ndarray  # (4, 4) wrench = mixer @ f
+    thrust_min: float
+    thrust_max: float
+    time_constant: float
+
+
+def plant_constants(vehicle: VehicleParams, rotors: RotorParams) -> PlantConstants:
+    return PlantConstants(
+        float(vehicle.mass),
+        float(vehicle.inertia_x),
+        float(vehicle.inertia_y),
+        float(vehicle.inertia_z),
+        float(vehicle.translational_drag),
+        float(vehicle.rotational_drag),
+        float(vehicle.gravity),
+        np.ascontiguousarray(mixer_matrix(vehicle), dtype=float),
+        float(rotors.thrust_min),
+        float(rotors.thrust_max),
+        float(rotors.time_constant),
+    )
+
+
+class PlantScratch(NamedTuple):
+    command: np.ndarray  # (4,)
+    wrench: np.ndarray  # (4,)
+    xs: np.ndarray  # (12,) stage state
+    fs: np.ndarray  # (4,) stage rotor thrust
+    kx: np.ndarray  # (4, 12) stage derivatives
+    kf: np.ndarray  # (4, 4)
+
+
+@jit
+def new_plant_scratch():
+    return PlantScratch(np.zeros(4), np.zeros(4), np.zeros(12), np.zeros(4), np.zeros((4, 12)), np.zeros((4, 4)))
+
+
+@jit
+def state_derivative(x, wrench, pc, out):
+    """ẋ of eq. (1) (corrected) for one state (dynamics.state_derivative)."""
+    phi, theta, psi = x[0], x[1], x[2]
+    p, q, r = x[3], x[4], x[5]
+    c1, s1 = math.cos(phi), math.sin(phi)
+    c2, s2 = math.cos(theta), math.sin(theta)
+    c3, s3 = math.cos(psi), math.sin(psi)
+    a = q * s1 + r * c1
+    out[0] = p + a * s2 / c2
+    out[1] = q * c1 - r * s1
+    out[2] = a / c2
+    ix, iy, iz, kr = pc.inertia_x, pc.inertia_y, pc.inertia_z, pc.rotational_drag
+    out[3] = ((iy - iz) * q * r - kr * p + wrench[1]) / ix
+    out[4] = ((iz - ix) * p * r - kr * q + wrench[2]) / iy
+    out[5] = ((ix - iy) * p * q - kr * r + wrench[3]) / iz
+    out[6] = x[9]
+    out[7] = x[10]
+    out[8] = x[11]
+    drag = pc.translational_drag / pc.mass
+    thrust = wrench[0] / pc.mass
+    out[9] = -drag * x[9] - thrust * (c1 * s2 * c3 + s1 * s3)
+    out[10] = -drag * x[10] - thrust * (c1 * s2 * s3 - s1 * c3)
+    out[11] = -drag * x[11] - thrust * (c1 * c2) + pc.gravity
+
+
+@jit
+def _stage(pc, x, f, health, command, kx, kf, ws):
+    """One RK4 stage: ẋ and ḟ at (x, f) with the command held (Plant._derivative)."""
+    for j in range(4):
+        acc = 0.0
+        for i in range(4):
+            acc += (f[i] * health[i]) * pc.mixer[j, i]
+        ws.wrench[j] = acc
+    state_derivative(x, ws.wrench, pc, kx)
+    for i in range(4):
+        kf[i] = (command[i] - f[i]) / pc.time_constant if pc.time_constant > 0 else 0.0
+
+
+@jit
+def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws):
+    """Advance one vehicle dt seconds (Plant.step): x (12,), rotor_thrust (4,) and
+    saturated_steps (4,) in place; the command (4,) is clipped to the rotor limits."""
+    command = ws.command
+    for i in range(4):
+        c = min(max(command_in[i], pc.thrust_min), pc.thrust_max)
+        if c != command_in[i]:
+            saturated_steps[i] += 1
+        command[i] = c
+        if pc.time_constant == 0:
+            rotor_thrust[i] = c
+    kx, kf, xs, fs = ws.kx, ws.kf, ws.xs, ws.fs
+    _stage(pc, x, rotor_thrust, health, command, kx[0], kf[0], ws)
+    for s, h in ((1, 0.5), (2, 0.5), (3, 1.0)):
+        for j in range(12):
+            xs[j] = x[j] + h * dt * kx[s - 1, j]
+        for j in range(4):
+            fs[j] = rotor_thrust[j] + h * dt * kf[s - 1, j]
+        _stage(pc, xs, fs, health, command, kx[s], kf[s], ws)
+    for j in range(12):
+        x[j] = x[j] + (dt / 6.0) * (kx[0, j] + 2 * kx[1, j] + 2 * kx[2, j] + kx[3, j])
+    if pc.time_constant > 0:
+        for j in range(4):
+            rotor_thrust[j] = rotor_thrust[j] + (dt / 6.0) * (kf[0, j] + 2 * kf[1, j] + 2 * kf[2, j] + kf[3, j])
+
+
+@jit
+def plant_step_batch(pc, states, rotor_thrust, health, commands, dt, saturated_steps):
+    ws = new_plant_scratch()
+    for n in range(states.shape[0]):
+        plant_step(pc, states[n], rotor_thrust[n], health[n], commands[n], dt, saturated_steps[n], ws)
+
+
+class CompiledPlant(Plant):
+    """:class:`~ftquad_sim.plant.Plant` with the RK4 step compiled (same arguments and state)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._constants = plant_constants(self.vehicle, self.rotors)
+
+    def step(self, command: np.ndarray, dt: float) -> None:
+        command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (self.size, 4)))
+        if not np.all(np.isfinite(command)):
+            raise ValueError("rotor thrust command: non-finite values are never integrated")
+        # New arrays each step, as Plant.step (callers may hold the previous state).
+        state = np.array(self.state, dtype=float)
+        thrust = np.array(self.rotor_thrust, dtype=float)
+        health = np.ascontiguousarray(self.health, dtype=float)
+        plant_step_batch(self._constants, state, thrust, health, command, float(dt), self.saturated_steps)
+        self.state, self.rotor_thrust = state, thrust
+        self.steps += 1

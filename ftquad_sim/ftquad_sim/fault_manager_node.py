@@ -1,0 +1,318 @@
+"""``fault_manager``: rotor fault injector and diagnoser as one ROS 2 node.
+
+Injector (simulation truth, to the plant): at every tick it publishes ``/ftquad/rotor_health``,
+the health the plant applies from that tick on. Faults come from
+
+* the schedule in the parameters: ``fault.rotor`` (1..4) loses effectiveness to ``fault.health``
+  (0: total loss) at ``fault.time``; ``fault.recovery_time`` ≥ 0 restores it;
+* on demand: the services ``~/inject`` (the fault of the current ``fault.rotor`` / ``fault.health``
+  parameters, at the next tick) and ``~/recover`` (health 1 for every rotor), or a runtime change
+  of ``fault.*`` (re-arms the schedule; a time already past injects at the next tick).
+
+Diagnoser (what the vehicle knows, to the path follower): it reads only the odometry and the
+rotor commands — never the injected truth — and runs :class:`ftquad_sim.diagnosis.ResidualDiagnoser`.
+It publishes ``/ftquad/diagnosis`` every tick with the rotor the controller must treat as failed:
+
+* ``diagnoser.announce: injected`` (the seed's assumption): the injected rotor, announced at the
+  first tick with t ≥ injection time + ``fault.detection_delay`` (as the headless runner does);
+  the detector still runs and its result is recorded;
+* ``diagnoser.announce: diagnosed``: the rotor the residual detector isolates, when it does.
+
+``/ftquad/fault_status`` (latched) records the injected and the detected rotor and time, the
+latency and the evidence, on every change.
+
+In lockstep the tick-k outputs wait for tick k's odometry and tick k−1's command (matched by
+stamps), so runs are deterministic; a command still missing when the plant sends the tick again
+is treated as a gap (the residual window restarts).
+
+    ros2 run ftquad_sim fault_manager --ros-args --params-file config/paper.yaml
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from ftquad_msgs_py import TOPICS, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord, run_node
+from ftquad_msgs_py import converters as cv
+
+from .diagnosis import ResidualDiagnoser
+
+__all__ = ["FaultManagerNode", "main"]
+
+LIVE_KEYS = {"fault.rotor", "fault.time", "fault.health", "fault.detection_delay", "fault.recovery_time",
+             "diagnoser.announce"}
+
+
+class FaultManagerNode(Node):
+    """Fault injector + diagnoser. Raises RosParameterError for invalid parameters."""
+
+    def __init__(self, **kwargs):
+        super().__init__("fault_manager", **kwargs)
+        from ftquad_control.ros_params import NodeParameters
+
+        self.params = NodeParameters(self, live_keys=LIVE_KEYS, on_change=self._on_params)
+        sc = self.params.scenario
+        self.scenario = sc
+        self.settings = self.params.settings
+        self.period = sc.control_period
+        self.period_ns = int(round(sc.control_period * 1e9))
+        self.lockstep = self.settings.lockstep
+        self.diagnoser = ResidualDiagnoser(sc.vehicle, sc.rotors, sc.control_period, self.params.diagnoser,
+                                           initial_thrust=sc.vehicle.hover_thrust / 4.0)
+
+        self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
+                     for key in ("rotor_health", "diagnosis", "fault_status")}
+        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].qos)
+        self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
+                                 TOPICS["rotor_cmd"].qos)
+        self.create_service(Trigger, "~/inject", self._srv_inject)
+        self.create_service(Trigger, "~/recover", self._srv_recover)
+
+        self.health = np.ones(4)
+        self._arm_schedule()
+        self.injected_rotor = 0
+        self.injected_health = 1.0
+        self.injected_time: float | None = None
+        self.recovered_time: float | None = None
+        self.announced_rotor = 0
+        self.announced_time: float | None = None
+        self.detected_rotor = 0
+        self.detected_time: float | None = None
+        self.evidence = None
+        self.false_alarms = 0
+        self._pending_inject: tuple[int, float] | None = None
+        self._pending_recover = False
+
+        self._odoms: dict[int, np.ndarray] = {}  # stamp → measured body rates
+        self._odom_seen: dict[int, int] = {}  # stamp → times received (resends)
+        self._commands: dict[int, np.ndarray] = {}
+        self._last_stamp = -1
+        self._cache: tuple | None = None
+        self._status_dirty = True
+        self.processed = 0
+        self._publish_status(0)
+        self.get_logger().info(
+            f"announce: {self.settings.announce}; schedule: "
+            + (f"M{sc.fault.rotor} health {sc.fault.health} at {sc.fault.time} s" if sc.fault.active else "no fault")
+            + f"; detection latency bound {self.params.diagnoser.latency_bound(self.period) * 1e3:.3g} ms")
+
+    # --- parameters and services --------------------------------------------------------------
+
+    def _arm_schedule(self) -> None:
+        self.schedule = self.scenario.fault
+        self._schedule_done = not self.schedule.active
+        self._recovery_done = self.settings.recovery_time < 0
+
+    def _on_params(self, changed, validated) -> None:
+        self.scenario = validated.scenario
+        self.settings = validated.settings
+        if any(k.startswith("fault.") for k in changed):
+            self._arm_schedule()
+            self.get_logger().info(f"fault schedule re-armed: {self.schedule}, "
+                                   f"recovery {self.settings.recovery_time} s")
+        if "diagnoser.announce" in changed:
+            self.get_logger().info(f"announce mode: {self.settings.announce}")
+            self._status_dirty = True
+
+    def _srv_inject(self, request, response):
+        rotor, health = self.scenario.fault.rotor, self.scenario.fault.health
+        if rotor == 0:
+            response.success = False
+            response.message = "fault.rotor is 0 (no fault): set it to 1..4 (and fault.health) first"
+            return response
+        self._pending_inject = (rotor, health)
+        response.success = True
+        response.message = f"M{rotor} health {health} will be injected at the next tick"
+        return response
+
+    def _srv_recover(self, request, response):
+        self._pending_recover = True
+        response.success = True
+        response.message = "every rotor's health will be restored to 1 at the next tick"
+        return response
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def _on_command(self, msg) -> None:
+        try:
+            thrusts = cv.rotors_from_message(msg)
+        except cv.ConversionError as exc:
+            self.get_logger().error(f"ignoring a rotor command: {exc}", throttle_duration_sec=1.0)
+            return
+        stamp = cv.ns_from_time(msg.header.stamp)
+        if stamp >= self._last_stamp - self.period_ns:
+            self._commands[stamp] = thrusts
+        self._try_process()
+
+    def _on_odom(self, msg) -> None:
+        stamp = cv.ns_from_time(msg.header.stamp)
+        if stamp < self._last_stamp:
+            return
+        if stamp == self._last_stamp:
+            self._republish()
+            return
+        try:
+            omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
+        except AttributeError as exc:  # pragma: no cover - typed messages always have the fields
+            self.get_logger().error(f"ignoring odometry: {exc}")
+            return
+        self._odoms[stamp] = omega
+        self._odom_seen[stamp] = self._odom_seen.get(stamp, 0) + 1
+        self._try_process()
+
+    def _try_process(self) -> None:
+        while self._odoms:
+            stamp = min(self._odoms)
+            previous = stamp - self.period_ns
+            have_command = previous in self._commands
+            if self.lockstep and stamp > 0 and not have_command and self._odom_seen[stamp] < 2:
+                return  # wait for tick k−1's command (a resend of the tick means it was lost)
+            if not self.lockstep and len(self._odoms) > 1:
+                # paced: only the newest state matters; older ones are gaps
+                del self._odoms[stamp]
+                self._odom_seen.pop(stamp, None)
+                continue
+            omega = self._odoms.pop(stamp)
+            self._odom_seen.pop(stamp, None)
+            command = self._commands.get(previous) if stamp > 0 else None
+            if self.lockstep and stamp > 0 and command is None:
+                self.get_logger().warning(f"no rotor command for t = {previous * 1e-9:.6g} s: residual window restarts")
+            self._process(stamp, omega, command)
+            for old in [k for k in self._commands if k < stamp]:
+                del self._commands[old]
+
+    # --- one tick -----------------------------------------------------------------------------
+
+    def _process(self, stamp: int, omega: np.ndarray, previous_command: np.ndarray | None) -> None:
+        k = int(round(stamp / self.period_ns))
+        t = k * self.period
+        eps = 1e-9 * self.period
+        self._last_stamp = stamp
+        self.processed += 1
+        # injection (truth)
+        if not self._schedule_done and t + eps >= self.schedule.time:
+            self._schedule_done = True
+            self._inject(self.schedule.rotor, self.schedule.health, self.schedule.time, "schedule")
+        if self._pending_inject is not None:
+            rotor, health = self._pending_inject
+            self._pending_inject = None
+            self._inject(rotor, health, t, "service")
+        if not self._recovery_done and self.injected_rotor and t + eps >= self.settings.recovery_time:
+            self._recovery_done = True
+            self._recover(t)
+        if self._pending_recover:
+            self._pending_recover = False
+            self._recover(t)
+        health_msg = cv.record_message(RotorHealthRecord(stamp_ns=stamp, health=tuple(float(h) for h in self.health)))
+        # diagnosis (no truth)
+        step = self.diagnoser.update(omega, previous_command)
+        if step.detected_now:
+            self.detected_rotor = self.diagnoser.detected_rotor
+            self.detected_time = t
+            self.evidence = step
+            if self.injected_rotor != self.detected_rotor or self.recovered_time is not None:
+                self.false_alarms += 1
+                self.get_logger().error(f"diagnoser: M{self.detected_rotor} detected at {t:.6g} s but "
+                                        f"{'no rotor' if not self.injected_rotor else f'M{self.injected_rotor}'} "
+                                        f"was injected (false alarm)")
+            else:
+                latency = t - self.injected_time
+                self.get_logger().info(f"diagnoser: M{self.detected_rotor} failure detected at {t:.6g} s "
+                                       f"({latency * 1e3:.3g} ms after injection; loss {step.loss_estimate:.2f}, "
+                                       f"match {step.match:.3f}, {step.significance:.1f} σ)")
+            self._status_dirty = True
+        # announcement
+        delay = self.scenario.fault.detection_delay
+        if self.settings.announce == "injected":
+            if (self.injected_rotor and self.recovered_time is None and self.announced_rotor != self.injected_rotor
+                    and t + eps >= self.injected_time + delay):
+                self._announce(self.injected_rotor, t)
+            elif self.recovered_time is not None and self.announced_rotor and t + eps >= self.recovered_time + delay:
+                self._announce(0, t)
+        elif step.detected_now and self.announced_rotor == 0:
+            self._announce(self.detected_rotor, t)
+        diag_msg = cv.record_message(DiagnosisRecord(
+            stamp_ns=stamp,
+            announced_rotor=self.announced_rotor,
+            announced_time=self.announced_time,
+            announce_mode=self.settings.announce,
+            best_rotor=step.best_rotor,
+            loss_estimate=step.loss_estimate,
+            match=step.match,
+            significance=step.significance,
+            persistence=step.persistence,
+        ))
+        self._cache = (health_msg, diag_msg)
+        self._pub["rotor_health"].publish(health_msg)
+        self._pub["diagnosis"].publish(diag_msg)
+        if self._status_dirty:
+            self._publish_status(stamp)
+
+    def _republish(self) -> None:
+        if self._cache is not None:
+            for key, msg in zip(("rotor_health", "diagnosis"), self._cache, strict=True):
+                self._pub[key].publish(msg)
+
+    def _inject(self, rotor: int, health: float, when: float, source: str) -> None:
+        self.health = np.ones(4)
+        self.health[rotor - 1] = health
+        self.injected_rotor, self.injected_health, self.injected_time = rotor, float(health), float(when)
+        self.recovered_time = None
+        self._status_dirty = True
+        self.get_logger().warning(f"injecting ({source}): M{rotor} health {health} at {when:.6g} s")
+
+    def _recover(self, when: float) -> None:
+        self.health = np.ones(4)
+        self.recovered_time = float(when)
+        self._status_dirty = True
+        self.get_logger().warning(f"recovery: every rotor healthy from {when:.6g} s")
+
+    def _announce(self, rotor: int, when: float) -> None:
+        self.announced_rotor, self.announced_time = rotor, float(when)
+        if rotor == 0:
+            self.diagnoser.clear_detection()
+        self._status_dirty = True
+        what = f"M{rotor} failed" if rotor else "recovery (four rotors)"
+        self.get_logger().warning(f"announcing {what} at {when:.6g} s ({self.settings.announce})")
+
+    def status_record(self, stamp: int) -> FaultStatusRecord:
+        ev = self.evidence
+        latency = None
+        if self.detected_time is not None and self.injected_time is not None and not self.false_alarms:
+            latency = self.detected_time - self.injected_time
+        return FaultStatusRecord(
+            stamp_ns=stamp,
+            announce_mode=self.settings.announce,
+            injected_rotor=self.injected_rotor,
+            injected_health=self.injected_health,
+            injected_time=self.injected_time,
+            detected_rotor=self.detected_rotor,
+            detected_time=self.detected_time,
+            detection_latency=latency,
+            announced_rotor=self.announced_rotor,
+            announced_time=self.announced_time,
+            recovered_time=self.recovered_time,
+            evidence_loss=None if ev is None else ev.loss_estimate,
+            evidence_match=None if ev is None else ev.match,
+            evidence_significance=None if ev is None else ev.significance,
+            evidence_residual=() if ev is None else ev.residual,
+            false_alarms=self.false_alarms,
+        )
+
+    def _publish_status(self, stamp: int) -> None:
+        self._pub["fault_status"].publish(cv.record_message(self.status_record(stamp)))
+        self._status_dirty = False
+
+
+def main(args: list[str] | None = None) -> int:
+    from ftquad_control.ros_params import RosParameterError
+
+    return run_node("fault_manager", FaultManagerNode, RosParameterError, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

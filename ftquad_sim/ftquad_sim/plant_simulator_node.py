@@ -1,0 +1,360 @@
+"""``plant_simulator``: the quadrotor plant as a ROS 2 node; it owns sim time and publishes /clock.
+
+A thin adapter around :class:`ftquad_sim.plant.Plant`. At control tick k (t = k·T) it publishes
+/clock, the measured odometry, the ground truth; it then applies the rotor commands answered for
+that tick (and the rotor health the fault manager set for it) over T in ``sim.step`` RK4 steps,
+the same sequence as ``ftquad_control.headless.simulate``.
+
+Modes (``sim.lockstep``):
+
+* lockstep (default): tick k+1 is computed as soon as the path follower's ``/ftquad/rotor_cmd``
+  and (``lockstep.wait_for_fault_manager``) the fault manager's ``/ftquad/rotor_health`` with
+  tick k's stamp have arrived: deterministic and as fast as the nodes answer. A tick not answered
+  within ``lockstep.resend_period`` is published again (peers answer a repeated stamp from their
+  cache); after ``lockstep.timeout`` (``lockstep.startup_timeout`` for the first tick) the run
+  ends with reason ``lockstep_timeout`` and the log says which answers were missing.
+* paced: a wall-clock timer advances one tick every T / ``sim.real_time_factor`` seconds with
+  the latest command and health received (the last command is held when none is new).
+
+The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
+error beyond ``sim.divergence_distance`` (``diverged``), on a non-finite state (``non_finite``) or
+a command that cannot be applied (``invalid_command``); ``/ftquad/sim_status`` (latched) says
+which. ``sim.exit_on_end: true`` makes the node exit then (status 0 if completed). With
+``sim.autostart: false`` the plant waits for a call of its ``~/start`` service (std_srvs/Trigger)
+before the first tick (the scenario runner uses this to start once every subscriber is up).
+
+    ros2 run ftquad_sim plant_simulator --ros-args --params-file config/paper.yaml
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node
+from ftquad_msgs_py import converters as cv
+
+from .plant import Plant
+
+__all__ = ["PlantSimulatorNode", "main"]
+
+STATUS_PERIOD = 1.0  # s of wall time between /ftquad/sim_status updates while running
+WATCHDOG_PERIOD = 0.05  # s of wall time
+
+
+class PlantSimulatorNode(Node):
+    """The plant simulator. Raises RosParameterError for invalid parameters."""
+
+    def __init__(self, **kwargs):
+        super().__init__("plant_simulator", **kwargs)
+        from ftquad_control.ros_params import NodeParameters
+
+        self.params = NodeParameters(self, live_keys={"sim.real_time_factor"}, on_change=self._on_params)
+        if self.get_parameter("use_sim_time").value:
+            self.get_logger().info("the plant owns sim time: use_sim_time is ignored (set to false)")
+            self.set_parameters([Parameter("use_sim_time", value=False)])
+        sc = self.params.scenario
+        st = self.params.settings
+        self.scenario = sc
+        self.settings = st
+        self.plant = Plant(sc.vehicle, sc.rotors, sc.initial_state, sc.noise)
+        self.period_ns = int(round(sc.control_period * 1e9))
+        self.substeps = int(round(sc.control_period / sc.plant_step))
+        self.steps = int(round(sc.duration / sc.control_period))
+        self.lockstep = st.lockstep
+        self.wait_health = st.lockstep and st.wait_for_fault_manager
+
+        self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
+                     for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
+        self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
+                                 TOPICS["rotor_cmd"].qos)
+        self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name, self._on_health,
+                                 TOPICS["rotor_health"].qos)
+        self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
+                                 self._on_controller_status, TOPICS["controller_status"].qos)
+
+        self.tick = 0
+        self.state = "waiting"
+        self.reason = ""
+        self.detail = ""
+        self._commands: dict[int, np.ndarray] = {}
+        self._healths: dict[int, np.ndarray] = {}
+        self._latest_command: np.ndarray | None = None
+        self._latest_health: np.ndarray | None = None
+        self._tick_msgs: tuple | None = None  # the current tick's messages, for resending
+        self._sent_at = 0.0  # wall time of the last (re)send of the current tick
+        self._tick_started = 0.0  # wall time the current tick was first sent
+        self._wall_start: float | None = None
+        self._last_status = 0.0
+        self.warned_bad_messages = 0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._start_requested = st.autostart
+        self.create_service(Trigger, "~/start", self._srv_start)
+        self._watchdog = self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, clock=steady)
+        self._pace_timer = None
+        self._created = time.monotonic()
+        self._publish_status()
+        mode = "lockstep" if self.lockstep else f"paced at {st.real_time_factor}× real time"
+        self.get_logger().info(
+            f"scenario {sc.name!r}: {self.steps} ticks of {sc.control_period} s ({sc.duration} s), {mode}")
+
+    # --- properties used by tests and the scenario runner ------------------------------------
+
+    @property
+    def done(self) -> bool:
+        return self.state == "ended"
+
+    @property
+    def sim_time(self) -> float:
+        return self.tick * self.scenario.control_period
+
+    def stamp(self, tick: int) -> int:
+        return tick * self.period_ns
+
+    # --- callbacks ----------------------------------------------------------------------------
+
+    def _on_params(self, changed, validated):
+        if "sim.real_time_factor" in changed:
+            self.settings = validated.settings
+            if self._pace_timer is not None:
+                self._pace_timer.cancel()
+                self.destroy_timer(self._pace_timer)
+                self._pace_timer = self._make_pace_timer()
+
+    def _bad_message(self, what: str, exc: Exception) -> None:
+        self.warned_bad_messages += 1
+        self.get_logger().error(f"ignoring a {what} message that breaks the contract: {exc}",
+                                throttle_duration_sec=1.0)
+
+    def _on_command(self, msg) -> None:
+        try:
+            thrusts = cv.rotors_from_message(msg)
+        except cv.ConversionError as exc:
+            self._bad_message(TOPICS["rotor_cmd"].name, exc)
+            return
+        stamp = cv.ns_from_time(msg.header.stamp)
+        if self.lockstep:
+            if stamp >= self.stamp(self.tick):
+                self._commands[stamp] = thrusts
+                self._try_advance()
+        else:
+            self._latest_command = thrusts
+
+    def _on_health(self, msg) -> None:
+        try:
+            record = cv.record_from_message(msg, RotorHealthRecord)
+            health = np.asarray(record.health, dtype=float)
+            if health.shape != (4,) or not np.all((health >= 0) & (health <= 1)):
+                raise cv.ConversionError(f"health: expected 4 values in [0, 1], got {record.health}")
+        except cv.ConversionError as exc:
+            self._bad_message(TOPICS["rotor_health"].name, exc)
+            return
+        if self.lockstep:
+            if record.stamp_ns >= self.stamp(self.tick):
+                self._healths[record.stamp_ns] = health
+                self._try_advance()
+        self._latest_health = health
+
+    def _on_controller_status(self, msg) -> None:
+        if self.done:
+            return
+        try:
+            record = cv.record_from_message(msg, ControllerStatusRecord)
+        except cv.ConversionError as exc:
+            self._bad_message(TOPICS["controller_status"].name, exc)
+            return
+        if record.transversal_error > self.scenario.divergence_distance:
+            self._end("diverged", f"the path follower reports a transversal error of {record.transversal_error:.3g} m "
+                                  f"> sim.divergence_distance = {self.scenario.divergence_distance} m "
+                                  f"at {record.stamp_ns * 1e-9:.4g} s")
+
+    def _on_watchdog(self) -> None:
+        now = time.monotonic()
+        if self.state == "waiting":
+            if not self._start_requested:
+                self._created = now  # the startup timeout counts from the start request
+                return
+            if self._peers_ready():
+                self._start()
+            elif now - self._created > self.settings.startup_timeout:
+                if self.lockstep:
+                    self._end("lockstep_timeout", f"no peers within lockstep.startup_timeout = "
+                                                  f"{self.settings.startup_timeout} s: no publisher of "
+                                                  f"{' and none of '.join(self._missing_peers())}")
+                else:
+                    self.get_logger().warning("no path follower found; starting the paced run anyway")
+                    self._start()
+            return
+        if self.state != "running":
+            return
+        if now - self._last_status >= STATUS_PERIOD:
+            self._publish_status()
+        if not self.lockstep:
+            return
+        waited = now - self._tick_started
+        limit = self.settings.startup_timeout if self.tick == 0 else self.settings.lockstep_timeout
+        if waited > limit:
+            missing = self._missing_answers()
+            self._end("lockstep_timeout",
+                      f"tick {self.tick} (t = {self.sim_time:.6g} s) not answered within {limit} s of wall time: "
+                      f"no {' and no '.join(missing)}")
+            return
+        # Right after start the peers' subscriptions may not have matched yet: resend sooner.
+        resend = min(self.settings.resend_period, 0.1) if self.tick == 0 else self.settings.resend_period
+        if now - self._sent_at >= resend:
+            self._send_tick(resend=True)
+
+    def _srv_start(self, request, response):
+        if self.state != "waiting":
+            response.success = False
+            response.message = f"the run is already {self.state}"
+        else:
+            self._start_requested = True
+            response.success = True
+            response.message = "starting as soon as the path follower" + (
+                " and the fault manager are" if self.wait_health else " is") + " up"
+        return response
+
+    def _missing_peers(self) -> list[str]:
+        missing = []
+        if self.count_publishers(TOPICS["rotor_cmd"].name) == 0:
+            missing.append(f"{TOPICS['rotor_cmd'].name} (path_follower)")
+        if self.wait_health and self.count_publishers(TOPICS["rotor_health"].name) == 0:
+            missing.append(f"{TOPICS['rotor_health'].name} (fault_manager)")
+        return missing
+
+    def _peers_ready(self) -> bool:
+        return not self._missing_peers()
+
+    def _missing_answers(self) -> list[str]:
+        s = self.stamp(self.tick)
+        missing = []
+        if s not in self._commands:
+            missing.append(f"{TOPICS['rotor_cmd'].name} (path_follower)")
+        if self.wait_health and s not in self._healths:
+            missing.append(f"{TOPICS['rotor_health'].name} (fault_manager)")
+        return missing
+
+    # --- the loop -----------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        self.state = "running"
+        self._wall_start = time.monotonic()
+        self._send_tick()
+        self._publish_status()
+        if not self.lockstep:
+            self._pace_timer = self._make_pace_timer()
+
+    def _make_pace_timer(self):
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        period = self.scenario.control_period / self.settings.real_time_factor
+        return self.create_timer(period, self._on_pace, clock=steady)
+
+    def _send_tick(self, resend: bool = False) -> None:
+        """Publish /clock, odometry and ground truth of the current tick (cached for resends)."""
+        s = self.stamp(self.tick)
+        if not resend or self._tick_msgs is None:
+            measured = self.plant.measure()[0]
+            self._tick_msgs = (
+                cv.clock_message(s),
+                cv.odometry_from_state(measured, s),
+                cv.odometry_from_state(self.plant.state[0], s),
+            )
+            self._tick_started = time.monotonic()
+        else:
+            self.get_logger().info(f"tick {self.tick} (t = {self.sim_time:.6g} s) unanswered "
+                                   f"(missing {', '.join(self._missing_answers())}); sending it again",
+                                   throttle_duration_sec=2.0)
+        clock, odom, truth = self._tick_msgs
+        self._pub["clock"].publish(clock)
+        self._pub["ground_truth"].publish(truth)
+        self._pub["odom"].publish(odom)
+        self._sent_at = time.monotonic()
+
+    def _try_advance(self) -> None:
+        """Lockstep: advance while the current tick's answers are all in."""
+        while self.state == "running":
+            s = self.stamp(self.tick)
+            if s not in self._commands or (self.wait_health and s not in self._healths):
+                return
+            command = self._commands.pop(s)
+            health = self._healths.pop(s, None) if self.wait_health else self._latest_health
+            self._advance(command, health)
+            for store in (self._commands, self._healths):
+                for old in [k for k in store if k <= s]:
+                    del store[old]
+
+    def _on_pace(self) -> None:
+        if self.state != "running":
+            return
+        command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
+        self._advance(command, self._latest_health)
+
+    def _advance(self, command: np.ndarray, health: np.ndarray | None) -> None:
+        """Apply tick k's health and command over one period; publish tick k+1."""
+        s = self.stamp(self.tick)
+        if health is not None and not np.array_equal(health, self.plant.health[0]):
+            self.plant.set_health(health)
+            self.get_logger().info(f"rotor health from t = {self.sim_time:.6g} s: {health.tolist()}")
+        self._pub["rotor_thrust"].publish(cv.rotor_message(self.plant.applied_thrusts()[0], s))
+        if self.tick >= self.steps:
+            self._end("completed", f"ran the whole scenario ({self.scenario.duration} s)")
+            return
+        try:
+            for _ in range(self.substeps):
+                self.plant.step(command, self.scenario.plant_step)
+        except ValueError as exc:
+            self._end("invalid_command", f"at t = {self.sim_time:.6g} s: {exc}")
+            return
+        self.tick += 1
+        if not np.all(np.isfinite(self.plant.state)):
+            self._end("non_finite", f"the plant state became non-finite at t = {self.sim_time:.6g} s")
+            return
+        self._send_tick()
+
+    def _end(self, reason: str, detail: str) -> None:
+        if self.done:
+            return
+        self.state = "ended"
+        self.reason = reason
+        self.detail = detail
+        if self._pace_timer is not None:
+            self._pace_timer.cancel()
+        log = self.get_logger().info if reason == "completed" else self.get_logger().error
+        wall = time.monotonic() - (self._wall_start or time.monotonic())
+        log(f"run ended ({reason}): {detail}; {self.sim_time:.6g} s of sim time in {wall:.3g} s of wall time")
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        wall = 0.0 if self._wall_start is None else time.monotonic() - self._wall_start
+        record = SimStatusRecord(
+            stamp_ns=self.stamp(self.tick),
+            state=self.state,
+            reason=self.reason,
+            detail=self.detail,
+            tick=self.tick,
+            sim_time=self.sim_time,
+            wall_time=wall,
+            real_time_factor=self.sim_time / wall if wall > 0 else 0.0,
+            lockstep=self.lockstep,
+        )
+        self._pub["sim_status"].publish(cv.record_message(record))
+        self._last_status = time.monotonic()
+
+
+def main(args: list[str] | None = None) -> int:
+    from ftquad_control.ros_params import RosParameterError
+
+    return run_node("plant_simulator", PlantSimulatorNode, RosParameterError, args,
+                    done=lambda node: node.done and node.settings.exit_on_end,
+                    exit_code=lambda node: 0 if node.reason == "completed" else 1)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
