@@ -20,14 +20,13 @@ from pathlib import Path
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ftquad_sim.bag_loader import load_bag
+from ftquad_sim.bag_writer import BagWriter
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-
-from ftquad_sim.bag_loader import load_bag
-from ftquad_sim.bag_writer import BagWriter
 
 PERIOD_NS = 2_000_000
 TOPICS = {
@@ -114,7 +113,6 @@ def bench_writer(path: Path, ticks: int, compression: str) -> tuple[float, int]:
 def bench_recorder_callback(messages: int = 20000) -> float:
     """µs per message spent in the recorder's callback (clock read + BagWriter.write), no DDS."""
     import rclpy
-
     from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
 
     tmp = Path(tempfile.mkdtemp())
@@ -138,11 +136,10 @@ def bench_recorder_callback(messages: int = 20000) -> float:
 def bench_recorder_dds(messages: int = 5000) -> tuple[float, float]:
     """Messages/s through DDS into (a) a bare raw subscription, (b) the recorder, one executor."""
     import rclpy
+    from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
-
-    from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
 
     data = templates(1)[0]["/ftquad/odom"]
     tmp = Path(tempfile.mkdtemp())
@@ -156,20 +153,17 @@ def bench_recorder_dds(messages: int = 5000) -> tuple[float, float]:
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(pub_node)
             if mode == "bare":
-                got = []
+                got: list[bytes] = []
                 sink = Node("bench_sink", context=context)
                 sink.create_subscription(Odometry, "/ftquad/bench", got.append, QoSProfile(depth=1000), raw=True)
-                executor.add_node(sink)
-
-                def count() -> int:
-                    return len(got)
+                count = got.__len__
             else:
                 sink = BagRecorder(RecorderConfig(output=str(tmp / "dds"), topics=("/ftquad/bench",),
                                                   discovery_period=0.05), context=context)
-                executor.add_node(sink)
 
-                def count() -> int:
-                    return sink.received
+                def count(recorder=sink) -> int:
+                    return recorder.received
+            executor.add_node(sink)
             end = time.monotonic() + 10
             while pub.get_subscription_count() < 1 and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)

@@ -67,6 +67,8 @@ def tick_messages(k: int, rng: np.random.Generator | None = None) -> dict[str, o
         KeyValue(key="mode", value=str(2 if k >= 50 else 0)),
         KeyValue(key="transversal_error", value=repr(float(0.9 * np.exp(-t)))),
         KeyValue(key="speed", value=repr(float(0.3 + 1e-3 * np.sin(k)))),
+        KeyValue(key="arc_length", value=repr(float(0.3 * t))),
+        KeyValue(key="lam", value=repr(float(0.3 * t / np.sqrt(2.0)))),
         KeyValue(key="yaw_rate", value=repr(0.7)),
         KeyValue(key="saturated", value="false,false,false,false"),
         KeyValue(key="holding", value="false"),
@@ -77,6 +79,31 @@ def tick_messages(k: int, rng: np.random.Generator | None = None) -> dict[str, o
     diag.status = [status]
     return {"/clock": clock, "/ftquad/odom": odom, "/ftquad/rotor_thrust": rotors,
             "/ftquad/wrench_cmd": wrench, "/ftquad/controller_status": diag}
+
+
+def record_array(name: str, ns: int, values: dict[str, str], message: str = "") -> DiagnosticArray:
+    """A DiagnosticArray with one status of key-values, as the ftquad records are published."""
+    status = DiagnosticStatus(name=name, message=message, hardware_id="ftquad")
+    status.level = bytes([0])
+    status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp(ns)
+    msg.status = [status]
+    return msg
+
+
+def fault_status(ns: int, rotor: int, time_s: float | None) -> DiagnosticArray:
+    t = "none" if time_s is None else repr(time_s)
+    return record_array("ftquad/fault_status", ns, {
+        "announce_mode": "injected", "injected_rotor": str(rotor), "injected_health": "0.0",
+        "injected_time": t, "detected_rotor": "0", "detected_time": "none", "detection_latency": "none",
+        "announced_rotor": str(rotor), "announced_time": t, "recovered_time": "none", "false_alarms": "0"})
+
+
+def sim_status(ns: int, state: str, reason: str = "") -> DiagnosticArray:
+    return record_array("ftquad/sim_status", ns, {
+        "state": state, "reason": reason, "detail": "", "tick": str(ns // TICK_NS), "sim_time": repr(ns * 1e-9),
+        "wall_time": "1.0", "real_time_factor": "1.0", "lockstep": "true"})
 
 
 def path_message() -> Path:

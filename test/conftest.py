@@ -13,10 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import sympy as sp
-from scipy.optimize import brentq, minimize_scalar
-
 from ftquad_control.paths import path_from_params
 from ftquad_sim.vehicle import VehicleParams
+from scipy.optimize import brentq, minimize_scalar
 
 LAM = sp.Symbol("lam", real=True)
 Y1, Y2, Y3 = sp.symbols("y1 y2 y3", real=True)

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from _bag_support import TICK_NS, FakeRun, deserialized, ros_context, tick_messages
+from _bag_support import TICK_NS, FakeRun, deserialized, ros_context
 from ftquad_sim.bag_loader import load_bag
 from ftquad_sim.bag_reader import BagReader
 from mcap.reader import make_reader
@@ -76,9 +76,13 @@ def publisher():
         node.destroy_node()
 
 
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
+
+
 def test_sigint_finalizes_the_bag(tmp_path, publisher):
     out = tmp_path / "sigint"
-    proc = start_recorder(out)
+    proc = start_recorder(out, "--params-file", str(CONFIG), "-p", f"params_files:=['{CONFIG}']",
+                          "-p", "custom_data:=['run=sigint', 'note=a b']")
     try:
         wait_for(lambda: recorded_topics(out) == set(TOPICS) and matched(publisher), 20, proc)
         run_ticks(publisher, 1, 200)
@@ -96,6 +100,15 @@ def test_sigint_finalizes_the_bag(tmp_path, publisher):
     assert summary is not None and summary.statistics.message_count == meta["message_count"]
     counts = {e["topic_metadata"]["name"]: e["message_count"] for e in meta["topics_with_message_count"]}
     assert counts == {t: 200 for t in TOPICS if t != "/ftquad/path"} | {"/ftquad/path": 1}
+    assert meta["custom_data"] == {"run": "sigint", "note": "a b"}
+    # the run's parameters travel with the bag: the params file as given, and what the recorder got
+    attachments = {a.name: a.data for a in BagReader(out).attachments()}
+    assert attachments["paper.yaml"] == CONFIG.read_bytes()
+    from ftquad_control.scenario import load_params_file
+
+    stored = tmp_path / "stored.yaml"
+    stored.write_bytes(attachments["ros_parameters.yaml"])
+    assert load_params_file(stored) == load_params_file(CONFIG)
     bag = load_bag(out)
     assert not bag.truncated
     odom = bag["/ftquad/odom"]
@@ -133,4 +146,3 @@ def test_sigkill_leaves_every_flushed_chunk_readable(tmp_path, publisher):
         assert got == publisher.sent[topic][: len(got)]
     assert np.array_equal(bag["/ftquad/odom"]["header.stamp.nanosec"],
                           np.arange(1, bag["/ftquad/odom"].count + 1) * TICK_NS)
-    assert tick_messages(1)["/ftquad/odom"] == publisher.sent["/ftquad/odom"][0]

@@ -358,6 +358,7 @@ def test_writer_rejects_bad_options_and_existing_output(tmp_path):
             bag.write("/x", b"\x00\x01\x00\x00", 0)
 
 
+@pytest.mark.ros
 def test_player_cli_reports_a_missing_bag_without_traceback(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "ftquad_sim.bag_player_node", "--ros-args", "-p", f"bag:={tmp_path}/none"],

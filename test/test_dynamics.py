@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from ftquad_sim.dynamics import (
     body_rate_derivative,
     euler_rates,
@@ -123,21 +122,21 @@ def test_zero_input_body_rates_decay_lemma_vi1(vehicle):
     """Lemma VI.1 with p_i = I_i: V = I_x p² + I_y q² + I_z r² has V̇ = −2 k_r |ω|² (the gyroscopic
     terms cancel), so V̇ ≤ −2 (k_r/max I) V and V̇ ≥ −2 (k_r/min I) V: along an RK4 run with zero
     wrench, V(0) e^{−2 k_r t/min I} ≤ V(t) ≤ V(0) e^{−2 k_r t/max I} (= e^{−2 min(k_r/I_i) t})."""
-    I = vehicle.inertia
+    inertia = vehicle.inertia
     kr = vehicle.rotational_drag
     x = hover_state()
     x[3:6] = [2.0, -1.5, 3.0]
     x[0:2] = [0.2, -0.1]
     dt, steps = 0.01, 2000
-    V0 = float(I @ x[3:6] ** 2)
+    V0 = float(inertia @ x[3:6] ** 2)
     Vs = [V0]
     for _ in range(steps):
         x = rk4_step(x, np.zeros(4), dt, vehicle)
-        Vs.append(float(I @ x[3:6] ** 2))
+        Vs.append(float(inertia @ x[3:6] ** 2))
     t = dt * np.arange(steps + 1)
     Vs = np.array(Vs)
-    upper = V0 * np.exp(-2 * kr * t / I.max())
-    lower = V0 * np.exp(-2 * kr * t / I.min())
+    upper = V0 * np.exp(-2 * kr * t / inertia.max())
+    lower = V0 * np.exp(-2 * kr * t / inertia.min())
     assert np.all(Vs <= upper * (1 + 1e-9))
     assert np.all(Vs >= lower * (1 - 1e-9))
     assert np.all(np.diff(Vs) < 0)
@@ -145,7 +144,8 @@ def test_zero_input_body_rates_decay_lemma_vi1(vehicle):
 
 
 def test_rk4_is_fourth_order(vehicle):
-    """Error at T = 1 s vs a fine reference: halving dt divides it by ≈ 2⁴ = 16."""
+    """Error at T = 1 s vs a fine reference (dt = 1/6400): halving dt divides it by ≈ 2⁴ = 16, i.e.
+    the observed order log2(e(dt)/e(dt/2)) is 4 (within 3.7..4.3; it approaches 4 from above)."""
     x0 = hover_state()
     x0[:6] = [0.3, -0.2, 0.5, 1.0, -2.0, 1.5]
     x0[9:12] = [1.0, 0.5, -0.3]
@@ -157,11 +157,11 @@ def test_rk4_is_fourth_order(vehicle):
             x = rk4_step(x, wrench, dt, vehicle)
         return x
 
-    ref = run(1 / 3200)
-    errors = [np.max(np.abs(run(dt) - ref)) for dt in (1 / 25, 1 / 50, 1 / 100)]
-    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
-    for r in ratios:
-        assert 13 < r < 19, (errors, ratios)
+    ref = run(1 / 6400)
+    errors = [np.max(np.abs(run(dt) - ref)) for dt in (1 / 100, 1 / 200, 1 / 400)]
+    orders = [math.log2(errors[0] / errors[1]), math.log2(errors[1] / errors[2])]
+    for p in orders:
+        assert 3.7 < p < 4.3, (errors, orders)
 
 
 def test_batch_dimensions(vehicle, rng):
@@ -214,15 +214,23 @@ def test_plant_counts_saturation(vehicle):
 
 
 def test_motor_lag_first_order_response(vehicle):
-    """Step command f0 → f1 through the lag τ: f(t) = f1 + (f0 − f1) e^{−t/τ}."""
+    """Step command f0 → f1 through the lag τ: f(t) = f1 + (f0 − f1) e^{−t/τ}.
+
+    The plant integrates the lag with RK4, so after k steps it is exactly f1 + (f0 − f1) R(−z)^k,
+    R the RK4 stability polynomial, z = dt/τ; that differs from the exponential by
+    ≈ k z⁵/120 · |f0 − f1| e^{−kz} ≤ 6e-9 N here (z = 0.02, |f0 − f1| ≤ 11 N), hence atol 2e-8."""
     tau = 0.05
     f0 = vehicle.hover_thrust / 4
     plant = Plant(vehicle, RotorParams(time_constant=tau), hover_state())
     np.testing.assert_allclose(plant.rotor_thrust[0], f0)
     f1 = np.array([14.0, 9.0, 11.0, 0.0])
     dt = 0.001
+    z = dt / tau
+    stability = 1 - z + z**2 / 2 - z**3 / 6 + z**4 / 24
     for k in range(1, 201):
         plant.step(f1, dt)
         if k in (1, 10, 50, 200):
-            expected = f1 + (f0 - f1) * math.exp(-k * dt / tau)
-            np.testing.assert_allclose(plant.rotor_thrust[0], expected, rtol=1e-9)
+            exact = f1 + (f0 - f1) * math.exp(-k * z)
+            np.testing.assert_allclose(plant.rotor_thrust[0], exact, rtol=0, atol=2e-8)
+            np.testing.assert_allclose(plant.rotor_thrust[0], f1 + (f0 - f1) * stability**k, rtol=1e-13)
+    assert np.all(np.abs(plant.rotor_thrust[0] - f1) < 0.02 * np.abs(f0 - f1))  # 4 τ: e^-4 ≈ 1.8 %

@@ -27,8 +27,17 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from conftest import GENERIC_VEHICLE, LAM, LINE_POINT, Y, exact, project_path, random_states_near, ref_path
-
+from conftest import (
+    GENERIC_VEHICLE,
+    LAM,
+    LINE_DIRECTION,
+    LINE_POINT,
+    Y,
+    exact,
+    project_path,
+    random_states_near,
+    ref_path,
+)
 from ftquad_control.gains import Gains
 from ftquad_control.nominal_law import NominalLaw
 from ftquad_control.speed_profile import SpeedProfile
@@ -55,11 +64,11 @@ def dependent_torque(failed: int):
     (Tf, the independent torque, Tr), the symbols used)."""
     f = sp.symbols("f1:5", real=True)
     Tf, Tp, Tq, Tr = sp.symbols("Tf Tp Tq Tr", real=True)
-    l, d = K["arm_length"], K["drag_thrust_ratio"]
+    arm, d = K["arm_length"], K["drag_thrust_ratio"]
     eqs = [
         sp.Eq(Tf, f[0] + f[1] + f[2] + f[3]),
-        sp.Eq(Tp, l * (f[3] - f[1])),
-        sp.Eq(Tq, l * (f[2] - f[0])),
+        sp.Eq(Tp, arm * (f[3] - f[1])),
+        sp.Eq(Tq, arm * (f[2] - f[0])),
         sp.Eq(Tr, d * (f[0] - f[1] + f[2] - f[3])),
     ]
     eqs = [e.subs(f[failed - 1], 0) for e in eqs]
@@ -76,7 +85,7 @@ class Model:
 
     def __init__(self, law: str):
         self.law = law
-        l, d = K["arm_length"], K["drag_thrust_ratio"]
+        arm, d = K["arm_length"], K["drag_thrust_ratio"]
         if law == "nominal":
             names = ("tau_p", "tau_q", "tau_r")
             torques = dict(TAU_SYMBOLS)
@@ -90,8 +99,8 @@ class Model:
             )
             # MISSION fact 2 and its M1 analogue, derived above from eq. (2) alone:
             expected = {
-                "M2": l / 2 * (TF - TAU_SYMBOLS["tau_r"] / d),
-                "M1": l / 2 * (TF + TAU_SYMBOLS["tau_r"] / d),
+                "M2": arm / 2 * (TF - TAU_SYMBOLS["tau_r"] / d),
+                "M1": arm / 2 * (TF + TAU_SYMBOLS["tau_r"] / d),
             }[law]
             assert sp.simplify(torques[dep_name] - expected) == 0
         self.input_names = ("u_d",) + names
@@ -124,7 +133,7 @@ class Model:
         self.f = [e.subs(zero) for e in F]
         self.g = [[sp.diff(e, u) for e in F] for u in self.inputs]
         for i, e in enumerate(F):  # the field is affine in the inputs
-            assert sp.expand(e - self.f[i] - sum(gi[i] * u for gi, u in zip(self.g, self.inputs))) == 0
+            assert sp.expand(e - self.f[i] - sum(gi[i] * u for gi, u in zip(self.g, self.inputs, strict=True))) == 0
         self.f_fn = sp.lambdify(X, self.f, "numpy")
         self.g_fn = sp.lambdify(X, self.g, "numpy")
 
@@ -135,19 +144,19 @@ class Model:
         return np.array(self.g_fn(*x), dtype=float)  # (m, 14)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def model(law: str) -> Model:
     return Model(law)
 
 
 def lie(expr: sp.Expr, field, variables) -> sp.Expr:
-    return sp.Add(*[sp.diff(expr, v) * fv for v, fv in zip(variables, field) if fv != 0])
+    return sp.Add(*[sp.diff(expr, v) * fv for v, fv in zip(variables, field, strict=True) if fv != 0])
 
 
 # --- outputs and their chains ---------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def lambda_field(path_name: str) -> sp.Expr:
     """λ̇ of the closest point by the implicit-function theorem on F = σ′·(y − σ) (y → state)."""
     ref = ref_path(path_name)
@@ -159,12 +168,12 @@ def lambda_field(path_name: str) -> sp.Expr:
     return -(dF_dy[0] * VX + dF_dy[1] * VY + dF_dy[2] * VZ) / dF_dlam
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def lambda_field_fn(path_name: str):
     return sp.lambdify(list(X) + [LAM], lambda_field(path_name), "numpy")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def lambda_gradient(path_name: str):
     """∂λ*/∂y = −(∂F/∂y)/(∂F/∂λ), sympy in (POS, LAM)."""
     ref = ref_path(path_name)
@@ -177,7 +186,7 @@ def lambda_gradient(path_name: str):
 def output_expr(path_name: str, output: str) -> tuple[sp.Expr, bool]:
     """(expression in X and possibly LAM, whether it uses the augmented λ)."""
     ref = ref_path(path_name)
-    to_state = dict(zip(Y, POS))
+    to_state = dict(zip(Y, POS, strict=True))
     if output in ("a1", "a2"):
         return ref.s[int(output[1]) - 1].subs(to_state), False
     if output.startswith("coord"):
@@ -191,7 +200,7 @@ def output_expr(path_name: str, output: str) -> tuple[sp.Expr, bool]:
     raise KeyError(output)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def chain(path_name: str, output: str, order: int):
     """Symbolic L_f^0..L_f^(order−1) of the output and the gradient of L_f^(order−1).
 
@@ -216,13 +225,13 @@ def chain(path_name: str, output: str, order: int):
     return chain_exprs, grad, uses_lam, fn
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def y_gradient_fn(path_name: str, output: str):
     """d(output)/dy at (x, λ*) as a lambdified function: rows dα_j, dπ of the triple product."""
     expr, uses_lam = output_expr(path_name, output)
     grad = [sp.diff(expr, v) for v in POS]
     if uses_lam:
-        dlam = [g.subs(dict(zip(Y, POS))) for g in lambda_gradient(path_name)]
+        dlam = [g.subs(dict(zip(Y, POS, strict=True))) for g in lambda_gradient(path_name)]
         grad = [grad[i] + sp.diff(expr, LAM) * dlam[i] for i in range(3)]
     return sp.lambdify(list(X) + [LAM], grad, "numpy")
 
@@ -257,7 +266,7 @@ def closest_lambda(path_name: str, x: np.ndarray, lam_near: float) -> float:
     return ref.closest_lambda(x[6:9], lam_near)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def line_normals() -> np.ndarray:
     """The project's line s is N (y − p) for SOME normal pair N (a free choice); read N by probing
     α at p + e_i with the nominal law, then every Lie derivative is checked against N · L_f^k h."""
@@ -309,7 +318,7 @@ def reference(path_name: str, law: str, x: np.ndarray, lam: float):
     return np.array(chains), np.array(rows), np.array(grads)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def comparison(path_name: str, law: str):
     """Project linearization and the symbolic reference at N_STATES random states."""
     seed = 1000 + PATHS.index(path_name) * 10 + LAWS.index(law)
@@ -326,6 +335,14 @@ def comparison(path_name: str, law: str):
 # --- tests ---------------------------------------------------------------------------------------------------
 
 
+def test_line_normals_probe():
+    """The probed line map N has rank 2 and annihilates the direction (s vanishes on the line)."""
+    N = line_normals()
+    u = np.asarray(LINE_DIRECTION) / np.linalg.norm(LINE_DIRECTION)
+    assert np.linalg.svd(N, compute_uv=False)[1] > 0.1
+    np.testing.assert_allclose(N @ u, 0, atol=1e-12)
+
+
 @pytest.mark.parametrize("law", LAWS)
 def test_input_order_matches_model(law):
     assert make_law(law, "paper_curve").input_names == model(law).input_names
@@ -333,11 +350,11 @@ def test_input_order_matches_model(law):
 
 def test_dependent_torques_from_eq2():
     """Fact 2 (M2) and the M1 analogue, both from eq. (2) with one thrust zeroed (sympy solve)."""
-    l, d = K["arm_length"], K["drag_thrust_ratio"]
+    arm, d = K["arm_length"], K["drag_thrust_ratio"]
     name, expr, (Tf, Tp, Tq, Tr) = dependent_torque(2)
-    assert name == "tau_p" and sp.simplify(expr - l / 2 * (Tf - Tr / d)) == 0
+    assert name == "tau_p" and sp.simplify(expr - arm / 2 * (Tf - Tr / d)) == 0
     name, expr, (Tf, Tp, Tq, Tr) = dependent_torque(1)
-    assert name == "tau_q" and sp.simplify(expr - l / 2 * (Tf + Tr / d)) == 0
+    assert name == "tau_q" and sp.simplify(expr - arm / 2 * (Tf + Tr / d)) == 0
 
 
 def test_lower_chain_is_law_independent():
@@ -401,8 +418,8 @@ def test_nominal_yaw_row(path_name):
     exprs = chain(path_name, "psi", 2)[0]
     for gi in model("nominal").g:
         assert sp.simplify(lie(exprs[0], gi + [0], list(X) + [LAM])) == 0
-    ref_chain, ref_rows = zip(*(evaluate_chain(path_name, "psi", "nominal", x, 0.0, order=2) for x in xs))
-    ref_chain, ref_rows = np.array(ref_chain), np.array(ref_rows)
+    pairs = [evaluate_chain(path_name, "psi", "nominal", x, 0.0, order=2) for x in xs]
+    ref_chain, ref_rows = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
     assert_close(lin.zeta[:, 0], ref_chain[:, 0], what="psi")
     assert_close(lin.zeta[:, 1], ref_chain[:, 1], what="L_f psi")
     assert_close(lin.drift[:, 3], ref_chain[:, 2], what="L_f^2 psi")
@@ -438,8 +455,8 @@ def test_internal_coordinates_m2(path_name):
     """μ1 = ψ, μ2 = −p/I_z − l r/(2 I_x d) (eq. 13, L read as l); dμ·g_i ≡ 0; μ̇ = L_f μ."""
     xs, lam_star, lin, *_ = comparison(path_name, "M2")
     mdl = model("M2")
-    l, d, Ix, Iz = K["arm_length"], K["drag_thrust_ratio"], K["inertia_x"], K["inertia_z"]
-    mu = [PSI, -P / Iz - l * R / (2 * Ix * d)]
+    arm, d, Ix, Iz = K["arm_length"], K["drag_thrust_ratio"], K["inertia_x"], K["inertia_z"]
+    mu = [PSI, -P / Iz - arm * R / (2 * Ix * d)]
     for mu_k in mu:
         for gi in mdl.g:
             assert sp.simplify(lie(mu_k, gi, list(X))) == 0
@@ -458,18 +475,18 @@ def test_mu2_dot_vs_printed_eq17():
     Printed (17): μ̇2 = −l x13/(2 I_x I_z) + l k_r x6/(2 I_x I_z d) + (k_r x4 + x5 x6 (I_x − I_z))/(I_x I_z).
     Consistent:   ... + (k_r x4 + x5 x6 (I_z − I_x))/(I_x I_z)          (I_y = I_x).
     """
-    Ix, Iy, Iz, l, d, kr = sp.symbols("I_x I_y I_z l d k_r", positive=True)
+    Ix, Iy, Iz, arm, d, kr = sp.symbols("I_x I_y I_z l d k_r", positive=True)
     tq, tr = sp.symbols("tau_q tau_r", real=True)
-    tp = l / 2 * (TF - tr / d)
+    tp = arm / 2 * (TF - tr / d)
     pdot = (-(Iz - Iy) * Q * R - kr * P + tp) / Ix
     qdot = (-(Ix - Iz) * P * R - kr * Q + tq) / Iy
     rdot = (-(Iy - Ix) * P * Q - kr * R + tr) / Iz
-    mu2 = -P / Iz - l * R / (2 * Ix * d)
+    mu2 = -P / Iz - arm * R / (2 * Ix * d)
     mu2_dot = sp.diff(mu2, P) * pdot + sp.diff(mu2, Q) * qdot + sp.diff(mu2, R) * rdot
     assert sp.simplify(sp.diff(mu2_dot, tq)) == 0 and sp.simplify(sp.diff(mu2_dot, tr)) == 0
     mu2_dot = sp.simplify(mu2_dot.subs(Iy, Ix))
-    printed = -l * TF / (2 * Ix * Iz) + l * kr * R / (2 * Ix * Iz * d) + (kr * P + Q * R * (Ix - Iz)) / (Ix * Iz)
-    corrected = -l * TF / (2 * Ix * Iz) + l * kr * R / (2 * Ix * Iz * d) + (kr * P + Q * R * (Iz - Ix)) / (Ix * Iz)
+    printed = -arm * TF / (2 * Ix * Iz) + arm * kr * R / (2 * Ix * Iz * d) + (kr * P + Q * R * (Ix - Iz)) / (Ix * Iz)
+    corrected = -arm * TF / (2 * Ix * Iz) + arm * kr * R / (2 * Ix * Iz * d) + (kr * P + Q * R * (Iz - Ix)) / (Ix * Iz)
     assert sp.simplify(mu2_dot - corrected) == 0
     assert sp.simplify(mu2_dot - printed - 2 * Q * R * (Iz - Ix) / (Ix * Iz)) == 0
 

@@ -13,11 +13,10 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from conftest import LAM, Y, RefPath, project_path, ref_path
-from scipy.integrate import quad
-
+from conftest import LAM, RefPath, Y, project_path, ref_path
 from ftquad_control.jets import Jet
 from ftquad_control.paths import path_from_params
+from scipy.integrate import quad
 
 T = sp.Symbol("t", real=True)
 
@@ -305,7 +304,7 @@ def test_global_projection_finds_true_closest_point(name):
         keep = np.linalg.norm(radial, axis=1) > 0.3
         pts = pts[keep]
     lam_code = path.project(pts.T)
-    for y, lc in zip(pts, lam_code):
+    for y, lc in zip(pts, lam_code, strict=True):
         d2 = np.sum((curve - y) ** 2, axis=1)
         best = grid[np.argmin(d2)]
         lam_bf = ref.closest_lambda(y, best, half_width=2 * (hi - lo) / 400_000)

@@ -145,7 +145,7 @@ PARAMS: tuple[ParamSpec, ...] = (
        "diagnosed: announce what the residual detector finds.", constraints="injected, diagnosed"),
     _p("diagnoser.window", _I, None, "W, control periods in the residual window (default 10).", 1, 100000, "≥ 1"),
     _p("diagnoser.persistence", _I, None, "P, consecutive ticks the test must hold (default 3).", 1, 100000, "≥ 1"),
-    _p("diagnoser.min_loss", _D, None, "Lowest lost thrust fraction announced (default 0.5).", 0.0, 1.0, "(0, 1]"),
+    _p("diagnoser.min_loss", _D, None, "Lowest lost thrust fraction announced (default 0.45).", 0.0, 1.0, "(0, 1]"),
     _p("diagnoser.min_match", _D, None, "Lowest explained residual fraction (default 0.8).", 0.0, 1.0, "[0, 1]"),
     _p("diagnoser.min_significance", _D, None, "Lowest significance, noise stds (default 8).", 0.0, None, "≥ 0"),
     _p("diagnoser.body_rate_noise", _D, None, "σ of measured body rates assumed, rad/s (default noise.body_rate).",
@@ -174,6 +174,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("sim.step", _D, None, "Plant RK4 step, s (default 0.001).", 0.0, 0.1, "(0, 0.1]"),
     _p("sim.duration", _D, None, "Scenario length, s (default 60).", 0.0, 1e6, "(0, 1e6]"),
     _p("sim.divergence_distance", _D, None, "Run ends as diverged beyond this transversal error, m (default 50).",
+       0.0, None, "> 0"),
+    _p("sim.max_body_rate", _D, None, "Run ends as tumbling beyond this body rate, rad/s (default 100).",
        0.0, None, "> 0"),
     _p("sim.lockstep", _B, True, "true: the plant advances when every peer answered the latest tick; "
        "false: paced by sim.real_time_factor."),

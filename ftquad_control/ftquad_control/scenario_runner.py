@@ -443,6 +443,18 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         "/ftquad/wrench_cmd": collector.wrenches,
         "/ftquad/controller_status": collector.status,
     }
+    unanswered = 0
+    if not validated.settings.lockstep:
+        # Paced: the follower answers the newest state and skips older ones; the plant holds the
+        # last command meanwhile, so the controller-side histories hold their last value too.
+        for store in (collector.commands, collector.wrenches, collector.status):
+            unanswered = max(unanswered, sum(s not in store for s in stamps))
+            held = store[min(store)] if store else None
+            for s in stamps:
+                if s in store:
+                    held = store[s]
+                elif held is not None:
+                    store[s] = held
     for name, store in sources.items():
         lost = [s for s in stamps if s not in store]
         if lost:
@@ -501,6 +513,7 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         switch_time=switch_time,
         expected_yaw_rate=expected_hover_yaw_rate(scenario),
     )
+    metrics["ros_unanswered_ticks"] = unanswered
     if fs is not None:
         metrics.update({
             "ros_announce_mode": fs.announce_mode,

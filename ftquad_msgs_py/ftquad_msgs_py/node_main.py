@@ -28,7 +28,16 @@ def make_executor(kind: str | None = None, context=None):
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
-        return EventsExecutor(context=context)
+        # It calls faulthandler.enable(), which needs a real stderr (pytest's capture has none).
+        saved = sys.stderr
+        try:
+            sys.stderr.fileno()
+        except (AttributeError, OSError, ValueError):
+            sys.stderr = sys.__stderr__
+        try:
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = saved
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)

@@ -31,7 +31,7 @@ def _rotor(i: int) -> str:
 
 
 def _fmt(value: float | None, unit: str) -> str:
-    return "—" if value is None else f"{value:.4g} {unit}"
+    return "—" if value is None else f"{value:.4g} {unit}".rstrip()
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,12 @@ class RotorHealthRecord:
     NAME = "ftquad/rotor_health"
 
     def level(self) -> int:
-        return ERROR if min(self.health) == 0 else (WARN if min(self.health) < 1 else OK)
+        if any(h == 0 for h in self.health):
+            return ERROR
+        return OK if all(h >= 1 for h in self.health) else WARN
 
     def summary(self) -> str:
-        bad = [f"M{i + 1} {h:.3g}" for i, h in enumerate(self.health) if h < 1]
+        bad = [f"M{i + 1} {h:.3g}" for i, h in enumerate(self.health) if not h >= 1]
         return "all rotors healthy" if not bad else "degraded: " + ", ".join(bad)
 
 
@@ -89,7 +91,7 @@ class DiagnosisRecord:
 
     def summary(self) -> str:
         if self.announced_rotor:
-            return f"{_rotor(self.announced_rotor)} failed (announced at {self.announced_time:.4g} s)"
+            return f"{_rotor(self.announced_rotor)} failed (announced at {_fmt(self.announced_time, 's')})"
         return "no fault announced"
 
 
@@ -139,7 +141,7 @@ class FaultStatusRecord:
     def summary(self) -> str:
         parts = []
         if self.injected_rotor:
-            parts.append(f"injected {_rotor(self.injected_rotor)} health {self.injected_health:.3g} "
+            parts.append(f"injected {_rotor(self.injected_rotor)} health {_fmt(self.injected_health, '')} "
                          f"at {_fmt(self.injected_time, 's')}")
         if self.detected_rotor:
             parts.append(f"detected {_rotor(self.detected_rotor)} at {_fmt(self.detected_time, 's')} "
@@ -147,7 +149,7 @@ class FaultStatusRecord:
         if self.announced_rotor:
             parts.append(f"announced {_rotor(self.announced_rotor)} at {_fmt(self.announced_time, 's')}")
         if self.recovered_time is not None:
-            parts.append(f"recovered at {self.recovered_time:.4g} s")
+            parts.append(f"recovered at {_fmt(self.recovered_time, 's')}")
         if self.false_alarms:
             parts.append(f"{self.false_alarms} false alarm(s)")
         return "; ".join(parts) if parts else "no fault"
@@ -231,8 +233,8 @@ class SimStatusRecord:
 
     def summary(self) -> str:
         if self.state == "ended":
-            return f"ended ({self.reason}) at {self.sim_time:.4g} s: {self.detail}"
-        return f"{self.state} at {self.sim_time:.4g} s"
+            return f"ended ({self.reason}) at {_fmt(self.sim_time, 's')}: {self.detail}"
+        return f"{self.state} at {_fmt(self.sim_time, 's')}"
 
 
 #: Record classes by DiagnosticStatus name.

@@ -844,8 +844,9 @@ def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
             log_time, publish_time = log_time[order], publish_time[order]
         try:
             fields = _decode_topic(topic, datas) if n else {}
-            _derive(topic.type, fields)
-        except (SchemaError, struct.error, IndexError, ValueError, UnicodeDecodeError) as exc:
+            if n:
+                _derive(topic.type, fields)
+        except (SchemaError, struct.error, IndexError, KeyError, ValueError, UnicodeDecodeError) as exc:
             msg = f"{name} ({topic.type}): not decoded: {exc}"
             warnings.append(msg)
             _LOG.warning(msg)

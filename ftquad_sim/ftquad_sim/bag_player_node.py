@@ -28,14 +28,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag_reader import BagError, BagReader
-from .bag_recorder_node import import_message_type
+from .bag_recorder_node import _number, import_message_type
 
 __all__ = ["BagPlayer", "PlayerConfig", "adapt_offer_qos", "main"]
 
@@ -131,12 +132,13 @@ class BagPlayer(Node):
         d = PlayerConfig.__dataclass_fields__
 
         def declare(name: str, description: str, **extra):
+            if isinstance(d[name].default, float):  # also accept an integer (``-p rate:=2``)
+                extra = {"dynamic_typing": True}
             return self.declare_parameter(
                 name, d[name].default, ParameterDescriptor(description=description, read_only=True, **extra)).value
 
         bag = declare("bag", "bag directory, metadata.yaml or .mcap file")
-        rate = declare("rate", "playback speed factor",
-                       floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1000.0)])
+        rate = declare("rate", "playback speed factor, in (0, 1000]")
         offset = declare("start_offset", "skip this much of the bag's start, s (log time)")
         topics = self.declare_parameter(
             "topics", Parameter.Type.STRING_ARRAY,
@@ -147,9 +149,9 @@ class BagPlayer(Node):
         delay = declare("delay", "wait before the first message, s (wall)")
         depth = declare("queue_depth", "publisher history depth",
                         integer_range=[IntegerRange(from_value=1, to_value=1_000_000)])
-        return PlayerConfig(bag=str(bag), rate=float(rate), start_offset=float(offset),
+        return PlayerConfig(bag=str(bag), rate=_number("rate", rate), start_offset=_number("start_offset", offset),
                             topics=tuple(topics or ()), loop=bool(loop), clock=bool(clock),
-                            delay=float(delay), queue_depth=int(depth))
+                            delay=_number("delay", delay), queue_depth=int(depth))
 
     # -- playback -----------------------------------------------------------------------------
 
@@ -224,7 +226,7 @@ def main(args: list[str] | None = None) -> int:
             raise node.error
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (BagError, ValueError) as exc:
+    except (BagError, ValueError, ParameterException) as exc:
         print(f"bag_player: error: {exc}", file=sys.stderr)
         code = 2
     finally:

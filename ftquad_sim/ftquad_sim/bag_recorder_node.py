@@ -48,8 +48,9 @@ from typing import Any
 
 import rclpy
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -193,6 +194,8 @@ class BagRecorder(Node):
         d = RecorderConfig()
 
         def declare(name: str, default, description: str, **extra):
+            if isinstance(default, float):  # also accept an integer (``-p flush_period:=1``)
+                extra = {"dynamic_typing": True}
             return self.declare_parameter(
                 name, default, ParameterDescriptor(description=description, read_only=True, **extra)).value
 
@@ -203,16 +206,14 @@ class BagRecorder(Node):
                                 type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
                                 dynamic_typing=False)).value
         prefix = declare("topic_prefix", d.topic_prefix, "prefix of automatically recorded topics")
-        discovery = declare("discovery_period", d.discovery_period, "graph polling period, s (wall)",
-                            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)])
+        discovery = declare("discovery_period", d.discovery_period, "graph polling period, s (wall), 0.01..60")
         depth = declare("queue_depth", d.queue_depth, "subscription history depth",
                         integer_range=[IntegerRange(from_value=1, to_value=1_000_000)])
         compression = declare("compression", d.compression, "chunk compression: zstd, lz4 or none")
         chunk = declare("chunk_size", d.chunk_size, "chunk size before compression, bytes",
                         integer_range=[IntegerRange(from_value=1024, to_value=1 << 30)])
         flush = declare("flush_period", d.flush_period,
-                        "longest wall time a message waits in an open chunk, s (bounds SIGKILL loss)",
-                        floating_point_range=[FloatingPointRange(from_value=0.01, to_value=3600.0)])
+                        "longest wall time a message waits in an open chunk, s (bounds SIGKILL loss), 0.01..3600")
         size = declare("max_bag_size", d.max_bag_size, "split at this file size, bytes (0: no split)")
         duration = declare("max_bag_duration", d.max_bag_duration, "split at this log-time span, s (0: no split)")
         overwrite = declare("overwrite", d.overwrite, "replace an existing output directory")
@@ -226,9 +227,10 @@ class BagRecorder(Node):
                                 type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True)).value
         return RecorderConfig(
             output=str(output), topics=tuple(topics or ()), topic_prefix=str(prefix),
-            discovery_period=float(discovery), queue_depth=int(depth), compression=str(compression),
-            chunk_size=int(chunk), flush_period=float(flush), max_bag_size=int(size),
-            max_bag_duration=float(duration), overwrite=bool(overwrite),
+            discovery_period=_number("discovery_period", discovery), queue_depth=int(depth),
+            compression=str(compression),
+            chunk_size=int(chunk), flush_period=_number("flush_period", flush), max_bag_size=int(size),
+            max_bag_duration=_number("max_bag_duration", duration), overwrite=bool(overwrite),
             params_files=tuple(files or ()), custom_data=tuple(custom or ()))
 
     def _attach_parameters(self, overrides: dict) -> None:
@@ -327,11 +329,22 @@ class BagRecorder(Node):
             self.destroy_subscription(sub)
         self.bag.close()
         counts = ", ".join(f"{n} {t.message_count}" for n, t in self.bag.topics.items())
-        self.get_logger().info(f"bag {self.bag.path} closed: {self.bag.message_count} messages ({counts})")
+        text = f"bag {self.bag.path} closed: {self.bag.message_count} messages ({counts})"
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after SIGINT the context is shut down: no /rosout any more
+            print(f"[bag_recorder] {text}", file=sys.stderr)
 
     def destroy_node(self) -> None:
         self.close()
         super().destroy_node()
+
+
+def _number(name: str, value: Any) -> float:
+    """A float parameter's value (integers accepted); ValueError names the parameter."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name}: expected a number, got {value!r}")
+    return float(value)
 
 
 def _plain(value: Any) -> Any:
@@ -356,7 +369,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (BagWriterError, ValueError) as exc:
+    except (BagWriterError, ValueError, ParameterException) as exc:
         print(f"bag_recorder: error: {exc}", file=sys.stderr)
         code = 2
     finally:

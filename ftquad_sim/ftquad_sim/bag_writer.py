@@ -28,9 +28,11 @@ No rclpy import: QoS profiles are plain dicts (see :func:`qos_profile_to_dict`).
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import re
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -332,8 +334,16 @@ class _Topic:
     pending: int = 0     # messages in the open chunk
 
 
+def _locked(method):
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return wrapper
+
+
 class BagWriter:
-    """Writes a rosbag2-compatible MCAP bag directory.
+    """Writes a rosbag2-compatible MCAP bag directory (thread-safe).
 
     Usage::
 
@@ -403,6 +413,7 @@ class BagWriter:
         self._mcap: McapWriter | None = None
         self._closed = False
         self._last_flush = time.monotonic()
+        self._lock = threading.RLock()  # callbacks of a multi-threaded executor may write concurrently
         self._open_file()
         self._write_metadata_yaml()
 
@@ -423,6 +434,7 @@ class BagWriter:
         """Messages written, including those in the open chunk."""
         return sum(f.message_count for f in self._files) + self._pending_count
 
+    @_locked
     def create_topic(
         self,
         name: str,
@@ -437,7 +449,10 @@ class BagWriter:
         :raises BagWriterError: if the topic exists with another type or the type is unknown.
         """
         self._check_open()
-        type_name = normalize_type_name(type_name)
+        try:
+            type_name = normalize_type_name(type_name)
+        except LookupError as exc:
+            raise BagWriterError(f"topic {name}: {exc}") from None
         if name in self._topics:
             existing = self._topics[name]
             if existing.meta.type != type_name:
@@ -458,6 +473,7 @@ class BagWriter:
         self._write_metadata_yaml()
         return meta
 
+    @_locked
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
               sequence: int = 0) -> None:
         """Write one message (its CDR bytes) to a created topic.
@@ -490,6 +506,7 @@ class BagWriter:
         if self._pending_bytes >= self.chunk_size:
             self.flush()
 
+    @_locked
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream",
                        log_time_ns: int = 0) -> None:
         """Store a file in the current .mcap (an MCAP attachment; rosbag2 ignores them, Foxglove
@@ -501,6 +518,7 @@ class BagWriter:
                                   data=bytes(data))
         self._stream.flush()
 
+    @_locked
     def flush(self) -> None:
         """Close the open chunk (if it has messages), hand the bytes to the kernel, and rewrite
         metadata.yaml for what is now in closed chunks. Splits the file if it is over size."""
@@ -516,6 +534,7 @@ class BagWriter:
             self._split()
         self._write_metadata_yaml()
 
+    @_locked
     def flush_if_older(self, period_s: float) -> bool:
         """:meth:`flush` if messages are pending and the last flush is ``period_s`` ago."""
         if self._pending_count and time.monotonic() - self._last_flush >= period_s:
@@ -523,6 +542,7 @@ class BagWriter:
             return True
         return False
 
+    @_locked
     def close(self) -> None:
         """Finish the current file (summary, footer, ``rosbag2`` metadata record) and write the
         final metadata.yaml. Idempotent."""

@@ -20,7 +20,7 @@ from .plant import Plant
 from .rotors import RotorParams
 from .vehicle import VehicleParams
 
-__all__ = ["PlantConstants", "plant_constants", "PlantScratch", "new_plant_scratch", "plant_step", "CompiledPlant"]
+__all__ = ["PlantConstants", "plant_constants", "new_plant_scratch", "plant_step", "CompiledPlant"]
 
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 
@@ -55,18 +55,15 @@ def plant_constants(vehicle: VehicleParams, rotors: RotorParams) -> PlantConstan
     )
 
 
-class PlantScratch(NamedTuple):
-    command: np.ndarray  # (4,)
-    wrench: np.ndarray  # (4,)
-    xs: np.ndarray  # (12,) stage state
-    fs: np.ndarray  # (4,) stage rotor thrust
-    kx: np.ndarray  # (4, 12) stage derivatives
-    kf: np.ndarray  # (4, 4)
+# Scratch rows of plant_step, ws (PLANT_SCRATCH_ROWS, 12): one array, since numba's compile time
+# grows with the number of arrays a function receives.
+_COMMAND, _WRENCH, _XS, _FS, _KX, _KF = 0, 1, 2, 3, 4, 8  # _KX, _KF: 4 rows each (RK4 stages)
+PLANT_SCRATCH_ROWS = 12
 
 
 @jit
 def new_plant_scratch():
-    return PlantScratch(np.zeros(4), np.zeros(4), np.zeros(12), np.zeros(4), np.zeros((4, 12)), np.zeros((4, 4)))
+    return np.zeros((PLANT_SCRATCH_ROWS, 12))
 
 
 @jit
@@ -96,14 +93,14 @@ def state_derivative(x, wrench, pc, out):
 
 
 @jit
-def _stage(pc, x, f, health, command, kx, kf, ws):
+def _stage(pc, x, f, health, command, kx, kf, wrench):
     """One RK4 stage: ẋ and ḟ at (x, f) with the command held (Plant._derivative)."""
     for j in range(4):
         acc = 0.0
         for i in range(4):
             acc += (f[i] * health[i]) * pc.mixer[j, i]
-        ws.wrench[j] = acc
-    state_derivative(x, ws.wrench, pc, kx)
+        wrench[j] = acc
+    state_derivative(x, wrench, pc, kx)
     for i in range(4):
         kf[i] = (command[i] - f[i]) / pc.time_constant if pc.time_constant > 0 else 0.0
 
@@ -112,7 +109,7 @@ def _stage(pc, x, f, health, command, kx, kf, ws):
 def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws):
     """Advance one vehicle dt seconds (Plant.step): x (12,), rotor_thrust (4,) and
     saturated_steps (4,) in place; the command (4,) is clipped to the rotor limits."""
-    command = ws.command
+    command, wrench = ws[_COMMAND], ws[_WRENCH]
     for i in range(4):
         c = min(max(command_in[i], pc.thrust_min), pc.thrust_max)
         if c != command_in[i]:
@@ -120,14 +117,14 @@ def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws)
         command[i] = c
         if pc.time_constant == 0:
             rotor_thrust[i] = c
-    kx, kf, xs, fs = ws.kx, ws.kf, ws.xs, ws.fs
-    _stage(pc, x, rotor_thrust, health, command, kx[0], kf[0], ws)
+    kx, kf, xs, fs = ws[_KX:_KX + 4], ws[_KF:_KF + 4], ws[_XS], ws[_FS]
+    _stage(pc, x, rotor_thrust, health, command, kx[0], kf[0], wrench)
     for s, h in ((1, 0.5), (2, 0.5), (3, 1.0)):
         for j in range(12):
             xs[j] = x[j] + h * dt * kx[s - 1, j]
         for j in range(4):
             fs[j] = rotor_thrust[j] + h * dt * kf[s - 1, j]
-        _stage(pc, xs, fs, health, command, kx[s], kf[s], ws)
+        _stage(pc, xs, fs, health, command, kx[s], kf[s], wrench)
     for j in range(12):
         x[j] = x[j] + (dt / 6.0) * (kx[0, j] + 2 * kx[1, j] + 2 * kx[2, j] + kx[3, j])
     if pc.time_constant > 0:

@@ -36,7 +36,7 @@ m = ⌈W·min_loss/a⌉ and the decision after ``persistence`` − 1 more ticks:
     nominal latency L(a) = (⌈W·min_loss/a⌉ + P − 1)·T,        bound L_max = (W + P − 1)·T
 
 (the bound holds for losses a clearly above min_loss, when the full-window estimate passes every
-test). With the defaults (W = 10, P = 3, min_loss = 0.5, T = 2 ms): a total loss is announced
+test). With the defaults (W = 10, P = 3, min_loss = 0.45, T = 2 ms): a total loss is announced
 14 ms after injection, the bound is 24 ms. Losses a < min_loss are not announced (the nominal law
 still flies them); a rotor commanded to zero thrust has no signature and cannot be diagnosed
 (so recovery of a rotor the three-rotor law has switched off is not observable here).
@@ -76,7 +76,7 @@ class DiagnoserParams:
 
     window: int = 10
     persistence: int = 3
-    min_loss: float = 0.5
+    min_loss: float = 0.45
     min_match: float = 0.8
     min_significance: float = 8.0
     body_rate_noise: float = 0.0

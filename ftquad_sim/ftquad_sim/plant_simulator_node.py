@@ -17,8 +17,10 @@ Modes (``sim.lockstep``):
   the latest command and health received (the last command is held when none is new).
 
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
-error beyond ``sim.divergence_distance`` (``diverged``), on a non-finite state (``non_finite``) or
-a command that cannot be applied (``invalid_command``); ``/ftquad/sim_status`` (latched) says
+error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
+``sim.max_body_rate`` (``tumbling``, checked at every tick as the headless runner does), on a
+non-finite state (``non_finite``; the non-finite state is never published) or a command that
+cannot be applied (``invalid_command``); ``/ftquad/sim_status`` (latched) says
 which. ``sim.exit_on_end: true`` makes the node exit then (status 0 if completed). With
 ``sim.autostart: false`` the plant waits for a call of its ``~/start`` service (std_srvs/Trigger)
 before the first tick (the scenario runner uses this to start once every subscriber is up).
@@ -268,9 +270,10 @@ class PlantSimulatorNode(Node):
             )
             self._tick_started = time.monotonic()
         else:
-            self.get_logger().info(f"tick {self.tick} (t = {self.sim_time:.6g} s) unanswered "
-                                   f"(missing {', '.join(self._missing_answers())}); sending it again",
-                                   throttle_duration_sec=2.0)
+            # At tick 0 the peers' subscriptions may still be matching: expected, not worth a line.
+            log = self.get_logger().debug if self.tick == 0 else self.get_logger().info
+            log(f"tick {self.tick} (t = {self.sim_time:.6g} s) unanswered "
+                f"(missing {', '.join(self._missing_answers())}); sending it again")
         clock, odom, truth = self._tick_msgs
         self._pub["clock"].publish(clock)
         self._pub["ground_truth"].publish(truth)
@@ -303,6 +306,11 @@ class PlantSimulatorNode(Node):
             self.plant.set_health(health)
             self.get_logger().info(f"rotor health from t = {self.sim_time:.6g} s: {health.tolist()}")
         self._pub["rotor_thrust"].publish(cv.rotor_message(self.plant.applied_thrusts()[0], s))
+        rate = float(np.max(np.abs(self.plant.state[0, 3:6])))
+        if rate > self.scenario.max_body_rate:
+            self._end("tumbling", f"a body rate of {rate:.4g} rad/s exceeds sim.max_body_rate = "
+                                  f"{self.scenario.max_body_rate} rad/s at t = {self.sim_time:.6g} s")
+            return
         if self.tick >= self.steps:
             self._end("completed", f"ran the whole scenario ({self.scenario.duration} s)")
             return

@@ -12,34 +12,34 @@ from __future__ import annotations
 import numpy as np
 
 from ..transverse_feedback import LawOutput, Linearization
-from .follower_kernel import FollowerData, FollowerState, follower_step, law_batch, new_command_record
-from .law_kernel import LawRecord, law_data, new_record
+from . import layout as L
+from .follower_kernel import FollowerData, follower_step, law_batch
+from .law_kernel import law_data
 
 __all__ = ["CompiledLaw", "CompiledFollowerCore", "linearization_from_record"]
 
 
-def linearization_from_record(rec: LawRecord, idx, nominal: bool, input_names: tuple[str, ...],
+def linearization_from_record(rec: np.ndarray, status: np.ndarray, nominal: bool, input_names: tuple[str, ...],
                               solved: bool = True) -> Linearization:
-    """The Linearization of the states ``idx`` (index array or slice) of a kernel record; its status
-    includes what the solve found (as after ``control``) when ``solved``, else as ``linearize``."""
+    """The Linearization of kernel records rec (n, RECORD_SIZE) and status (n, 2); its status includes
+    what the solve found (as after ``control``) when ``solved``, else it is that of ``linearize``."""
     m = 4 if nominal else 3
-    xi = rec.xi[idx]
-    n = xi.shape[0]
+    n = rec.shape[0]
     empty = np.zeros((n, 0))
     return Linearization(
-        xi=xi,
-        eta=rec.eta[idx],
-        zeta=rec.zeta[idx] if nominal else empty,
-        mu=empty if nominal else rec.mu[idx],
-        mu_dot=empty if nominal else rec.mu_dot[idx],
-        drift=rec.drift[idx, :m],
-        decoupling=rec.decoupling[idx, :m, :m],
-        det=rec.det[idx],
+        xi=rec[:, L.R_XI:L.R_XI + 8].reshape(n, 2, 4),
+        eta=rec[:, L.R_ETA:L.R_ETA + 4],
+        zeta=rec[:, L.R_ZETA:L.R_ZETA + 2] if nominal else empty,
+        mu=empty if nominal else rec[:, L.R_MU:L.R_MU + 2],
+        mu_dot=empty if nominal else rec[:, L.R_MU_DOT:L.R_MU_DOT + 2],
+        drift=rec[:, L.R_DRIFT:L.R_DRIFT + m],
+        decoupling=rec[:, L.R_D:L.R_D + 16].reshape(n, 4, 4)[:, :m, :m],
+        det=rec[:, L.R_DET],
         input_names=input_names,
-        lam=rec.lam[idx],
-        tube_margin=rec.tube_margin[idx],
-        distance=rec.distance[idx],
-        status=(rec.status if solved else rec.lin_status)[idx],
+        lam=rec[:, L.R_LAM],
+        tube_margin=rec[:, L.R_TUBE],
+        distance=rec[:, L.R_DIST],
+        status=status[:, L.ST_STATUS if solved else L.ST_LINEARIZED].copy(),
     )
 
 
@@ -63,27 +63,32 @@ class CompiledLaw:
             self.mu2_normal = law.mu2_normal
         self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits)
 
-    def _run(self, x: np.ndarray, lam_guess) -> tuple[LawRecord, int]:
+    def _run(self, x: np.ndarray, lam_guess) -> tuple[np.ndarray, np.ndarray]:
         x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
         n = x.shape[0]
         if lam_guess is None:
             guess = np.full(n, np.nan)
         else:
             guess = np.ascontiguousarray(np.broadcast_to(np.asarray(lam_guess, dtype=float), (n,)))
-        rec = new_record(n)
-        law_batch(self.data, self.mode, x, guess, rec)
-        return rec, n
+        rec = np.empty((n, L.RECORD_SIZE))
+        status = np.empty((n, 2), dtype=np.int64)
+        law_batch(self.data, self.mode, x, guess, rec, status)
+        return rec, status
 
     def linearize(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> Linearization:
-        rec, _ = self._run(x, lam_guess)
-        return linearization_from_record(rec, slice(None), self.mode == 0, self.input_names, solved=False)
+        rec, status = self._run(x, lam_guess)
+        return linearization_from_record(rec, status, self.mode == 0, self.input_names, solved=False)
 
     def control(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> LawOutput:
-        rec, _ = self._run(x, lam_guess)
+        rec, status = self._run(x, lam_guess)
         m = 4 if self.mode == 0 else 3
-        lin = linearization_from_record(rec, slice(None), self.mode == 0, self.input_names)
-        return LawOutput(inputs=rec.inputs[:, :m], wrench=rec.wrench, rotor_thrusts=rec.rotor_thrusts,
-                         linearization=lin)
+        lin = linearization_from_record(rec, status, self.mode == 0, self.input_names)
+        return LawOutput(
+            inputs=rec[:, L.R_INPUTS:L.R_INPUTS + m],
+            wrench=rec[:, L.R_WRENCH:L.R_WRENCH + 4],
+            rotor_thrusts=rec[:, L.R_THRUSTS:L.R_THRUSTS + 4],
+            linearization=lin,
+        )
 
 
 class CompiledFollowerCore:
@@ -99,24 +104,31 @@ class CompiledFollowerCore:
         )
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
 
-    def step(self, follower, state: np.ndarray):
-        """Run the kernel on the follower's state arrays (updated in place); returns the
-        (command record, law record) of the N vehicles."""
-        measured = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
-        follower.thrust = np.ascontiguousarray(follower.thrust, dtype=float)
-        follower.thrust_rate = np.ascontiguousarray(follower.thrust_rate, dtype=float)
-        follower.mode = np.ascontiguousarray(follower.mode, dtype=np.int64)
-        follower.lam = np.ascontiguousarray(follower.lam, dtype=float)
-        fs = FollowerState(follower.thrust, follower.thrust_rate, follower.mode, follower.lam)
-        n = measured.shape[0]
-        rec = new_record(n)
-        cmd = new_command_record(n)
-        follower_step(self.data, measured, fs, rec, cmd)
-        return cmd, rec
+    def step(self, follower, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Run the kernel for the follower's vehicles and write back its state arrays.
 
-    def linearizations(self, rec: LawRecord, mode: np.ndarray) -> dict[int, tuple[np.ndarray, Linearization]]:
+        Returns the command record (N, COMMAND_SIZE), law record (N, RECORD_SIZE) and status (N, 2).
+        """
+        measured = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
+        n = measured.shape[0]
+        fstate = np.empty((n, 4))
+        fstate[:, L.F_THRUST] = follower.thrust
+        fstate[:, L.F_RATE] = follower.thrust_rate
+        fstate[:, L.F_MODE] = follower.mode
+        fstate[:, L.F_LAM] = follower.lam
+        rec = np.empty((n, L.RECORD_SIZE))
+        status = np.empty((n, 2), dtype=np.int64)
+        cmd = np.empty((n, L.COMMAND_SIZE))
+        follower_step(self.data, measured, fstate, rec, status, cmd)
+        follower.thrust[:] = fstate[:, L.F_THRUST]
+        follower.thrust_rate[:] = fstate[:, L.F_RATE]
+        follower.lam[:] = fstate[:, L.F_LAM]
+        return cmd, rec, status
+
+    def linearizations(self, rec: np.ndarray, status: np.ndarray, mode: np.ndarray) -> dict:
+        """mode → (indices, Linearization), as FollowerCommand.linearizations."""
         out = {}
         for m in np.unique(mode):
             idx = np.flatnonzero(mode == m)
-            out[int(m)] = (idx, linearization_from_record(rec, idx, m == 0, self.input_names[int(m)]))
+            out[int(m)] = (idx, linearization_from_record(rec[idx], status[idx], m == 0, self.input_names[int(m)]))
         return out

@@ -3,165 +3,99 @@
 Same steps and formulas as the reference: Newton projection with warm start (global grid search
 when the guess is NaN), the derivative table σ⁽ʲ⁾(λ*) for j ≤ 5, the Taylor coefficients of λ*(y(t))
 from the closest-point condition order by order, s(y(t)) and π(y(t)) to 4th order, and the rows ds1,
-ds2, dπ. σ, s and the speed profile are :class:`~ftquad_control.compiled.tape.Tape` s, so one
-compiled kernel serves every path (built-in or user expression, with s given or derived from σ).
+ds2, dπ. σ, s and the speed profile are tapes (:mod:`.tape`), so one compiled kernel serves every
+path, built-in or user expression, with s given or derived from σ.
+
+``law`` is a :class:`~ftquad_control.compiled.law_kernel.LawData`; ``W`` the thread's scratch.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
-import sympy
 
 from ..paths import LAMBDA, MAX_ORDER, POSITION, Path
+from . import layout as L
 from . import taylor
 from ._numba import jit
-from .tape import Tape, build_tape, empty_tape, eval_tape
-from .taylor import FACTORIALS, MAX_COEFFS
+from .tape import Tape, build_tape, eval_tape
+from .taylor import FACTORIALS
 
-__all__ = ["PathData", "path_data", "PathScratch", "new_path_scratch"]
+__all__ = ["PathArrays", "path_arrays", "evaluate"]
 
 TABLE_LEN = MAX_ORDER + 2  # σ⁽⁰…⁵⁾
 
 
-class PathData(NamedTuple):
-    """A :class:`~ftquad_control.paths.Path` as arrays for the kernels."""
+class PathArrays:
+    """The parts of LawData that describe a path (built once per path, in Python)."""
 
-    sigma: Tape  # σ(λ), 3 outputs, variable lam
-    s: Tape  # s(y), 2 outputs, variables y1, y2, y3 (empty when s is derived from σ)
-    has_s: bool
-    closed: bool
-    period: float  # λ-period (closed curves), else NaN
-    lam_lo: float
-    lam_hi: float
-    unit_scale: float  # |σ′| when constant, else NaN
-    axis: np.ndarray  # (3,) reference axis of the derived normal frame
-    arc_lam: np.ndarray  # arc-length table nodes (λ), empty when unit_scale is set
-    arc_cum: np.ndarray  # A at the nodes
-    arc_offset: float
-    gl_nodes: np.ndarray  # 8-point Gauss–Legendre rule on [−1, 1]
-    gl_weights: np.ndarray
-    guess_lam: np.ndarray  # grid of the global projection search
-    guess_points: np.ndarray  # σ on that grid, (n, 3)
-    tape_rows: int  # work rows the tapes need
+    def __init__(self, path: Path):
+        self.sigma = build_tape(path.sigma_expr, [LAMBDA])
+        self.s: Tape | None = build_tape(path.s_expr, POSITION) if path.s_expr is not None else None
+        lo, hi = path.lambda_range
+        # The reference's global-search grid (Path._global_guess), sampled once.
+        n = 512 if path.closed else int(min(20001, max(512, 64 * (hi - lo))))
+        grid = np.linspace(lo, hi, n, endpoint=not path.closed)
+        self.guess = np.ascontiguousarray(np.column_stack([grid, path.sample(grid)]), dtype=float)
+        unit = path.unit_scale is not None
+        if unit:
+            self.arc = np.zeros((2, 1))
+        else:  # the reference's arc-length table, so A(λ) agrees to rounding
+            self.arc = np.ascontiguousarray(np.stack([path._table_lam, path._table_arc]), dtype=float)
+        self.closed = path.closed
+        self.scalars = {
+            L.PERIOD: float(path.period) if path.closed else math.nan,
+            L.LAM_LO: float(lo),
+            L.LAM_HI: float(hi),
+            L.UNIT_SCALE: float(path.unit_scale) if unit else math.nan,
+            L.ARC_OFFSET: 0.0 if unit else float(path._arc_offset),
+        }
+        axis = np.asarray(getattr(path, "_axis", (0.0, 0.0, 1.0)), dtype=float)
+        self.vectors = {L.AXIS: axis, L.GL_NODES: np.asarray(Path._GL_NODES), L.GL_WEIGHTS: np.asarray(Path._GL_WEIGHTS)}
 
 
-def path_data(path: Path) -> PathData:
+def path_arrays(path: Path) -> PathArrays:
     """Arrays of a path (raises TapeError for an expression node the tapes do not support)."""
-    sigma = build_tape(path.sigma_expr, [LAMBDA])
-    s = build_tape(path.s_expr, POSITION) if path.s_expr is not None else empty_tape()
-    lo, hi = path.lambda_range
-    # The reference's global-search grid (Path._global_guess), sampled once.
-    n = 512 if path.closed else int(min(20001, max(512, 64 * (hi - lo))))
-    grid = np.linspace(lo, hi, n, endpoint=not path.closed)
-    unit = path.unit_scale is not None
-    return PathData(
-        sigma=sigma,
-        s=s,
-        has_s=path.s_expr is not None,
-        closed=path.closed,
-        period=float(path.period) if path.closed else math.nan,
-        lam_lo=float(lo),
-        lam_hi=float(hi),
-        unit_scale=float(path.unit_scale) if unit else math.nan,
-        axis=np.array(getattr(path, "_axis", np.array([0.0, 0.0, 1.0])), dtype=float),
-        arc_lam=np.zeros(0) if unit else np.ascontiguousarray(path._table_lam, dtype=float),
-        arc_cum=np.zeros(0) if unit else np.ascontiguousarray(path._table_arc, dtype=float),
-        arc_offset=0.0 if unit else float(path._arc_offset),
-        gl_nodes=np.ascontiguousarray(Path._GL_NODES, dtype=float),
-        gl_weights=np.ascontiguousarray(Path._GL_WEIGHTS, dtype=float),
-        guess_lam=grid,
-        guess_points=np.ascontiguousarray(path.sample(grid), dtype=float),
-        tape_rows=max(len(sigma.op), len(s.op), 1),
-    )
-
-
-def speed_tape(expr: sympy.Expr) -> Tape:
-    """The speed profile v_d(arc) as a tape (variable ``arc``)."""
-    return build_tape([expr], ["arc"])
-
-
-class PathScratch(NamedTuple):
-    """Work arrays of one evaluation (no allocation per state)."""
-
-    ts: taylor.TaylorScratch
-    work: np.ndarray  # (tape rows, MAX_COEFFS)
-    inputs: np.ndarray  # (3, MAX_COEFFS) tape variables
-    table: np.ndarray  # (TABLE_LEN, 3) σ⁽ʲ⁾(λ0)
-    sig: np.ndarray  # (3, MAX_COEFFS) jets of σ(λ(t)) / σ^(shift)(λ(t))
-    dsig: np.ndarray  # (3, MAX_COEFFS)
-    diff: np.ndarray  # (3, MAX_COEFFS)
-    point: np.ndarray  # (3,) the position being projected
-    lam_c: np.ndarray  # (MAX_COEFFS,) λ*(y(t)) coefficients
-    lam_g: np.ndarray  # (MAX_COEFFS,) order-1 λ jet for gradients
-    y_g: np.ndarray  # (3, MAX_COEFFS) order-1 position jets for gradients
-    s_c: np.ndarray  # (2, MAX_COEFFS) s coefficients
-    frame: np.ndarray  # (8, 3, MAX_COEFFS) normal-frame jets of the derived s
-    row: np.ndarray  # (8, MAX_COEFFS) single-jet temporaries
-    delta: np.ndarray  # (MAX_COEFFS,) compose_table temporaries
-    power: np.ndarray
-    nxt: np.ndarray
-
-
-@jit
-def new_path_scratch(tape_rows):
-    n = MAX_COEFFS
-    return PathScratch(
-        taylor.new_scratch(),
-        np.zeros((tape_rows, n)),
-        np.zeros((3, n)),
-        np.zeros((TABLE_LEN, 3)),
-        np.zeros((3, n)),
-        np.zeros((3, n)),
-        np.zeros((3, n)),
-        np.zeros(3),
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros((3, n)),
-        np.zeros((2, n)),
-        np.zeros((8, 3, n)),
-        np.zeros((8, n)),
-        np.zeros(n),
-        np.zeros(n),
-        np.zeros(n),
-    )
+    return PathArrays(path)
 
 
 # --- σ and the derivative table ------------------------------------------------------------------
 
 
 @jit
-def sigma_coefficients(path, lam, n, ps):
-    """Run the σ tape on the jet λ + h (n coefficients); σ's coefficients are the output rows."""
-    inp = ps.inputs[0]
-    for k in range(MAX_COEFFS):
+def sigma_coefficients(law, lam, n, W):
+    """Run the σ tape on the jet λ + h (n coefficients); σ_i's coefficients end in the output rows."""
+    inp = W[L.W_INPUTS]
+    for k in range(taylor.MAX_COEFFS):
         inp[k] = 0.0
     inp[0] = lam
     inp[1] = 1.0
-    eval_tape(path.sigma, ps.inputs, n, ps.work, ps.ts)
+    info = law.info
+    eval_tape(law.code, law.value, info[L.SIGMA_START], info[L.SIGMA_STOP], W[L.W_INPUTS:L.W_INPUTS + 3], n,
+              W[L.W_TAPE:], W)
 
 
 @jit
-def derivative_table(path, lam, ps):
-    """σ⁽ʲ⁾(λ) for j = 0..5 into ps.table (TABLE_LEN, 3)."""
-    sigma_coefficients(path, lam, TABLE_LEN, ps)
+def derivative_table(law, lam, W):
+    """σ⁽ʲ⁾(λ) for j = 0..5 into the table rows (row i = coordinate, column j)."""
+    sigma_coefficients(law, lam, np.int64(TABLE_LEN), W)
+    table = W[L.W_TABLE:L.W_TABLE + 3]
     for i in range(3):
-        row = ps.work[path.sigma.outputs[i]]
+        row = W[L.W_TAPE + law.info[L.SIGMA_OUT + i]]
         for j in range(TABLE_LEN):
-            ps.table[j, i] = row[j] * FACTORIALS[j]
+            table[i, j] = row[j] * FACTORIALS[j]
 
 
 @jit
-def _newton_terms(path, y, lam, ps):
-    """F = σ′·(y − σ), |σ′|², ∂F/∂λ = σ″·(y − σ) − |σ′|² at λ."""
-    sigma_coefficients(path, lam, 3, ps)
+def _newton_terms(law, y, lam, W):
+    """F = σ′·(y − σ), |σ′|² and ∂F/∂λ = σ″·(y − σ) − |σ′|² at λ."""
+    sigma_coefficients(law, lam, np.int64(3), W)
     F = 0.0
     speed_sq = 0.0
     dF = 0.0
     for i in range(3):
-        row = ps.work[path.sigma.outputs[i]]
+        row = W[L.W_TAPE + law.info[L.SIGMA_OUT + i]]
         diff = y[i] - row[0]
         d1 = row[1]
         d2 = 2.0 * row[2]
@@ -172,41 +106,38 @@ def _newton_terms(path, y, lam, ps):
 
 
 @jit
-def global_guess(path, y):
+def global_guess(law, y):
     """The grid point nearest to y (first of equals), as Path._global_guess."""
     best = 0
     best_d = math.inf
-    pts = path.guess_points
-    for j in range(pts.shape[0]):
-        d = (pts[j, 0] - y[0]) ** 2 + (pts[j, 1] - y[1]) ** 2 + (pts[j, 2] - y[2]) ** 2
+    g = law.guess
+    for j in range(g.shape[0]):
+        d = (g[j, 1] - y[0]) ** 2 + (g[j, 2] - y[1]) ** 2 + (g[j, 3] - y[2]) ** 2
         if d < best_d:
             best_d = d
             best = j
-    return path.guess_lam[best]
+    return g[best, 0]
 
 
 @jit
-def py_mod(a, b):
-    """a mod b with the sign of b (numpy.mod; numba's float % follows Python, which agrees)."""
-    return a % b
-
-
-@jit
-def project(path, y, lam_guess, ps, iterations=30):
+def project(law, y, lam_guess, W):
     """λ*(y) by Newton on the closest-point condition (Path.project for one state)."""
-    lam = lam_guess if math.isfinite(lam_guess) else global_guess(path, y)
-    for _ in range(iterations):
-        F, speed_sq, dF = _newton_terms(path, y, lam, ps)
+    P = law.params
+    closed = law.info[L.CLOSED] != 0
+    lam = lam_guess if math.isfinite(lam_guess) else global_guess(law, y)
+    for _ in range(30):
+        F, speed_sq, dF = _newton_terms(law, y, lam, W)
+        # Away from the tube dF may be ≥ 0: fall back to a gradient step so λ still descends.
         if not dF < -1e-9:
             dF = -max(speed_sq, 1e-9)
         step = -F / dF
         lam = lam + step
-        if not path.closed:
-            lam = min(max(lam, path.lam_lo), path.lam_hi)
+        if not closed:
+            lam = min(max(lam, P[L.LAM_LO]), P[L.LAM_HI])
         if abs(step) < 1e-13 * (1.0 + abs(lam)):
             break
-    if path.closed:
-        lam = py_mod(lam, path.period)
+    if closed:
+        lam = lam % P[L.PERIOD]  # numpy.mod semantics (numba's float % follows Python)
     return lam
 
 
@@ -214,49 +145,59 @@ def project(path, y, lam_guess, ps, iterations=30):
 
 
 @jit
-def compose_table(path, table, lam_c, shift, order, out, ps):
-    """Jets of σ^(shift)(λ(t)) (3, order+1) from the table (Path._compose_table)."""
+def compose_table(table, lam_c, shift, order, out, W):
+    """Jets of σ^(shift)(λ(t)), out (3, ≥ order+1), from the table (Path._compose_table).
+
+    g(λ0 + δ) = Σ_j g⁽ʲ⁾(λ0)/j! δʲ, and δʲ has no terms below tʲ, so j ≤ order suffices.
+    """
     n = order + 1
-    delta, power, nxt = ps.delta, ps.power, ps.nxt
+    delta, pw, nxt = W[L.W_CDELTA], W[L.W_CPOWER], W[L.W_CNXT]
     for k in range(n):
         delta[k] = lam_c[k]
-        power[k] = lam_c[k]
+        pw[k] = lam_c[k]
     delta[0] = 0.0
-    power[0] = 0.0
+    pw[0] = 0.0
     for i in range(3):
         for k in range(n):
             out[i, k] = 0.0
-        out[i, 0] = table[shift, i]
+        out[i, 0] = table[i, shift]
     for j in range(1, n):
         for i in range(3):
-            g = table[shift + j, i] / FACTORIALS[j]
+            g = table[i, shift + j] / FACTORIALS[j]
             for k in range(n):
-                out[i, k] += g * power[k]
+                out[i, k] += g * pw[k]
         if j < order:
-            taylor.mul(power, delta, nxt, n)
+            taylor.mul(pw, delta, nxt, n)
             for k in range(n):
-                power[k] = nxt[k]
+                pw[k] = nxt[k]
 
 
 @jit
-def closest_point_coefficients(path, y_c, lam0, table, dF, order, lam_c, ps):
-    """Taylor coefficients of λ*(y(t)) solving ⟨σ′(λ), y − σ(λ)⟩ = 0 order by order."""
-    for k in range(MAX_COEFFS):
+def closest_point_coefficients(y_c, lam0, dF, order, lam_c, W):
+    """Taylor coefficients of λ*(y(t)) solving ⟨σ′(λ), y − σ(λ)⟩ = 0 order by order.
+
+    The k-th coefficient of F(λ(t), y(t)) is affine in λ_k with slope ∂F/∂λ = dF, so each order
+    costs one composition of σ and σ′ with λ_k = 0.
+    """
+    table = W[L.W_TABLE:L.W_TABLE + 3]
+    sig, dsig = W[L.W_SIG:L.W_SIG + 3], W[L.W_DSIG:L.W_DSIG + 3]
+    for k in range(taylor.MAX_COEFFS):
         lam_c[k] = 0.0
     lam_c[0] = lam0
+    zero, one = np.int64(0), np.int64(1)
     for k in range(1, order + 1):
-        compose_table(path, table, lam_c, 0, k, ps.sig, ps)
-        compose_table(path, table, lam_c, 1, k, ps.dsig, ps)
+        compose_table(table, lam_c, zero, k, sig, W)
+        compose_table(table, lam_c, one, k, dsig, W)
         F_k = 0.0
         for i in range(3):
             for j in range(k + 1):
-                F_k += ps.dsig[i, j] * (y_c[i, k - j] - ps.sig[i, k - j])
+                F_k += dsig[i, j] * (y_c[i, k - j] - sig[i, k - j])
         lam_c[k] = -F_k / dF
 
 
 @jit
 def _cross(a, b, out, n, tmp):
-    """Jet cross product a × b (rows of (3, n) arrays)."""
+    """Jet cross product a × b of (3, n) rows."""
     for i in range(3):
         j, k = (i + 1) % 3, (i + 2) % 3
         taylor.mul(a[j], b[k], out[i], n)
@@ -266,36 +207,37 @@ def _cross(a, b, out, n, tmp):
 
 
 @jit
-def _normalize(v, out, n, ps):
+def _normalize(v, out, n, W):
     """out = v / |v| for a jet 3-vector (sqrt and inverse by the binomial series, as jets.py)."""
-    sq, tmp, inv = ps.row[0], ps.row[1], ps.row[2]
+    sq, tmp, inv = W[L.W_ROW], W[L.W_ROW + 1], W[L.W_ROW + 2]
     for c in range(n):
         sq[c] = 0.0
     for i in range(3):
         taylor.mul(v[i], v[i], tmp, n)
         for c in range(n):
             sq[c] += tmp[c]
-    taylor.power(sq, 0.5, tmp, n, ps.ts)
-    taylor.power(tmp, -1.0, inv, n, ps.ts)
+    taylor.power(sq, 0.5, tmp, n, W)
+    taylor.power(tmp, -1.0, inv, n, W)
     for i in range(3):
         taylor.mul(v[i], inv, out[i], n)
 
 
 @jit
-def derived_s(path, table, lam_c, diff, order, out, ps):
-    """s = (n1·(y − σ), n2·(y − σ)) with n1 ∝ a × σ′, n2 = σ′/|σ′| × n1 (Path._derived_s)."""
+def derived_s(law, lam_c, diff, order, out, W):
+    """s = (n1·(y − σ), n2·(y − σ)), n1 ∝ a × σ′ and n2 = σ′/|σ′| × n1 (Path._derived_s)."""
     n = order + 1
-    t, a_t, n1, tu, n2 = ps.frame[0], ps.frame[1], ps.frame[2], ps.frame[3], ps.frame[4]
-    compose_table(path, table, lam_c, 1, order, t, ps)
-    a = path.axis
+    f = L.W_FRAME
+    t, a_t, n1, tu, n2 = W[f:f + 3], W[f + 3:f + 6], W[f + 6:f + 9], W[f + 9:f + 12], W[f + 12:f + 15]
+    compose_table(W[L.W_TABLE:L.W_TABLE + 3], lam_c, np.int64(1), order, t, W)
+    a = law.params[L.AXIS:L.AXIS + 3]
     for i in range(3):
         j, k = (i + 1) % 3, (i + 2) % 3
         for c in range(n):
             a_t[i, c] = a[j] * t[k, c] - a[k] * t[j, c]
-    _normalize(a_t, n1, n, ps)
-    _normalize(t, tu, n, ps)
-    _cross(tu, n1, n2, n, ps.row[3])
-    tmp = ps.row[4]
+    _normalize(a_t, n1, n, W)
+    _normalize(t, tu, n, W)
+    _cross(tu, n1, n2, n, W[L.W_ROW + 3])
+    tmp = W[L.W_ROW + 4]
     for r in range(2):
         frame = n1 if r == 0 else n2
         for c in range(n):
@@ -307,125 +249,134 @@ def derived_s(path, table, lam_c, diff, order, out, ps):
 
 
 @jit
-def arc_length(path, lam, ps):
+def arc_length(law, lam, W):
     """A(λ), m: unit-speed scaling, or the table node below λ plus Gauss–Legendre (Path.arc_length)."""
-    if math.isfinite(path.unit_scale):
-        return path.unit_scale * lam
-    nodes = path.arc_lam
+    P = law.params
+    if math.isfinite(P[L.UNIT_SCALE]):
+        return P[L.UNIT_SCALE] * lam
+    nodes = law.arc[0]
     idx = np.searchsorted(nodes, lam, side="right") - 1
     idx = min(max(idx, 0), nodes.shape[0] - 1)
     a = nodes[idx]
     mid, half = 0.5 * (a + lam), 0.5 * (lam - a)
     total = 0.0
-    for q in range(path.gl_nodes.shape[0]):
-        sigma_coefficients(path, mid + half * path.gl_nodes[q], 2, ps)
+    two = np.int64(2)
+    for q in range(8):
+        sigma_coefficients(law, mid + half * P[L.GL_NODES + q], two, W)
         sq = 0.0
         for i in range(3):
-            d1 = ps.work[path.sigma.outputs[i]][1]
+            d1 = W[L.W_TAPE + law.info[L.SIGMA_OUT + i], 1]
             sq += d1 * d1
-        total += math.sqrt(sq) * path.gl_weights[q]
-    return path.arc_cum[idx] + half * total - path.arc_offset
+        total += math.sqrt(sq) * P[L.GL_WEIGHTS + q]
+    return law.arc[1, idx] + half * total - P[L.ARC_OFFSET]
 
 
 @jit
-def evaluate(path, y_c, lam_guess, s_out, pi_out, grads, ps):
-    """Path.evaluate for one state with gradients.
+def evaluate(law, y_c, lam_guess, s_out, pi_out, grads, W):
+    """Path.evaluate for one state, with gradients.
 
     Args:
-        y_c: (3, 5) Taylor coefficients of the position jet (order 4).
-        s_out: (2, 5) time derivatives of s1, s2 (output).
-        pi_out: (5,) time derivatives of π (output).
-        grads: (3, 3) rows ds1, ds2, dπ (output).
+        y_c: (3, ≥ 5) Taylor coefficients of the position jet (order 4).
+        s_out: (2, ≥ 5) time derivatives of s1, s2 (output).
+        pi_out: (≥ 5,) time derivatives of π (output).
+        grads: (3, ≥ 3) rows ds1, ds2, dπ (output).
     Returns (λ*, tube margin, distance).
     """
-    order = MAX_ORDER
+    info = law.info
+    order = np.int64(MAX_ORDER)
     n = order + 1
-    y0 = ps.point
+    y0 = W[L.W_POINT]
     for i in range(3):
         y0[i] = y_c[i, 0]
-    lam0 = project(path, y0, lam_guess, ps)
-    y_0, y_1, y_2 = y_c[0, 0], y_c[1, 0], y_c[2, 0]
-    derivative_table(path, lam0, ps)
-    table = ps.table
-    diff0_0, diff0_1, diff0_2 = y_0 - table[0, 0], y_1 - table[0, 1], y_2 - table[0, 2]
-    speed_sq0 = table[1, 0] ** 2 + table[1, 1] ** 2 + table[1, 2] ** 2
-    dF = table[2, 0] * diff0_0 + table[2, 1] * diff0_1 + table[2, 2] * diff0_2 - speed_sq0
-    lam_c = ps.lam_c
-    closest_point_coefficients(path, y_c, lam0, table, dF, order, lam_c, ps)
+    lam0 = project(law, y0, lam_guess, W)
+    derivative_table(law, lam0, W)
+    table = W[L.W_TABLE:L.W_TABLE + 3]
+    diff0 = (y0[0] - table[0, 0], y0[1] - table[1, 0], y0[2] - table[2, 0])
+    speed_sq0 = table[0, 1] ** 2 + table[1, 1] ** 2 + table[2, 1] ** 2
+    dF = table[0, 2] * diff0[0] + table[1, 2] * diff0[1] + table[2, 2] * diff0[2] - speed_sq0
+    lam_c = W[L.W_LAMC]
+    closest_point_coefficients(y_c, lam0, dF, order, lam_c, W)
     tube_margin = -dF / speed_sq0
-    distance = math.sqrt(diff0_0**2 + diff0_1**2 + diff0_2**2)
+    distance = math.sqrt(diff0[0] ** 2 + diff0[1] ** 2 + diff0[2] ** 2)
 
-    # s(y(t))
-    if path.has_s:
-        for i in range(3):
-            for k in range(n):
-                ps.inputs[i, k] = y_c[i, k]
-        eval_tape(path.s, ps.inputs, n, ps.work, ps.ts)
+    # s(y(t)): the s tape on the position jets, or the normal frame of σ.
+    work = W[L.W_TAPE:]
+    if info[L.HAS_S]:
+        eval_tape(law.code, law.value, info[L.S_START], info[L.S_STOP], y_c, n, work, W)
         for r in range(2):
-            row = ps.work[path.s.outputs[r]]
+            row = work[info[L.S_OUT + r]]
             for k in range(n):
                 s_out[r, k] = row[k] * FACTORIALS[k]
     else:
-        compose_table(path, table, lam_c, 0, order, ps.sig, ps)
+        sig, diff, s_c = W[L.W_SIG:L.W_SIG + 3], W[L.W_DIFF:L.W_DIFF + 3], W[L.W_SC:L.W_SC + 2]
+        compose_table(table, lam_c, np.int64(0), order, sig, W)
         for i in range(3):
             for k in range(n):
-                ps.diff[i, k] = y_c[i, k] - ps.sig[i, k]
-        derived_s(path, table, lam_c, ps.diff, order, ps.s_c, ps)
+                diff[i, k] = y_c[i, k] - sig[i, k]
+        derived_s(law, lam_c, diff, order, s_c, W)
         for r in range(2):
             for k in range(n):
-                s_out[r, k] = ps.s_c[r, k] * FACTORIALS[k]
+                s_out[r, k] = s_c[r, k] * FACTORIALS[k]
 
     # π(t) = A(λ(t)): π_0 = A(λ0), dπ/dt = |σ′(λ(t))| dλ/dt.
-    dlam, rate = ps.row[5], ps.row[6]
+    dlam, rate = W[L.W_ROW + 5], W[L.W_ROW + 6]
     for k in range(order):
         dlam[k] = lam_c[k + 1] * (k + 1)
-    if math.isfinite(path.unit_scale):
+    unit = law.params[L.UNIT_SCALE]
+    if math.isfinite(unit):
         for k in range(order):
-            rate[k] = dlam[k] * path.unit_scale
+            rate[k] = dlam[k] * unit
     else:
-        compose_table(path, table, lam_c, 1, order - 1, ps.dsig, ps)
-        sq, tmp, root = ps.row[0], ps.row[1], ps.row[2]
+        dsig = W[L.W_DSIG:L.W_DSIG + 3]
+        compose_table(table, lam_c, np.int64(1), order - 1, dsig, W)
+        sq, tmp, root = W[L.W_ROW], W[L.W_ROW + 1], W[L.W_ROW + 2]
         for k in range(order):
             sq[k] = 0.0
         for i in range(3):
-            taylor.mul(ps.dsig[i], ps.dsig[i], tmp, order)
+            taylor.mul(dsig[i], dsig[i], tmp, order)
             for k in range(order):
                 sq[k] += tmp[k]
-        taylor.power(sq, 0.5, root, order, ps.ts)
+        taylor.power(sq, 0.5, root, order, W)
         taylor.mul(root, dlam, rate, order)
-    pi_out[0] = arc_length(path, lam0, ps)
+    pi_out[0] = arc_length(law, lam0, W)
     for k in range(1, n):
         pi_out[k] = rate[k - 1] / k * FACTORIALS[k]
 
-    gradients(path, y_0, y_1, y_2, lam0, dF, grads, ps)
+    gradients(law, lam0, dF, grads, W)
     return lam0, tube_margin, distance
 
 
 @jit
-def gradients(path, y_0, y_1, y_2, lam0, dF, rows, ps):
-    """Rows ds1, ds2, dπ at y0 (Path._gradients): dπ by the implicit-function theorem, ds by
-    first-order jets of the s tape (or of the derived s)."""
-    table = ps.table
-    speed = math.sqrt(table[1, 0] ** 2 + table[1, 1] ** 2 + table[1, 2] ** 2)
+def gradients(law, lam0, dF, rows, W):
+    """Rows ds1, ds2, dπ at the projected point (Path._gradients): dπ by the implicit-function
+    theorem on the closest-point condition, ds from first-order jets of s (tape or derived)."""
+    info = law.info
+    table = W[L.W_TABLE:L.W_TABLE + 3]
+    y0 = W[L.W_POINT]
+    speed = math.sqrt(table[0, 1] ** 2 + table[1, 1] ** 2 + table[2, 1] ** 2)
     for j in range(3):
-        rows[2, j] = (-speed / dF) * table[1, j]
-    y_g = ps.y_g
+        rows[2, j] = (-speed / dF) * table[j, 1]
+    y_g = W[L.W_YG:L.W_YG + 3]
+    work = W[L.W_TAPE:]
+    one, two = np.int64(1), np.int64(2)  # runtime ints: a literal would compile its own copy of each callee
     for direction in range(3):
         for i in range(3):
-            for k in range(MAX_COEFFS):
+            for k in range(taylor.MAX_COEFFS):
                 y_g[i, k] = 0.0
-        y_g[0, 0], y_g[1, 0], y_g[2, 0] = y_0, y_1, y_2
+            y_g[i, 0] = y0[i]
         y_g[direction, 1] = 1.0
-        if path.has_s:
-            eval_tape(path.s, y_g, 2, ps.work, ps.ts)
+        if info[L.HAS_S]:
+            eval_tape(law.code, law.value, info[L.S_START], info[L.S_STOP], y_g, two, work, W)
             for r in range(2):
-                rows[r, direction] = ps.work[path.s.outputs[r]][1]
+                rows[r, direction] = work[info[L.S_OUT + r], 1]
         else:
-            closest_point_coefficients(path, y_g, lam0, table, dF, 1, ps.lam_g, ps)
-            compose_table(path, table, ps.lam_g, 0, 1, ps.sig, ps)
+            lam_g = W[L.W_LAMG]
+            sig, diff, s_c = W[L.W_SIG:L.W_SIG + 3], W[L.W_DIFF:L.W_DIFF + 3], W[L.W_SC:L.W_SC + 2]
+            closest_point_coefficients(y_g, lam0, dF, one, lam_g, W)
+            compose_table(table, lam_g, np.int64(0), one, sig, W)
             for i in range(3):
                 for k in range(2):
-                    ps.diff[i, k] = y_g[i, k] - ps.sig[i, k]
-            derived_s(path, table, ps.lam_g, ps.diff, 1, ps.s_c, ps)
+                    diff[i, k] = y_g[i, k] - sig[i, k]
+            derived_s(law, lam_g, diff, one, s_c, W)
             for r in range(2):
-                rows[r, direction] = ps.s_c[r, 1]
+                rows[r, direction] = s_c[r, 1]

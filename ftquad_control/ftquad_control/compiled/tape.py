@@ -25,7 +25,7 @@ import sympy
 from . import taylor
 from ._numba import jit
 
-__all__ = ["Tape", "TapeError", "build_tape", "empty_tape", "eval_tape"]
+__all__ = ["Tape", "TapeError", "PackedTapes", "build_tape", "pack_tapes", "eval_tape"]
 
 # Opcodes. a, b: argument nodes; value: the number of CONST / ADDC / SCALE / POW / POWI, the
 # variable index of VAR.
@@ -50,7 +50,8 @@ class TapeError(ValueError):
 
 
 class Tape(NamedTuple):
-    """Nodes of an expression DAG and the nodes that are its outputs."""
+    """Nodes of an expression DAG and the nodes that are its outputs (built in Python; the kernels
+    see several tapes packed into one node array, :func:`pack_tapes`)."""
 
     op: np.ndarray  # (n,) int64
     a: np.ndarray  # (n,) int64
@@ -126,22 +127,41 @@ def build_tape(exprs: Sequence[sympy.Expr], variables: Sequence[str]) -> Tape:
     )
 
 
-def empty_tape() -> Tape:
-    """A tape with no nodes (placeholder where a path has no s(y))."""
-    return Tape(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64))
+class PackedTapes(NamedTuple):
+    """Several tapes in one node array, node indices made absolute; ranges[t] = (start, stop)."""
+
+    code: np.ndarray  # (n, 4) int64: op, a, b, 0
+    value: np.ndarray  # (n,) float64
+    ranges: list[tuple[int, int]]
+    outputs: list[list[int]]
+
+
+def pack_tapes(tapes: Sequence[Tape]) -> PackedTapes:
+    codes, values, ranges, outputs = [], [], [], []
+    offset = 0
+    for tape in tapes:
+        n = len(tape.op)
+        shift = np.where(tape.a >= 0, tape.a + offset, -1), np.where(tape.b >= 0, tape.b + offset, -1)
+        codes.append(np.stack([tape.op, shift[0], shift[1], np.zeros(n, dtype=np.int64)], axis=1))
+        values.append(tape.value)
+        ranges.append((offset, offset + n))
+        outputs.append([int(o) + offset for o in tape.outputs])
+        offset += n
+    code = np.concatenate(codes).astype(np.int64) if codes else np.zeros((0, 4), dtype=np.int64)
+    value = np.concatenate(values).astype(np.float64) if values else np.zeros(0)
+    return PackedTapes(np.ascontiguousarray(code), np.ascontiguousarray(value), ranges, outputs)
 
 
 @jit
-def eval_tape(tape, inputs, n, work, ts):
-    """Evaluate every node on jets of n coefficients; variable i is the jet ``inputs[i]``.
+def eval_tape(code, value, start, stop, inputs, n, work, W):
+    """Evaluate nodes start ≤ i < stop on jets of n coefficients; variable j is the jet ``inputs[j]``.
 
-    Node i's jet is left in ``work[i]`` (work: (≥ nodes, MAX_COEFFS)); the outputs are the rows
-    ``work[tape.outputs[j]]``.
+    Node i's jet is left in ``work[i]``; ``W`` is the scratch of the elementary functions.
     """
-    for i in range(tape.op.shape[0]):
-        op = tape.op[i]
+    for i in range(start, stop):
+        op = code[i, 0]
         out = work[i]
-        v = tape.value[i]
+        v = value[i]
         if op == CONST:
             for k in range(n):
                 out[k] = 0.0
@@ -152,9 +172,9 @@ def eval_tape(tape, inputs, n, work, ts):
             for k in range(n):
                 out[k] = src[k]
             continue
-        x = work[tape.a[i]]
+        x = work[code[i, 1]]
         if op == ADD:
-            y = work[tape.b[i]]
+            y = work[code[i, 2]]
             for k in range(n):
                 out[k] = x[k] + y[k]
         elif op == ADDC:
@@ -162,31 +182,31 @@ def eval_tape(tape, inputs, n, work, ts):
                 out[k] = x[k]
             out[0] += v
         elif op == MUL:
-            taylor.mul(x, work[tape.b[i]], out, n)
+            taylor.mul(x, work[code[i, 2]], out, n)
         elif op == SCALE:
             for k in range(n):
                 out[k] = v * x[k]
         elif op == POWI:
-            taylor.power_int(x, int(v), out, n, ts)
+            taylor.power_int(x, int(v), out, n, W)
         elif op == POW:
-            taylor.power(x, v, out, n, ts)
+            taylor.power(x, v, out, n, W)
         elif op == POWJ:
-            taylor.power_jet(x, work[tape.b[i]], out, n, ts)
+            taylor.power_jet(x, work[code[i, 2]], out, n, W)
         elif op == SIN:
-            taylor.sin(x, out, n, ts)
+            taylor.sin(x, out, n, W)
         elif op == COS:
-            taylor.cos(x, out, n, ts)
+            taylor.cos(x, out, n, W)
         elif op == TAN:
-            taylor.tan(x, out, n, ts)
+            taylor.tan(x, out, n, W)
         elif op == EXP:
-            taylor.exp(x, out, n, ts)
+            taylor.exp(x, out, n, W)
         elif op == LOG:
-            taylor.log(x, out, n, ts)
+            taylor.log(x, out, n, W)
         elif op == ATAN:
-            taylor.atan(x, out, n, ts)
+            taylor.atan(x, out, n, W)
         elif op == SINH:
-            taylor.sinh(x, out, n, ts)
+            taylor.sinh(x, out, n, W)
         elif op == COSH:
-            taylor.cosh(x, out, n, ts)
+            taylor.cosh(x, out, n, W)
         else:  # TANH
-            taylor.tanh(x, out, n, ts)
+            taylor.tanh(x, out, n, W)

@@ -5,39 +5,22 @@ with ``c[k] = q⁽ᵏ⁾/k!`` for k < n (n = order + 1 ≤ :data:`MAX_COEFFS`). 
 result into ``out`` (which must not alias an input) and uses only the scratch arrays it is given,
 so nothing is allocated per call. The formulas are jets.py's: products by the Cauchy rule, every
 elementary function by composing its Taylor coefficients at c[0] with δ = c − c[0] (``compose``),
-tan/tanh as quotients, atan by integrating x′/(1 + x²).
+tan/tanh as quotients, atan by integrating x′/(1 + x²). ``W`` is the thread's scratch array; these
+functions use its rows T_* (:mod:`.layout`).
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
-
-import numpy as np
 
 from ._numba import jit
+from .layout import T_COEF, T_DELTA, T_J, T_NXT, T_POWER
 
-__all__ = ["MAX_COEFFS", "FACTORIALS", "TaylorScratch", "new_scratch"]
+__all__ = ["MAX_COEFFS", "FACTORIALS"]
 
 #: Coefficients per jet: orders 0..5 (the σ derivative table needs σ⁽⁵⁾).
 MAX_COEFFS = 6
-FACTORIALS = np.array([float(math.factorial(k)) for k in range(MAX_COEFFS)])
-
-
-class TaylorScratch(NamedTuple):
-    """Work arrays of the elementary functions (each (MAX_COEFFS,), ``j``: (6, MAX_COEFFS))."""
-
-    coef: np.ndarray
-    delta: np.ndarray
-    power: np.ndarray
-    nxt: np.ndarray
-    j: np.ndarray
-
-
-@jit
-def new_scratch() -> TaylorScratch:
-    n = MAX_COEFFS
-    return TaylorScratch(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((6, n)))
+FACTORIALS = tuple(float(math.factorial(k)) for k in range(MAX_COEFFS))  # a tuple: a compile-time constant
 
 
 @jit
@@ -51,73 +34,78 @@ def mul(a, b, out, n):
 
 
 @jit
-def compose(x, coef, out, n, ts):
+def compose(x, coef, out, n, W):
     """g(x(t)) from g's Taylor coefficients at x[0] (``coef[k] = g⁽ᵏ⁾(x0)/k!``); jets.py ``_compose``."""
-    delta, power, nxt = ts.delta, ts.power, ts.nxt
+    delta, pw, nxt = W[T_DELTA], W[T_POWER], W[T_NXT]  # δ and its powers δᵏ
     for k in range(n):
         delta[k] = x[k]
-        power[k] = x[k]
+        pw[k] = x[k]
         out[k] = 0.0
     delta[0] = 0.0
-    power[0] = 0.0
+    pw[0] = 0.0
     out[0] = coef[0]
     for k in range(1, n):
         for i in range(n):
-            out[i] += coef[k] * power[i]
+            out[i] += coef[k] * pw[i]
         if k < n - 1:
-            mul(power, delta, nxt, n)
+            mul(pw, delta, nxt, n)
             for i in range(n):
-                power[i] = nxt[i]
+                pw[i] = nxt[i]
 
 
 @jit
-def sin(x, out, n, ts):
+def sin(x, out, n, W):
+    coef = W[T_COEF]
     s, c = math.sin(x[0]), math.cos(x[0])
     for k in range(n):
         r = k % 4
-        ts.coef[k] = (s if r == 0 else c if r == 1 else -s if r == 2 else -c) / FACTORIALS[k]
-    compose(x, ts.coef, out, n, ts)
+        coef[k] = (s if r == 0 else c if r == 1 else -s if r == 2 else -c) / FACTORIALS[k]
+    compose(x, coef, out, n, W)
 
 
 @jit
-def cos(x, out, n, ts):
+def cos(x, out, n, W):
+    coef = W[T_COEF]
     s, c = math.sin(x[0]), math.cos(x[0])
     for k in range(n):
         r = k % 4
-        ts.coef[k] = (c if r == 0 else -s if r == 1 else -c if r == 2 else s) / FACTORIALS[k]
-    compose(x, ts.coef, out, n, ts)
+        coef[k] = (c if r == 0 else -s if r == 1 else -c if r == 2 else s) / FACTORIALS[k]
+    compose(x, coef, out, n, W)
 
 
 @jit
-def exp(x, out, n, ts):
+def exp(x, out, n, W):
+    coef = W[T_COEF]
     e0 = math.exp(x[0])
     for k in range(n):
-        ts.coef[k] = e0 / FACTORIALS[k]
-    compose(x, ts.coef, out, n, ts)
+        coef[k] = e0 / FACTORIALS[k]
+    compose(x, coef, out, n, W)
 
 
 @jit
-def log(x, out, n, ts):
+def log(x, out, n, W):
+    coef = W[T_COEF]
     x0 = x[0]
-    ts.coef[0] = math.log(x0) if x0 > 0 else (-math.inf if x0 == 0 else math.nan)
+    coef[0] = math.log(x0) if x0 > 0 else (-math.inf if x0 == 0 else math.nan)
     for k in range(1, n):
-        ts.coef[k] = (-1.0) ** (k + 1) / (k * x0**k)
-    compose(x, ts.coef, out, n, ts)
+        coef[k] = (-1.0) ** (k + 1) / (k * x0**k)
+    compose(x, coef, out, n, W)
 
 
 @jit
-def power(x, e, out, n, ts):
+def power(x, e, out, n, W):
     """x**e for a real exponent e (binomial series at x0); jets.py ``_power``."""
+    coef = W[T_COEF]
     x0 = x[0]
     binom = 1.0
     for k in range(n):
-        ts.coef[k] = binom * x0 ** (e - k)
+        coef[k] = binom * x0 ** (e - k)
         binom *= (e - k) / (k + 1)
-    compose(x, ts.coef, out, n, ts)
+    compose(x, coef, out, n, W)
 
 
 @jit
-def power_int(x, e, out, n, ts):
+def power_int(x, e, out, n, W):
     """x**e for e = 0..4 by repeated products (as jets.py does for small integer exponents)."""
     for k in range(n):
         out[k] = 0.0
@@ -126,30 +114,32 @@ def power_int(x, e, out, n, ts):
         return
     for k in range(n):
         out[k] = x[k]
+    nxt = W[T_NXT]
     for _ in range(e - 1):
-        mul(out, x, ts.nxt, n)
+        mul(out, x, nxt, n)
         for k in range(n):
-            out[k] = ts.nxt[k]
+            out[k] = nxt[k]
 
 
 @jit
-def tan(x, out, n, ts):
-    sin(x, ts.j[0], n, ts)
-    cos(x, ts.j[1], n, ts)
-    power(ts.j[1], -1.0, ts.j[2], n, ts)
-    mul(ts.j[0], ts.j[2], out, n)
+def tan(x, out, n, W):
+    s, c, inv = W[T_J], W[T_J + 1], W[T_J + 2]
+    sin(x, s, n, W)
+    cos(x, c, n, W)
+    power(c, -1.0, inv, n, W)
+    mul(s, inv, out, n)
 
 
 @jit
-def atan(x, out, n, ts):
+def atan(x, out, n, W):
     """atan by integrating x′/(1 + x²) (one order lower); jets.py ``atan``."""
-    dx, den, inv, deriv = ts.j[0], ts.j[1], ts.j[2], ts.j[3]
+    dx, den, inv, deriv = W[T_J], W[T_J + 1], W[T_J + 2], W[T_J + 3]
     m = n - 1
     for k in range(m):
         dx[k] = x[k + 1] * (k + 1)
     mul(x, x, den, m)
     den[0] += 1.0
-    power(den, -1.0, inv, m, ts)
+    power(den, -1.0, inv, m, W)
     mul(dx, inv, deriv, m)
     out[0] = math.atan(x[0])
     for k in range(1, n):
@@ -157,40 +147,44 @@ def atan(x, out, n, ts):
 
 
 @jit
-def _exp_pair(x, plus, minus, n, ts):
-    """exp(x) into ``plus`` and exp(−x) into ``minus`` (uses ts.j[0])."""
-    neg = ts.j[0]
+def _exp_pair(x, plus, minus, n, W):
+    """exp(x) into ``plus`` and exp(−x) into ``minus`` (uses W[T_J])."""
+    neg = W[T_J]
     for k in range(n):
         neg[k] = -x[k]
-    exp(x, plus, n, ts)
-    exp(neg, minus, n, ts)
+    exp(x, plus, n, W)
+    exp(neg, minus, n, W)
 
 
 @jit
-def sinh(x, out, n, ts):
-    _exp_pair(x, ts.j[1], ts.j[2], n, ts)
+def sinh(x, out, n, W):
+    plus, minus = W[T_J + 1], W[T_J + 2]
+    _exp_pair(x, plus, minus, n, W)
     for k in range(n):
-        out[k] = (ts.j[1][k] - ts.j[2][k]) * 0.5
+        out[k] = (plus[k] - minus[k]) * 0.5
 
 
 @jit
-def cosh(x, out, n, ts):
-    _exp_pair(x, ts.j[1], ts.j[2], n, ts)
+def cosh(x, out, n, W):
+    plus, minus = W[T_J + 1], W[T_J + 2]
+    _exp_pair(x, plus, minus, n, W)
     for k in range(n):
-        out[k] = (ts.j[1][k] + ts.j[2][k]) * 0.5
+        out[k] = (plus[k] + minus[k]) * 0.5
 
 
 @jit
-def tanh(x, out, n, ts):
-    sinh(x, ts.j[3], n, ts)
-    cosh(x, ts.j[4], n, ts)
-    power(ts.j[4], -1.0, ts.j[5], n, ts)
-    mul(ts.j[3], ts.j[5], out, n)
+def tanh(x, out, n, W):
+    sh, ch, inv = W[T_J + 3], W[T_J + 4], W[T_J + 5]
+    sinh(x, sh, n, W)
+    cosh(x, ch, n, W)
+    power(ch, -1.0, inv, n, W)
+    mul(sh, inv, out, n)
 
 
 @jit
-def power_jet(x, e, out, n, ts):
+def power_jet(x, e, out, n, W):
     """x**e with both jets: exp(e·log x), as jets.py."""
-    log(x, ts.j[4], n, ts)
-    mul(e, ts.j[4], ts.j[5], n)
-    exp(ts.j[5], out, n, ts)
+    lg, prod = W[T_J + 4], W[T_J + 5]
+    log(x, lg, n, W)
+    mul(e, lg, prod, n)
+    exp(prod, out, n, W)
