@@ -16,9 +16,10 @@ from typing import NamedTuple
 import numpy as np
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
+from . import layout as L
 from ._numba import parallel_jit, prange
-from .follower_kernel import FollowerData, FollowerState, follower_step_one, new_command_record
-from .law_kernel import law_data, new_law_scratch, new_record
+from .follower_kernel import FollowerData, follower_step_one
+from .law_kernel import law_data, new_scratch
 
 __all__ = ["LoopData", "run_loop"]
 
@@ -38,24 +39,22 @@ class LoopData(NamedTuple):
     noise_std: np.ndarray  # (12,)
 
 
+# Per-vehicle flags (LoopState.flags columns) and fault columns.
+INJECTED, ANNOUNCED, ALIVE, END_CODE, END_STEP = 0, 1, 2, 3, 4
+FAULT_ROTOR, FAULT_TIME, FAULT_HEALTH, FAULT_DELAY = 0, 1, 2, 3
+
+
 class LoopState(NamedTuple):
     """Per-vehicle state carried from one chunk to the next."""
 
     state: np.ndarray  # (N, 12) true plant state
-    rotor_thrust: np.ndarray  # (N, 4)
+    rotor_thrust: np.ndarray  # (N, 4) thrust the rotors produce before health
     health: np.ndarray  # (N, 4)
-    saturated_steps: np.ndarray  # (N, 4) int64
-    follower: FollowerState
-    injected: np.ndarray  # (N,) bool
-    announced: np.ndarray
+    saturated_steps: np.ndarray  # (N, 4) int64, plant-side clipping counts
+    follower: np.ndarray  # (N, 4) τf, τ̇f, mode, λ (layout F_*)
+    fault: np.ndarray  # (N, 4) rotor, time, health, detection delay
+    flags: np.ndarray  # (N, 5) int64: injected, announced, alive, end code, end step
     switch_time: np.ndarray  # (N,)
-    alive: np.ndarray  # (N,) bool
-    end_code: np.ndarray  # (N,) int64
-    end_step: np.ndarray  # (N,) int64
-    fault_rotor: np.ndarray  # (N,) int64
-    fault_time: np.ndarray
-    fault_health: np.ndarray
-    fault_delay: np.ndarray
 
 
 class History(NamedTuple):
@@ -75,37 +74,38 @@ class History(NamedTuple):
 
 
 @parallel_jit
-def run_chunk(ld, st, hist, k0, k1, noise, rec, cmd):
-    """Control periods k0 ≤ k < k1 for every vehicle; noise (k1 − k0, N, 12) or (0, N, 12) for none."""
+def run_chunk(ld, st, hist, k0, k1, noise):
+    """Control periods k0 ≤ k < k1 for every vehicle; noise (k1 − k0, N, 12), or (0, N, 12) for none."""
     fd = ld.follower
     T = fd.period
     eps = 1e-9 * T
     n = st.state.shape[0]
     with_noise = noise.shape[0] > 0
     for i in prange(n):
-        ls = new_law_scratch(fd.law)
+        W = new_scratch(fd.law)
         pws = new_plant_scratch()
-        x = np.zeros(14)
+        rec = np.zeros(L.RECORD_SIZE)
+        status = np.zeros(2, dtype=np.int64)
+        cmd = np.zeros(L.COMMAND_SIZE)
         measured = np.zeros(12)
         command = np.zeros(4)
-        state = st.state[i]
-        health = st.health[i]
-        thrust = st.rotor_thrust[i]
+        state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
+        fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
+        rotor = int(fault[FAULT_ROTOR])
         for k in range(k0, k1):
             t = k * T
-            rotor = st.fault_rotor[i]
-            if rotor != 0 and not st.injected[i] and t + eps >= st.fault_time[i]:
-                health[rotor - 1] = st.fault_health[i]
-                st.injected[i] = True
-            if st.injected[i] and not st.announced[i] and t + eps >= st.fault_time[i] + st.fault_delay[i]:
+            if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
+                health[rotor - 1] = fault[FAULT_HEALTH]
+                flags[INJECTED] = 1
+            if flags[INJECTED] and not flags[ANNOUNCED] and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]:
                 if ld.fault_tolerant:
-                    st.follower.mode[i] = rotor
-                if st.follower.mode[i] != 0:
+                    fstate[L.F_MODE] = rotor
+                if fstate[L.F_MODE] != 0:
                     st.switch_time[i] = t
-                st.announced[i] = True
+                flags[ANNOUNCED] = 1
             for j in range(12):
                 measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if with_noise else state[j]
-            follower_step_one(fd, measured, i, st.follower, rec, cmd, ls, x)
+            follower_step_one(fd, measured, fstate, rec, status, cmd, W)
             finite = True
             rate_max = 0.0
             for j in range(12):
@@ -114,38 +114,38 @@ def run_chunk(ld, st, hist, k0, k1, noise, rec, cmd):
             for j in range(3, 6):
                 rate_max = max(rate_max, abs(state[j]))
             for j in range(4):
-                hist.rotor_command[k, i, j] = cmd.rotor_thrusts[i, j]
+                hist.rotor_command[k, i, j] = cmd[L.C_ROTORS + j]
                 hist.rotor_thrust[k, i, j] = thrust[j] * health[j]
-                hist.wrench[k, i, j] = cmd.wrench[i, j]
-                hist.saturated[k, i, j] = cmd.saturated[i, j]
-            hist.mode[k, i] = st.follower.mode[i]
-            hist.status[k, i] = cmd.status[i]
-            hist.distance[k, i] = cmd.distance[i]
-            hist.speed[k, i] = cmd.speed[i]
-            hist.arc_length[k, i] = cmd.arc_length[i]
-            hist.lam[k, i] = st.follower.lam[i]
-            hist.yaw_rate[k, i] = cmd.yaw_rate[i]
-            hist.det[k, i] = cmd.det[i]
-            if st.alive[i]:
+                hist.wrench[k, i, j] = cmd[L.C_WRENCH + j]
+                hist.saturated[k, i, j] = cmd[L.C_SATURATED + j] != 0.0
+            hist.mode[k, i] = int(fstate[L.F_MODE])
+            hist.status[k, i] = status[L.ST_STATUS]
+            hist.distance[k, i] = cmd[L.C_DIST]
+            hist.speed[k, i] = cmd[L.C_SPEED]
+            hist.arc_length[k, i] = cmd[L.C_ARC]
+            hist.lam[k, i] = fstate[L.F_LAM]
+            hist.yaw_rate[k, i] = cmd[L.C_YAW_RATE]
+            hist.det[k, i] = cmd[L.C_DET]
+            if flags[ALIVE]:
                 code = COMPLETED
                 if not finite:
                     code = NON_FINITE
-                elif cmd.distance[i] > ld.divergence_distance:
+                elif cmd[L.C_DIST] > ld.divergence_distance:
                     code = DIVERGED
                 elif rate_max > ld.max_body_rate:
                     code = TUMBLING
                 if code != COMPLETED:
-                    st.alive[i] = False
-                    st.end_code[i] = code
-                    st.end_step[i] = k
+                    flags[ALIVE] = 0
+                    flags[END_CODE] = code
+                    flags[END_STEP] = k
             if k == ld.steps:
                 break
-            alive = st.alive[i]
+            alive = flags[ALIVE] != 0
             for j in range(4):
-                command[j] = cmd.rotor_thrusts[i, j] if alive else thrust[j] * health[j]
+                command[j] = cmd[L.C_ROTORS + j] if alive else thrust[j] * health[j]
             for _ in range(ld.substeps):
                 plant_step(ld.plant, state, thrust, health, command, ld.plant_step, st.saturated_steps[i], pws)
-                if not alive:  # freeze ended vehicles
+                if not alive:  # ended vehicles are frozen
                     for j in range(12):
                         state[j] = hist.state[k, i, j]
 
@@ -177,29 +177,22 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     """
     size = x0.shape[0]
     ld = loop_data(scenario, steps)
-    hover = scenario.vehicle.hover_thrust
-    follower = FollowerState(
-        thrust=np.full(size, float(scenario.initial_thrust)),
-        thrust_rate=np.zeros(size),
-        mode=np.zeros(size, dtype=np.int64),
-        lam=np.full(size, np.nan),
-    )
+    follower = np.zeros((size, 4))
+    follower[:, L.F_THRUST] = scenario.initial_thrust
+    follower[:, L.F_LAM] = np.nan
+    fault = np.stack([fault_rotor, fault_time, fault_health, fault_delay], axis=1).astype(float)
+    flags = np.zeros((size, 5), dtype=np.int64)
+    flags[:, ALIVE] = 1
+    flags[:, END_STEP] = steps
     st = LoopState(
         state=np.array(x0, dtype=float, order="C"),
-        rotor_thrust=np.full((size, 4), hover / 4.0),
+        rotor_thrust=np.full((size, 4), scenario.vehicle.hover_thrust / 4.0),
         health=np.ones((size, 4)),
         saturated_steps=np.zeros((size, 4), dtype=np.int64),
         follower=follower,
-        injected=np.zeros(size, dtype=np.bool_),
-        announced=np.zeros(size, dtype=np.bool_),
+        fault=np.ascontiguousarray(fault),
+        flags=flags,
         switch_time=np.full(size, np.nan),
-        alive=np.ones(size, dtype=np.bool_),
-        end_code=np.zeros(size, dtype=np.int64),
-        end_step=np.full(size, steps, dtype=np.int64),
-        fault_rotor=np.ascontiguousarray(fault_rotor, dtype=np.int64),
-        fault_time=np.ascontiguousarray(fault_time, dtype=float),
-        fault_health=np.ascontiguousarray(fault_health, dtype=float),
-        fault_delay=np.ascontiguousarray(fault_delay, dtype=float),
     )
     shape = (steps + 1, size)
     hist = History(
@@ -217,18 +210,18 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         det=np.empty(shape),
         saturated=np.zeros(shape + (4,), dtype=np.bool_),
     )
-    rec = new_record(size)
-    cmd = new_command_record(size)
+    # The reference draws (N, 12) standard normals per period from default_rng(seed); drawing a
+    # chunk's periods at once continues the same stream.
     rng = np.random.default_rng(scenario.noise.seed) if scenario.noise.enabled else None
     no_noise = np.zeros((0, size, 12))
     last = steps
     for k0 in range(0, steps + 1, CHUNK):
         k1 = min(k0 + CHUNK, steps + 1)
         noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
-        run_chunk(ld, st, hist, k0, k1, noise, rec, cmd)
-        if not np.any(st.alive):
-            last = int(np.max(st.end_step))
+        run_chunk(ld, st, hist, k0, k1, noise)
+        if not np.any(flags[:, ALIVE]):
+            last = int(np.max(flags[:, END_STEP]))
             break
     sl = slice(0, last + 1)
     history = {name: getattr(hist, name)[sl] for name in History._fields}
-    return history, st.switch_time, st.end_code
+    return history, st.switch_time, flags[:, END_CODE].copy()
