@@ -123,12 +123,6 @@ def test_sigma_with_vanishing_derivative():
     raises_naming(PathError, "path.sigma", expression_path, ["1", "2", "3"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: paths.Path._check_regular only samples |σ′|² on a 4001-point grid (step 0.05 over "
-    "[-100, 100]) against 1e-12, so σ = ((λ − 0.0123)³, 0, 0) with σ′(0.0123) = 0 is accepted "
-    "(smallest sampled |σ′|² = 9·0.0123⁴ ≈ 2e-7)",
-)
 def test_sigma_with_vanishing_derivative_between_grid_points():
     raises_naming(PathError, "path.sigma", expression_path, ["(lam - 0.0123)**3", "0", "0"], ["y2", "y3"])
 
@@ -250,13 +244,6 @@ def test_scenario_override_through_from_file():
         ("controller.transversal_poles", ["a", -1, -2, -3], "paper_curve"),
         ("controller.yaw_reference", "north", "paper_curve"),
     ],
-)
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: non-numeric strings reach bare float() calls — paths.path_from_params (path.lambda_min/"
-    "lambda_max, path.climb) and gains.Gains.from_params (pole entries, controller.yaw_reference) — so "
-    "Scenario.from_params raises a plain ValueError \"could not convert string to float: 'abc'\" that "
-    "does not name the key and is not a ScenarioError",
 )
 def test_scenario_non_numeric_strings_name_the_key(paper_params, key, value, path_type):
     params = dict(paper_params, **{"path.type": path_type, key: value})

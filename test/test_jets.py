@@ -208,14 +208,6 @@ def test_batch_shapes_broadcast():
         pytest.param(lambda j, arr: j / arr, id="jet/array"),
     ],
 )
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: jets.Jet arithmetic with a plain ndarray whose shape has more dimensions than the jet's "
-    "batch aligns the array with the coefficient array (K+1, *batch) instead of broadcasting it with the "
-    "batch: Jet(order 4, batch (4,)) * np.ones((5, 4)) (also array * jet, jet / array) silently returns "
-    "batch (4,) with coefficient k scaled by row k; jet ± array raises 'could not broadcast input array "
-    "from shape (5,4) into shape (4,)' (Jet.__add__/__sub__ assign into c[0])",
-)
 def test_constant_array_operand_broadcasts_with_batch(op):
     """A constant array of shape (5, 4) combined with a jet of batch (4,) acts on every coefficient
     alike and gives batch (5, 4)."""

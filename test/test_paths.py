@@ -76,18 +76,10 @@ H = 0.01
 FD_TOL = 1e-6
 
 
-NON_UNIT_SPEED_BUG = (
-    "BUG: paths.Path.evaluate, non-constant-speed branch: `_cauchy(ds_jet, ds_jet)` is applied to the "
-    "(3, K, *batch) component-stacked jet of σ′(λ(t)), so the Cauchy product runs over the component axis; "
-    "dπ/dt becomes |σ′|-like only by accident (for σ = (λ, λ²/4, 0) it uses Σσ′_i instead of |σ′|: "
-    "got dπ/dt = 0.5661, expected |σ′(λ*)| dλ*/dt = 0.4485 = finite differences)"
-)
-
-
 @pytest.mark.parametrize(
     "name",
     ["paper_curve", "line", "circle", "helix",
-     pytest.param("parabola", marks=pytest.mark.xfail(strict=True, reason=NON_UNIT_SPEED_BUG))],
+     "parabola"],
 )
 def test_time_derivatives_vs_finite_differences(name):
     ref = parabola_ref() if name == "parabola" else ref_path(name)
@@ -193,12 +185,6 @@ def test_circle_wraps():
     np.testing.assert_allclose(np.minimum(gap, L - gap), 0, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: paths.Path.project wraps with np.mod, so a Newton iterate that ends a hair below 0 "
-    "becomes exactly `period`: project(σ(L)) on the circle returns λ* = L = 9.42477796076938 and "
-    "evaluate gives π = L, outside the documented [0, period) / [0, L)",
-)
 def test_wrap_point_itself_maps_into_half_open_interval():
     ref, path = ref_path("circle"), project_path("circle")
     L = ref.period
@@ -209,11 +195,6 @@ def test_wrap_point_itself_maps_into_half_open_interval():
     assert np.all((ev.pi[0] >= 0) & (ev.pi[0] < L)), ev.pi[0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: paths.Path.evaluate with order-0 jets (values only) on a path of non-constant speed "
-    "raises IndexError in _compose_table (called with order − 1 = −1); constant-speed paths accept K = 0",
-)
 def test_order_zero_jets_on_non_constant_speed_path():
     path = path_from_params(PARABOLA)
     y = np.array([[0.5, 0.1, 0.05]])

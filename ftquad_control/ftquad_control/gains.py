@@ -72,9 +72,14 @@ class Gains:
             key = f"controller.{name}"
             if key in params:
                 value = params[key]
-                if not isinstance(value, (list, tuple)):
+                if not isinstance(value, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+                ):
                     raise ParameterError(f"{key}: expected a list of negative numbers (1/s), got {value!r}")
                 kwargs[name] = tuple(float(v) for v in value)
         if "controller.yaw_reference" in params:
-            kwargs["yaw_reference"] = float(params["controller.yaw_reference"])
+            value = params["controller.yaw_reference"]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f"controller.yaw_reference: expected a finite number (rad), got {value!r}")
+            kwargs["yaw_reference"] = float(value)
         return cls(**kwargs)

@@ -97,8 +97,9 @@ class Jet:
 
     def __add__(self, other):
         if isinstance(other, Jet):
-            return Jet(self.c + other.c)
-        c = self.c.copy()
+            a, b = _aligned(self.c, other.c)
+            return Jet(a + b)
+        c, other = _with_constant(self.c, other)
         c[0] = c[0] + other
         return Jet(c)
 
@@ -112,26 +113,29 @@ class Jet:
 
     def __sub__(self, other):
         if isinstance(other, Jet):
-            return Jet(self.c - other.c)
-        c = self.c.copy()
+            a, b = _aligned(self.c, other.c)
+            return Jet(a - b)
+        c, other = _with_constant(self.c, other)
         c[0] = c[0] - other
         return Jet(c)
 
     def __rsub__(self, other):
-        c = -self.c
+        c, other = _with_constant(-self.c, other)
         c[0] = c[0] + other
         return Jet(c)
 
     def __mul__(self, other):
         if not isinstance(other, Jet):
-            return Jet(self.c * np.asarray(other, dtype=float))
+            other = np.asarray(other, dtype=float)
+            return Jet(_lift(self.c, other.ndim) * other)
         return Jet(_cauchy(self.c, other.c))
 
     __rmul__ = __mul__
 
     def __truediv__(self, other):
         if not isinstance(other, Jet):
-            return Jet(self.c / np.asarray(other, dtype=float))
+            other = np.asarray(other, dtype=float)
+            return Jet(_lift(self.c, other.ndim) / other)
         return self * _power(other, -1.0)
 
     def __rtruediv__(self, other):
@@ -170,8 +174,29 @@ def _cauchy_tensor(order: int) -> np.ndarray:
     return tensor
 
 
+def _lift(c: np.ndarray, batch_ndim: int) -> np.ndarray:
+    """Coefficients (K+1, *batch) with singleton batch axes inserted after the coefficient axis so
+    that the batch has at least ``batch_ndim`` dimensions (numpy aligns the rest from the right)."""
+    missing = batch_ndim - (c.ndim - 1)
+    return c.reshape((c.shape[0],) + (1,) * missing + c.shape[1:]) if missing > 0 else c
+
+
+def _aligned(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ndim = max(a.ndim, b.ndim) - 1
+    return _lift(a, ndim), _lift(b, ndim)
+
+
+def _with_constant(c: np.ndarray, other) -> tuple[np.ndarray, np.ndarray]:
+    """A writable copy of c broadcast against a constant's shape, and the constant as an array."""
+    other = np.asarray(other, dtype=float)
+    c = _lift(c, other.ndim)
+    shape = (c.shape[0],) + np.broadcast_shapes(c.shape[1:], other.shape)
+    return np.broadcast_to(c, shape).copy(), other
+
+
 def _cauchy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Truncated product of two coefficient arrays (K+1, *batch)."""
+    a, b = _aligned(a, b)
     return np.einsum("kij,i...,j...->k...", _cauchy_tensor(a.shape[0] - 1), a, b)
 
 

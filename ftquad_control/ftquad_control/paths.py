@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy
+from scipy.optimize import minimize_scalar
 
 from .expressions import ExpressionError, compile_expression, compile_vector, parse_expression
 from .jets import Jet, _cauchy, sqrt
@@ -166,6 +167,17 @@ class Path:
         pts = self.sample(grid)
         if not np.all(np.isfinite(pts)) or not np.all(np.isfinite(speed_sq)):
             raise PathError(f"path.sigma: σ(λ) is not finite on λ ∈ [{lo}, {hi}] for path {self.name!r}")
+        # Refine the smallest grid values: σ′ may vanish between grid points.
+        step = grid[1] - grid[0]
+        for i in np.argsort(speed_sq)[:8]:
+            res = minimize_scalar(
+                lambda v: float(self._speed_sq(np.array(v))),
+                bounds=(max(lo, grid[i] - step), min(hi, grid[i] + step)),
+                method="bounded",
+                options={"xatol": 1e-12},
+            )
+            speed_sq = np.append(speed_sq, res.fun)
+            grid = np.append(grid, res.x)
         if np.min(speed_sq) <= 1e-12:
             where = grid[int(np.argmin(speed_sq))]
             raise PathError(f"path.sigma: σ′(λ) = 0 at λ ≈ {where:.4g}: the curve is not regular")
@@ -265,6 +277,7 @@ class Path:
                 break
         if self.closed:
             lam = np.mod(lam, self.period)
+            lam = np.where(lam >= self.period, 0.0, lam)  # np.mod(-tiny, L) rounds to L
         return lam
 
     def _global_guess(self, y: np.ndarray) -> np.ndarray:
@@ -333,11 +346,13 @@ class Path:
             s_jets = self._derived_s(lam_jet, [y[i] - Jet(sig[i]) for i in range(3)])
         # π(t) = A(λ(t)): π_0 = A(λ0), dπ/dt = |σ′(λ(t))| dλ/dt.
         dlam = lam_jet.time_derivative()
-        if self.unit_scale is not None:
+        if order == 0:
+            rate = dlam
+        elif self.unit_scale is not None:
             rate = dlam * self.unit_scale
         else:
-            ds_jet = self._compose_table(table, lam_c, 1, order - 1)
-            rate = sqrt(Jet(np.sum(_cauchy(ds_jet, ds_jet), axis=0))) * dlam
+            ds_jet = np.moveaxis(self._compose_table(table, lam_c, 1, order - 1), 0, 1)  # (K, 3, *b)
+            rate = sqrt(Jet(np.sum(_cauchy(ds_jet, ds_jet), axis=1))) * dlam
         pi_c = np.empty_like(lam_c)
         pi_c[0] = self.arc_length(lam0)
         for k in range(1, order + 1):
@@ -445,6 +460,13 @@ def _positive(params: Mapping, key: str, default=None) -> float:
     return v
 
 
+def _finite(params: Mapping, key: str, default: float) -> float:
+    value = params.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise PathError(f"{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
 def _normal_pair(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     u = direction / np.linalg.norm(direction)
     helper = np.eye(3)[int(np.argmin(np.abs(u)))]
@@ -472,7 +494,7 @@ def path_from_params(params: Mapping) -> Path:
     kind = params.get("path.type", "paper_curve")
     lam = sympy.Symbol(LAMBDA, real=True)
     y1, y2, y3 = (sympy.Symbol(n, real=True) for n in POSITION)
-    lrange = (float(params.get("path.lambda_min", -100.0)), float(params.get("path.lambda_max", 100.0)))
+    lrange = (_finite(params, "path.lambda_min", -100.0), _finite(params, "path.lambda_max", 100.0))
     if kind == "paper_curve":
         return Path(
             "paper_curve",
@@ -508,8 +530,8 @@ def path_from_params(params: Mapping) -> Path:
     if kind == "helix":
         c = _vector(params, "path.center", [0.0, 0.0, 0.0])
         r = _positive(params, "path.radius", 2.0)
-        climb = float(params.get("path.climb", -0.2))
-        if not math.isfinite(climb) or climb == 0:
+        climb = _finite(params, "path.climb", -0.2)
+        if climb == 0:
             raise PathError(f"path.climb: expected a finite non-zero number (m per rad), got {climb!r}")
         R, C = _num(r), _num(climb)
         return Path(
