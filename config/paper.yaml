@@ -51,8 +51,17 @@
       time: 0.0                   # ... from t = 0 (the seed's simulation)
       health: 0.0                 # total loss
       detection_delay: 0.0        # the seed assumes the failure is known at once
+      recovery_time: -1.0         # s; < 0: the rotor never recovers (ROS fault manager only)
     diagnoser:
-      announce: injected
+      announce: injected          # injected: announce at fault.time + detection_delay (the seed);
+                                  # diagnosed: announce what the residual detector isolates
+      window: 10                  # control periods summed in the body-rate residual
+      persistence: 3              # consecutive ticks the test must hold
+      min_loss: 0.45              # lowest lost thrust fraction announced
+      min_match: 0.8              # fraction of the residual the rotor's signature must explain
+      min_significance: 8.0       # residual along the signature, in noise standard deviations
+      residual_floor: 1.0e-4      # rad/s per period, model-error allowance
+      # body_rate_noise (rad/s) defaults to noise.body_rate
     controller:
       law: fault_tolerant
       period: 0.002               # s
@@ -63,4 +72,10 @@
     sim:
       step: 0.001                 # s, RK4
       duration: 60.0              # s
-      lockstep: true
+      lockstep: true              # false: paced by real_time_factor
+      real_time_factor: 1.0       # paced mode only
+    lockstep:                     # ROS nodes only (wall-clock seconds)
+      wait_for_fault_manager: true
+      timeout: 10.0               # a tick unanswered this long ends the run (lockstep_timeout)
+      startup_timeout: 60.0       # the same for the first tick
+      resend_period: 0.5          # an unanswered tick is sent again after this

@@ -17,9 +17,9 @@ os.environ.setdefault("ROS_DOMAIN_ID", "77")
 os.environ.setdefault("ROS_LOG_DIR", str(Path(__file__).resolve().parents[1] / "runs" / "ros_logs"))
 
 import rclpy  # noqa: E402
+from ftquad_control.scenario import CONFIG_DIR  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
-from ftquad_control.scenario import CONFIG_DIR  # noqa: E402
 from ftquad_msgs_py import TOPICS  # noqa: E402
 
 #: Small sensor noise for the diagnosed scenarios (rad, rad/s, m, m/s).

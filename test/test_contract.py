@@ -8,12 +8,6 @@ import math
 import _ros_support  # noqa: F401  (ROS environment)
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
-
-from ftquad_msgs_py import converters as cv
 from ftquad_msgs_py.records import (
     RECORD_TYPES,
     ControllerStatusRecord,
@@ -24,6 +18,12 @@ from ftquad_msgs_py.records import (
 )
 from ftquad_msgs_py.topics import BODY_FRAME, ROTOR_NAMES, SERVICES, TOPICS, WORLD_FRAME, markdown_table
 from ftquad_sim.dynamics import rotation_matrix
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from ftquad_msgs_py import converters as cv
 
 #: Message packages of Jazzy's common_interfaces, plus rosgraph_msgs and std_srvs.
 ALLOWED_PACKAGES = {

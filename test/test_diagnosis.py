@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from ftquad_control.headless import build_follower
-from ftquad_control.scenario import Scenario
+from ftquad_control.scenario import CONFIG_DIR, Scenario
 from ftquad_sim.diagnosis import DiagnoserParams, ResidualDiagnoser
 from ftquad_sim.mixing import mixer_matrix
 from ftquad_sim.plant import NoiseParams, Plant
@@ -147,8 +146,7 @@ def test_gaps_restart_the_window():
 
 @pytest.fixture(scope="module")
 def noisy_midflight():
-    return Scenario.from_file(__import__("ftquad_control.scenario", fromlist=["CONFIG_DIR"]).CONFIG_DIR
-                              / "midflight_fault.yaml", {**NOISE, "fault.rotor": 0})
+    return Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", {**NOISE, "fault.rotor": 0})
 
 
 @pytest.mark.parametrize(("rotor", "health"), [(2, 0.0), (3, 0.2)])
@@ -184,6 +182,7 @@ def test_bad_tuning_names_the_field(field, value, text):
 def test_params_from_flat_keys_default_to_the_plant_noise():
     p = DiagnoserParams.from_params({"noise.body_rate": 0.003, "diagnoser.window": 8, "diagnoser.min_loss": 1})
     assert p.body_rate_noise == 0.003 and p.window == 8 and p.min_loss == 1.0
-    assert DiagnoserParams.from_params({"noise.body_rate": 0.003, "diagnoser.body_rate_noise": 0.0}).body_rate_noise == 0
+    explicit = DiagnoserParams.from_params({"noise.body_rate": 0.003, "diagnoser.body_rate_noise": 0.0})
+    assert explicit.body_rate_noise == 0
     assert p.latency_bound(T) == pytest.approx((8 + 3 - 1) * T)
     assert p.nominal_latency(0.4, T) == math.inf

@@ -5,19 +5,21 @@ Each run is a few tenths of a second to a second of sim time (the law costs a fe
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 
 import _ros_support as rs
 import numpy as np
 import pytest
-
+import yaml
 from ftquad_control.headless import simulate
 from ftquad_control.metrics import METRIC_KEYS
 from ftquad_control.ros_params import validate
 from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, load_params_file
 from ftquad_control.scenario_runner import EQUALITY_TOLERANCE, main, run_scenario
+from ftquad_msgs_py.topics import TOPICS
 
 #: Faults of the inject → diagnose → announce → switch tests: (rotor, remaining health).
 TEST_FAULTS = [(1, 0.0), (2, 0.0), (3, 0.3), (4, 0.0)]
@@ -140,3 +142,17 @@ def test_paced_mode_runs_the_system():
 def test_params_files_validate_for_the_runner():
     for name in ("paper.yaml", "midflight_fault.yaml"):
         validate(load_params_file(CONFIG_DIR / name))
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ftquad_sim.bag_recorder_node") is None, reason="no MCAP recorder")
+def test_the_runner_records_every_tick_of_the_run(tmp_path):
+    bag = tmp_path / "bag"
+    run = run_scenario(str(CONFIG_DIR / "paper.yaml"), {"sim.duration": 0.1}, in_process=True, record=str(bag))
+    assert run.ok, run.problems
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    ticks = len(run.result.time)
+    for key in ("clock", "odom", "ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "rotor_health",
+                "diagnosis"):
+        assert counts[TOPICS[key].name] == ticks, key
+    assert counts[TOPICS["path"].name] == 1 and counts[TOPICS["fault_status"].name] >= 1

@@ -9,14 +9,13 @@ from collections.abc import Mapping
 import _ros_support as rs
 import pytest
 import rclpy
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.parameter import Parameter
-
 from ftquad_control.path_follower_node import PathFollowerNode
-from ftquad_control.ros_params import PARAM_BY_KEY, PARAMS, NodeParameters, RosParameterError, validate
+from ftquad_control.ros_params import PARAM_BY_KEY, PARAMS, RosParameterError, validate
 from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file
 from ftquad_sim.fault_manager_node import FaultManagerNode
 from ftquad_sim.plant_simulator_node import PlantSimulatorNode
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.parameter import Parameter
 
 NODES = {"plant_simulator": PlantSimulatorNode, "fault_manager": FaultManagerNode, "path_follower": PathFollowerNode}
 

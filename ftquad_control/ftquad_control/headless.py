@@ -4,16 +4,23 @@ The plant advances in fixed RK4 steps (``sim.step``, default 1 ms) with the roto
 over each control period (``controller.period``, default 2 ms). At the fault time the plant's
 rotor loses effectiveness; ``detection_delay`` later the fault is announced to the controller,
 which switches to the three-rotor law for that rotor (unless ``controller.law: nominal_only``).
+
+Two engines compute the same loop (``sim.engine``): ``numpy`` is this module's loop over the
+reference classes; ``compiled`` (the default when numba imports) runs it in one numba kernel
+(:mod:`ftquad_control.compiled.closed_loop`), parallel over vehicles. Both return the same RunResult.
 """
 
 from __future__ import annotations
 
 import enum
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 from ftquad_sim.plant import Plant
+from ftquad_sim.vehicle import ParameterError
 
+from .compiled import EngineError, resolve_engine
 from .path_follower import NOMINAL, PathFollower
 from .scenario import Scenario
 
@@ -79,7 +86,14 @@ class RunResult:
     scenario: Scenario = field(repr=False)
 
 
-def build_follower(scenario: Scenario, size: int = 1) -> PathFollower:
+def scenario_engine(scenario: Scenario, engine: str | None = None) -> str:
+    """The engine to use: ``engine`` if given, else the scenario's ``sim.engine`` (default: compiled
+    when numba imports). Raises EngineError for an unknown engine or compiled without numba."""
+    return resolve_engine(engine if engine is not None else scenario.params.get("sim.engine"))
+
+
+def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None) -> PathFollower:
+    """The scenario's PathFollower for ``size`` vehicles, on ``engine`` (default: the scenario's)."""
     return PathFollower(
         scenario.vehicle,
         scenario.path,
@@ -91,6 +105,7 @@ def build_follower(scenario: Scenario, size: int = 1) -> PathFollower:
         size=size,
         limits=scenario.limits,
         fault_tolerant=scenario.law == "fault_tolerant",
+        engine=scenario_engine(scenario, engine),
     )
 
 
@@ -108,6 +123,7 @@ def simulate(
     fault_health=None,
     detection_delay=None,
     duration: float | None = None,
+    engine: str | None = None,
 ) -> RunResult:
     """Run the closed loop for N = ``size`` vehicles.
 
@@ -117,22 +133,26 @@ def simulate(
         fault_rotor, fault_time, fault_health, detection_delay: per-vehicle overrides of the
             scenario's fault (scalars or (N,) arrays; rotor 0 = no fault).
         duration: override of the scenario's duration, s.
+        engine: "compiled" or "numpy"; default the scenario's ``sim.engine`` (compiled when numba
+            imports).
     """
     duration = scenario.duration if duration is None else float(duration)
     x0 = np.broadcast_to(scenario.initial_state if initial_states is None else initial_states, (size, 12))
     plant = Plant(scenario.vehicle, scenario.rotors, x0, scenario.noise)
-    follower = build_follower(scenario, size)
     f_rotor = _per_vehicle(fault_rotor, scenario.fault.rotor, size, np.int64)
     f_time = _per_vehicle(fault_time, scenario.fault.time, size)
     f_health = _per_vehicle(fault_health, scenario.fault.health, size)
     f_delay = _per_vehicle(detection_delay, scenario.fault.detection_delay, size)
+    T = scenario.control_period
+    steps = int(round(duration / T))
+    if _use_compiled(scenario, engine):
+        return _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps)
+    follower = build_follower(scenario, size, engine="numpy")
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
     switch_time = np.full(size, np.nan)
 
-    T = scenario.control_period
     substeps = int(round(T / scenario.plant_step))
-    steps = int(round(duration / T))
     shape = (steps + 1, size)
     hist = {
         "state": np.empty(shape + (12,)),
@@ -206,5 +226,46 @@ def simulate(
         fault_health=f_health,
         switch_time=switch_time,
         end=end,
+        scenario=scenario,
+    )
+
+
+def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
+    """Whether the compiled loop runs; without an explicit engine a path the kernels cannot compile
+    falls back to numpy with a warning."""
+    chosen = scenario_engine(scenario, engine)
+    if chosen != "compiled":
+        return False
+    from .compiled.tape import TapeError, check_law_supported
+
+    try:
+        check_law_supported(scenario.path, scenario.speed)
+    except TapeError as exc:
+        if (engine or scenario.params.get("sim.engine")) == "compiled":
+            raise EngineError(f"sim.engine: the compiled engine cannot run this scenario: {exc}") from None
+        warnings.warn(f"compiled engine unavailable for this scenario ({exc}); using numpy", stacklevel=3)
+        return False
+    return True
+
+
+def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_delay, steps: int) -> RunResult:
+    """The same run as the numpy loop above, by :func:`ftquad_control.compiled.closed_loop.run_loop`."""
+    from .compiled.closed_loop import END_CODES, run_loop
+
+    if np.any((f_rotor < 0) | (f_rotor > 4)):
+        raise ParameterError(f"fault_rotor: expected 0 (no fault) or a rotor 1..4, got {np.unique(f_rotor).tolist()}")
+    faulty = f_rotor > 0
+    if not np.all((f_health[faulty] >= 0) & (f_health[faulty] <= 1)):
+        raise ParameterError(f"health: each rotor's health must be in [0, 1], got {f_health[faulty].tolist()}")
+    history, switch_time, end_codes = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay, steps)
+    time = np.arange(steps + 1) * scenario.control_period
+    return RunResult(
+        time=time[: history["state"].shape[0]],
+        **history,
+        fault_rotor=f_rotor,
+        fault_time=np.where(f_rotor > 0, f_time, np.nan),
+        fault_health=f_health,
+        switch_time=switch_time,
+        end=[RunEnd[END_CODES[int(c)]] for c in end_codes],
         scenario=scenario,
     )

@@ -9,12 +9,14 @@ Each control period T the law gives u = (u_d, w) at the current state; the compe
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from ftquad_sim.rotors import RotorParams, saturate
 from ftquad_sim.vehicle import VehicleParams
 
+from .compiled import EngineError, resolve_engine
 from .gains import Gains
 from .nominal_law import NominalLaw
 from .paths import Path
@@ -71,6 +73,8 @@ class PathFollower:
         size: number of vehicles N.
         fault_tolerant: if False the nominal law stays in charge after an announced fault
             (the baseline the seed improves on).
+        engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
+            reference code); default compiled when numba imports. Both give the same commands.
     """
 
     def __init__(
@@ -85,6 +89,7 @@ class PathFollower:
         size: int = 1,
         limits: SingularityLimits | None = None,
         fault_tolerant: bool = True,
+        engine: str | None = None,
     ):
         self.vehicle = vehicle
         self.path = path
@@ -98,6 +103,19 @@ class PathFollower:
         self.thrust_rate = np.zeros(size)
         self.mode = np.zeros(size, dtype=np.int64)
         self.lam = np.full(size, np.nan)  # warm start of the projection; NaN: search globally
+        self.engine = resolve_engine(engine, field="engine")
+        self._compiled = None
+        if self.engine == "compiled":
+            from .compiled.api import CompiledFollowerCore
+            from .compiled.tape import TapeError
+
+            try:
+                self._compiled = CompiledFollowerCore(self)
+            except TapeError as exc:
+                if engine == "compiled":
+                    raise EngineError(f"engine: the compiled engine cannot run this path: {exc}") from None
+                warnings.warn(f"compiled engine unavailable for this path ({exc}); using numpy", stacklevel=2)
+                self.engine = "numpy"
 
     @property
     def size(self) -> int:
@@ -118,6 +136,8 @@ class PathFollower:
 
     def step(self, state: np.ndarray) -> FollowerCommand:
         """Compute the command for the next period from measured states (N, 12) and advance ζ."""
+        if self._compiled is not None:
+            return self._compiled.step(self, state)
         x = self.extended_state(state)
         n = self.size
         inputs = np.zeros((n, 4))

@@ -15,7 +15,8 @@ cache, never stepped twice.
 It never publishes NaN: a state that is non-finite or breaks the contract is not answered (the
 status says why); a singular linearization is reported in the status (law status flags and a
 note) and the follower's command stays finite and within the rotor limits. No new odometry for
-``controller.stale_timeout`` s of wall time is reported as stale.
+``controller.stale_timeout`` s of wall time is reported as stale (unless ``/ftquad/sim_status``
+says the run has ended).
 
     ros2 run ftquad_control path_follower --ros-args --params-file config/paper.yaml
 """
@@ -29,7 +30,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from ftquad_msgs_py import TOPICS, ControllerStatusRecord, DiagnosisRecord, run_node
+from ftquad_msgs_py import TOPICS, ControllerStatusRecord, DiagnosisRecord, SimStatusRecord, run_node
 from ftquad_msgs_py import converters as cv
 
 from .headless import build_follower
@@ -59,6 +60,9 @@ class PathFollowerNode(Node):
         self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].qos)
         self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name, self._on_diagnosis,
                                  TOPICS["diagnosis"].qos)
+        self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
+                                 TOPICS["sim_status"].qos)
+        self.run_ended = False
 
         self._yaw_reference = float(sc.initial_state[2])
         self._pending: dict[int, object] = {}  # stamp → odometry message
@@ -127,8 +131,20 @@ class PathFollowerNode(Node):
         self._pending[stamp] = msg
         self._try_step()
 
+    def _on_sim_status(self, msg) -> None:
+        try:
+            record = cv.record_from_message(msg, SimStatusRecord)
+        except cv.ConversionError:
+            return
+        if record.state == "ended" and not self.run_ended:
+            self.run_ended = True  # no new odometry is expected: not stale
+            self.get_logger().info(f"the plant ended the run ({record.reason}) at {record.sim_time:.6g} s; "
+                                   f"{self.steps} commands sent")
+        elif record.state != "ended":
+            self.run_ended = False
+
     def _on_watchdog(self) -> None:
-        if self._last_odom_wall is None or self._stale_reported:
+        if self._last_odom_wall is None or self._stale_reported or self.run_ended:
             return
         age = time.monotonic() - self._last_odom_wall
         if age > self.settings.stale_timeout:

@@ -380,12 +380,19 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
         while time.monotonic() < grace and not (last in collector.status and last in collector.thrusts
                                                 and last in collector.truth and collector.fault_status):
             executor.spin_once(timeout_sec=0.05)
+        if record:
+            # The recorder is another subscriber: give it the same chance to get the last tick.
+            grace = time.monotonic() + 1.0
+            while time.monotonic() < grace:
+                executor.spin_once(timeout_sec=0.05)
         if st.reason != "completed":
             problems.append(f"the run ended with {st.reason}: {st.detail}")
     except RunnerError as exc:
         problems.append(str(exc))
     finally:
-        codes = _stop_processes(procs) if procs else {}
+        # The nodes first, the recorder last (it closes the bag on SIGINT).
+        codes = _stop_processes([p for p in procs if p[0] != RECORDER_NODE]) if procs else {}
+        codes.update(_stop_processes([p for p in procs if p[0] == RECORDER_NODE]))
         if recorder is not None:
             recorder.close()
         for node in [*nodes, *([recorder] if recorder else [])]:
@@ -455,6 +462,13 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
                     held = store[s]
                 elif held is not None:
                     store[s] = held
+    if exit_status != "completed":
+        # A run that stopped early (timeout, non-finite state, ...) ends at the last tick that
+        # every topic has; the reason is reported already.
+        complete = next((i for i, s in enumerate(stamps) if any(s not in store for store in sources.values())),
+                        len(stamps))
+        stamps = stamps[:max(complete, 1)]
+        last = len(stamps) - 1
     for name, store in sources.items():
         lost = [s for s in stamps if s not in store]
         if lost:

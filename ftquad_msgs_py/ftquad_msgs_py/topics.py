@@ -146,7 +146,7 @@ _TOPIC_LIST = (
               f"{WORLD_FRAME} → {BODY_FRAME}",
               "pose: position m, orientation unit quaternion (body FRD in world NED); "
               "twist in the body frame: linear m/s, angular (p, q, r) rad/s. Measured (noise included)",
-              "plant_simulator", "fault_manager, users"),
+              "plant_simulator", "path_follower, fault_manager, users"),
     TopicSpec("ground_truth", "/ftquad/ground_truth/odom", "nav_msgs/msg/Odometry", "stream",
               "every control tick", f"{WORLD_FRAME} → {BODY_FRAME}",
               "as /ftquad/odom, without sensor noise (simulation ground truth)",
@@ -186,7 +186,7 @@ _TOPIC_LIST = (
     TopicSpec("sim_status", "/ftquad/sim_status", "diagnostic_msgs/msg/DiagnosticArray", "latched",
               "at start, every ~1 s of wall time, at the end", "—",
               "state (waiting/running/ended), end reason, tick, sim_time s, real_time_factor",
-              "plant_simulator", "scenario runner, users"),
+              "plant_simulator", "scenario runner, path_follower (run end), users"),
 )
 
 #: Topic specs by key.
@@ -194,6 +194,8 @@ TOPICS: dict[str, TopicSpec] = {t.key: t for t in _TOPIC_LIST}
 
 #: Services: (name, type, what it does).
 SERVICES = (
+    ("/plant_simulator/start", "std_srvs/srv/Trigger",
+     "start the run (with sim.autostart: false the plant waits for this call)"),
     ("/fault_manager/inject", "std_srvs/srv/Trigger",
      "inject the fault of the parameters fault.rotor / fault.health at the next tick"),
     ("/fault_manager/recover", "std_srvs/srv/Trigger",

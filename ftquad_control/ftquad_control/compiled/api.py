@@ -104,13 +104,15 @@ class CompiledFollowerCore:
         )
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
 
-    def step(self, follower, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Run the kernel for the follower's vehicles and write back its state arrays.
+    def step(self, follower, state: np.ndarray):
+        """PathFollower.step on the kernel: the FollowerCommand of the follower's N vehicles; the
+        follower's thrust, thrust_rate and lam arrays are advanced in place."""
+        from ..path_follower import FollowerCommand
 
-        Returns the command record (N, COMMAND_SIZE), law record (N, RECORD_SIZE) and status (N, 2).
-        """
         measured = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
-        n = measured.shape[0]
+        n = follower.size
+        if measured.shape != (n, 12):
+            raise ValueError(f"measured state: expected shape ({n}, 12) for {n} vehicles, got {np.shape(state)}")
         fstate = np.empty((n, 4))
         fstate[:, L.F_THRUST] = follower.thrust
         fstate[:, L.F_RATE] = follower.thrust_rate
@@ -123,7 +125,21 @@ class CompiledFollowerCore:
         follower.thrust[:] = fstate[:, L.F_THRUST]
         follower.thrust_rate[:] = fstate[:, L.F_RATE]
         follower.lam[:] = fstate[:, L.F_LAM]
-        return cmd, rec, status
+        mode = follower.mode.copy()
+        return FollowerCommand(
+            rotor_thrusts=cmd[:, L.C_ROTORS:L.C_ROTORS + 4],
+            wrench=cmd[:, L.C_WRENCH:L.C_WRENCH + 4],
+            inputs=cmd[:, L.C_INPUTS:L.C_INPUTS + 4],
+            mode=mode,
+            status=status[:, L.ST_STATUS].copy(),
+            saturated=cmd[:, L.C_SATURATED:L.C_SATURATED + 4] != 0.0,
+            distance=cmd[:, L.C_DIST],
+            speed=cmd[:, L.C_SPEED],
+            arc_length=cmd[:, L.C_ARC],
+            yaw_rate=cmd[:, L.C_YAW_RATE],
+            det=cmd[:, L.C_DET],
+            linearizations=self.linearizations(rec, status, mode),
+        )
 
     def linearizations(self, rec: np.ndarray, status: np.ndarray, mode: np.ndarray) -> dict:
         """mode → (indices, Linearization), as FollowerCommand.linearizations."""

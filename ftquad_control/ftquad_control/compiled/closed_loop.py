@@ -4,26 +4,30 @@ Per vehicle and control period k (t = k·T), in the reference's order: inject th
 time, announce it after the detection delay, measure (state + noise), run the follower, record,
 check the end conditions, then advance the plant T/step RK4 steps with the command held (a vehicle
 whose run ended is frozen and holds its applied thrusts, as in the reference). Vehicles are
-independent, so they run in parallel (numba ``prange``). Time is processed in chunks so the sensor
-noise can be drawn from numpy's generator in the reference's order ((N, 12) per period) and the run
-stops when every vehicle has ended.
+independent, so they run in parallel: the kernel releases the GIL and one Python thread per core runs
+a strided share of the vehicles (numba's ``prange`` cannot lower the tuple arguments). Time is
+processed in chunks so the sensor noise can be drawn from numpy's generator in the reference's order
+((N, 12) per period) and the run stops when every vehicle has ended.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
 from . import layout as L
-from ._numba import parallel_jit, prange
+from ._numba import jit
 from .follower_kernel import FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
 
-__all__ = ["LoopData", "run_loop"]
+__all__ = ["LoopData", "run_loop", "END_CODES"]
 
 COMPLETED, DIVERGED, TUMBLING, NON_FINITE = 0, 1, 2, 3
+END_CODES = ("COMPLETED", "DIVERGED", "TUMBLING", "NON_FINITE")  # headless.RunEnd names by code
 CHUNK = 1000  # control periods per kernel call
 
 
@@ -73,15 +77,16 @@ class History(NamedTuple):
     saturated: np.ndarray
 
 
-@parallel_jit
-def run_chunk(ld, st, hist, k0, k1, noise):
-    """Control periods k0 ≤ k < k1 for every vehicle; noise (k1 − k0, N, 12), or (0, N, 12) for none."""
+@jit
+def run_chunk(ld, st, hist, k0, k1, noise, first, stride):
+    """Control periods k0 ≤ k < k1 for vehicles first, first + stride, ...; noise (k1 − k0, N, 12),
+    or (0, N, 12) for none."""
     fd = ld.follower
     T = fd.period
     eps = 1e-9 * T
     n = st.state.shape[0]
     with_noise = noise.shape[0] > 0
-    for i in prange(n):
+    for i in range(first, n, stride):
         W = new_scratch(fd.law)
         pws = new_plant_scratch()
         rec = np.zeros(L.RECORD_SIZE)
@@ -170,10 +175,19 @@ def loop_data(scenario, steps: int) -> LoopData:
     )
 
 
-def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int):
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
+             threads: int | None = None):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes).
 
     Arguments are validated by the caller (headless.simulate): x0 (N, 12), fault arrays (N,).
+    threads: worker threads (default: one per available core, at most one per vehicle).
     """
     size = x0.shape[0]
     ld = loop_data(scenario, steps)
@@ -215,13 +229,17 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     rng = np.random.default_rng(scenario.noise.seed) if scenario.noise.enabled else None
     no_noise = np.zeros((0, size, 12))
     last = steps
-    for k0 in range(0, steps + 1, CHUNK):
-        k1 = min(k0 + CHUNK, steps + 1)
-        noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
-        run_chunk(ld, st, hist, k0, k1, noise)
-        if not np.any(flags[:, ALIVE]):
-            last = int(np.max(flags[:, END_STEP]))
-            break
+    threads = max(1, min(size, _cores() if threads is None else int(threads)))
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for k0 in range(0, steps + 1, CHUNK):
+            k1 = min(k0 + CHUNK, steps + 1)
+            noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
+            jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, first, threads) for first in range(threads)]
+            for job in jobs:
+                job.result()
+            if not np.any(flags[:, ALIVE]):
+                last = int(np.max(flags[:, END_STEP]))
+                break
     sl = slice(0, last + 1)
     history = {name: getattr(hist, name)[sl] for name in History._fields}
     return history, st.switch_time, flags[:, END_CODE].copy()

@@ -25,7 +25,7 @@ import sympy
 from . import taylor
 from ._numba import jit
 
-__all__ = ["Tape", "TapeError", "PackedTapes", "build_tape", "pack_tapes", "eval_tape"]
+__all__ = ["Tape", "TapeError", "PackedTapes", "build_tape", "pack_tapes", "eval_tape", "check_law_supported"]
 
 # Opcodes. a, b: argument nodes; value: the number of CONST / ADDC / SCALE / POW / POWI, the
 # variable index of VAR.
@@ -125,6 +125,14 @@ def build_tape(exprs: Sequence[sympy.Expr], variables: Sequence[str]) -> Tape:
         value=np.array([n[3] for n in nodes], dtype=np.float64),
         outputs=np.array(outputs, dtype=np.int64),
     )
+
+
+def check_law_supported(path, speed) -> None:
+    """Raise TapeError if the path's σ or s, or the speed profile, has a node the tapes lack."""
+    build_tape(path.sigma_expr, ["lam"])
+    if path.s_expr is not None:
+        build_tape(path.s_expr, ["y1", "y2", "y3"])
+    build_tape([sympy.sympify(speed.expr)], ["arc"])
 
 
 class PackedTapes(NamedTuple):
