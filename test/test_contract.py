@@ -191,8 +191,8 @@ def _record_strategy(cls):
             kinds[f.name] = st.none() | any_float
         elif t == "bool":
             kinds[f.name] = st.booleans()
-        elif t == "str":
-            kinds[f.name] = st.text(max_size=40)
+        elif t == "str":  # ROS strings are C strings: no NUL
+            kinds[f.name] = st.text(st.characters(blacklist_characters="\x00"), max_size=40)
         elif t == "tuple[float,...]":
             kinds[f.name] = st.lists(any_float, max_size=4).map(tuple)
         elif t == "tuple[bool,...]":
@@ -247,6 +247,11 @@ def test_record_decoding_names_the_bad_key_and_tolerates_new_keys():
     msg.status[0].name = "someone/else"
     with pytest.raises(cv.ConversionError, match="unknown status name"):
         cv.record_from_message(msg)
+
+
+def test_a_nul_character_is_refused():
+    with pytest.raises(cv.ConversionError, match="NUL"):
+        cv.record_message(ControllerStatusRecord(stamp_ns=0, note="a\x00b"))
 
 
 def test_record_levels_and_summaries_say_what_happened():

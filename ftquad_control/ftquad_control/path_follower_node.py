@@ -53,6 +53,7 @@ class PathFollowerNode(Node):
         self.scenario = sc
         self.settings = self.params.settings
         self.follower = build_follower(sc, size=1)
+        self._warm_up()
         self.wait_diagnosis = self.settings.lockstep and self.settings.wait_for_fault_manager
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
@@ -84,6 +85,17 @@ class PathFollowerNode(Node):
             + ("lockstep with the fault manager" if self.wait_diagnosis else "answering every state at once"))
 
     # --- setup --------------------------------------------------------------------------------
+
+    def _warm_up(self) -> None:
+        """Step a throwaway follower once in every mode before any topic exists, so that the first
+        real step (and the first switch) does not stall the loop while the compiled engine
+        compiles (a few seconds, once per process)."""
+        start = time.perf_counter()
+        scratch = build_follower(self.scenario, size=1)
+        for rotor in (0, 1, 2, 3, 4):
+            scratch.announce_fault(rotor)
+            scratch.step(self.scenario.initial_state[None, :])
+        self.get_logger().info(f"{self.follower.engine} engine ready in {time.perf_counter() - start:.2g} s")
 
     def _on_params(self, changed, validated) -> None:
         self.settings = validated.settings

@@ -28,6 +28,7 @@ from typing import Any
 from ftquad_sim.diagnosis import DiagnoserParams
 from ftquad_sim.vehicle import ParameterError
 
+from .compiled import EngineError, resolve_engine
 from .scenario import Scenario, ScenarioError
 
 __all__ = [
@@ -177,6 +178,8 @@ PARAMS: tuple[ParamSpec, ...] = (
        0.0, None, "> 0"),
     _p("sim.max_body_rate", _D, None, "Run ends as tumbling beyond this body rate, rad/s (default 100).",
        0.0, None, "> 0"),
+    _p("sim.engine", _S, None, "Law engine: compiled (numba kernels, default when numba imports) or numpy "
+       "(the reference code); both give the same commands.", constraints="compiled, numpy"),
     _p("sim.lockstep", _B, True, "true: the plant advances when every peer answered the latest tick; "
        "false: paced by sim.real_time_factor."),
     _p("sim.real_time_factor", _D, 1.0, "Paced mode: sim seconds per wall second.", 0.0, 1000.0, "(0, 1000]"),
@@ -281,7 +284,8 @@ def validate(params: Mapping[str, Any], name: str = "scenario") -> Validated:
     try:
         scenario = Scenario.from_params(flat, name=name)
         diagnoser = DiagnoserParams.from_params(flat)
-    except (ScenarioError, ParameterError) as exc:
+        resolve_engine(flat.get("sim.engine"))
+    except (ScenarioError, ParameterError, EngineError) as exc:
         raise RosParameterError(str(exc)) from None
     settings = RosSettings.from_params(flat, scenario)
     return Validated(scenario, diagnoser, settings, flat)

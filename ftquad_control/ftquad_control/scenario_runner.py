@@ -258,9 +258,7 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
     flat.update(overrides)
     validated = validate(flat, name=FilePath(params_file).stem)
     scenario = validated.scenario
-    T = scenario.control_period
-    period_ns = int(round(T * 1e9))
-    steps = int(round(scenario.duration / T))
+    steps = int(round(scenario.duration / scenario.control_period))
     if timeout is None:
         timeout = 120.0 + 0.05 * steps
     if record and importlib.util.find_spec(RECORDER_MODULE) is None:
@@ -268,11 +266,29 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
     say = progress or (lambda text: None)
 
     tmp = tempfile.TemporaryDirectory(prefix="ftquad_run_")
-    run_file = effective_params_file(params_file, overrides, tmp.name)
     own_context = not rclpy.ok()
     if own_context:
         rclpy.init(args=[])
+    from ftquad_msgs_py import make_executor
+
+    executor = make_executor(executor_kind)
     collector = _make_collector()
+    try:
+        return _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
+                    effective_params_file(params_file, overrides, tmp.name), executor, collector, executor_kind)
+    finally:
+        collector.destroy_node()
+        executor.shutdown()
+        if own_context:
+            rclpy.try_shutdown()
+        tmp.cleanup()
+
+
+def _run(in_process, record, timeout, compare_headless, log_dir, say, validated, run_file, executor, collector,
+         executor_kind) -> RosRun:
+    """The body of :func:`run_scenario` (which owns the context, the executor and the collector)."""
+    scenario = validated.scenario
+    period_ns = int(round(scenario.control_period * 1e9))
     from std_srvs.srv import Trigger
 
     start_client = collector.create_client(Trigger, "/plant_simulator/start")
@@ -283,10 +299,6 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
     exit_status = "runner_error"
     wall_start = wall_end = None
     logs = None
-
-    from ftquad_msgs_py import make_executor
-
-    executor = make_executor(executor_kind)
     executor.add_node(collector)
     try:
         if in_process:
@@ -389,6 +401,8 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
             problems.append(f"the run ended with {st.reason}: {st.detail}")
     except RunnerError as exc:
         problems.append(str(exc))
+    except KeyboardInterrupt:
+        problems.append("interrupted (Ctrl-C)")
     finally:
         # The nodes first, the recorder last (it closes the bag on SIGINT).
         codes = _stop_processes([p for p in procs if p[0] != RECORDER_NODE]) if procs else {}
@@ -418,11 +432,6 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
     metrics["ros_exit_status"] = exit_status
     if compare_headless and result is not None:
         problems.extend(_compare_headless(result, scenario, validated, metrics))
-    collector.destroy_node()
-    executor.shutdown()
-    if own_context:
-        rclpy.try_shutdown()
-    tmp.cleanup()
     return RosRun(result, metrics, exit_status, collector.fault_status, problems,
                   None if logs is None else str(logs))
 
@@ -435,7 +444,7 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         return None, {"exit_status": exit_status}, ["no data received"]
     last = st.tick
     # Truncate at the first tick the follower reported beyond the divergence distance (headless does).
-    end_label = exit_status if exit_status in _EXIT_LABELS else exit_status
+    end_label = exit_status
     for k in range(last + 1):
         rec = collector.status.get(k * period_ns)
         if rec is not None and rec.transversal_error > scenario.divergence_distance:

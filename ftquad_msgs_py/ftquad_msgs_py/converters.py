@@ -273,6 +273,8 @@ def _encode(value) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
     if isinstance(value, str):
+        if "\x00" in value:
+            raise ConversionError(f"{value!r}: ROS strings cannot hold NUL characters")
         return value
     if isinstance(value, (tuple, list)):
         return ",".join(_encode(v) for v in value)

@@ -178,8 +178,9 @@ _TOPIC_LIST = (
               "fault_manager", "users, scenario runner"),
     TopicSpec("controller_status", "/ftquad/controller_status", "diagnostic_msgs/msg/DiagnosticArray",
               "stream", "with every rotor command", "—",
-              "mode (0 nominal, i three-rotor law for failed Mi), law status flags, transversal_error m, "
-              "speed m/s, arc_length m, yaw_rate rad/s, det_D, saturated m1..m4",
+              "mode (0 nominal, i three-rotor law for failed Mi), law_status flags, transversal_error m, "
+              "speed m/s, arc_length m, lam (λ*), yaw_rate rad/s, det (det D), saturated m1..m4, "
+              "holding + note (stale odometry, refused state, singularity)",
               "path_follower", "plant_simulator (run end), users"),
     TopicSpec("path", "/ftquad/path", "nav_msgs/msg/Path", "latched", "once at start", WORLD_FRAME,
               "desired path σ(λ) sampled, positions m (orientation identity)", "path_follower", "users"),

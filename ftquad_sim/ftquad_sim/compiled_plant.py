@@ -23,6 +23,8 @@ from .vehicle import VehicleParams
 __all__ = ["PlantConstants", "plant_constants", "new_plant_scratch", "plant_step", "CompiledPlant"]
 
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+# Non-allocating kernels run without reference counting (see ftquad_control/compiled/_numba.py).
+kernel = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
 class PlantConstants(NamedTuple):
@@ -66,7 +68,7 @@ def new_plant_scratch():
     return np.zeros((PLANT_SCRATCH_ROWS, 12))
 
 
-@jit
+@kernel
 def state_derivative(x, wrench, pc, out):
     """ẋ of eq. (1) (corrected) for one state (dynamics.state_derivative)."""
     phi, theta, psi = x[0], x[1], x[2]
@@ -92,7 +94,7 @@ def state_derivative(x, wrench, pc, out):
     out[11] = -drag * x[11] - thrust * (c1 * c2) + pc.gravity
 
 
-@jit
+@kernel
 def _stage(pc, x, f, health, command, kx, kf, wrench):
     """One RK4 stage: ẋ and ḟ at (x, f) with the command held (Plant._derivative)."""
     for j in range(4):
@@ -105,7 +107,7 @@ def _stage(pc, x, f, health, command, kx, kf, wrench):
         kf[i] = (command[i] - f[i]) / pc.time_constant if pc.time_constant > 0 else 0.0
 
 
-@jit
+@kernel
 def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws):
     """Advance one vehicle dt seconds (Plant.step): x (12,), rotor_thrust (4,) and
     saturated_steps (4,) in place; the command (4,) is clipped to the rotor limits."""

@@ -51,7 +51,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamics import body_rate_derivative
 from .mixing import mixer_matrix
 from .rotors import RotorParams
 from .vehicle import ParameterError, VehicleParams
@@ -177,6 +176,7 @@ class ResidualDiagnoser:
         self.period = float(period)
         self.params = params or DiagnoserParams()
         self._torque_cols = mixer_matrix(vehicle)[1:, :]  # (3, 4): torque per unit thrust of each rotor
+        self._cols = [[float(x) for x in row] for row in self._torque_cols]
         self._inv_inertia = 1.0 / vehicle.inertia
         self._hover = vehicle.hover_thrust / 4.0 if initial_thrust is None else float(initial_thrust)
         self.reset()
@@ -205,31 +205,47 @@ class ResidualDiagnoser:
         return math.sqrt(2.0 * p.body_rate_noise**2 + len(self._window) * p.residual_floor**2)
 
     def _predict(self, omega: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """ω̂ after one period, the rotor-thrust model after it, and ∫ f dt over it."""
+        """ω̂ after one period, the rotor-thrust model after it, and ∫ f dt over it.
+
+        RK4 of the body-rate equation of :func:`ftquad_sim.dynamics.body_rate_derivative` (with the
+        rotor lag when ``time_constant`` > 0), written on scalars: it runs every control tick.
+        """
         n = self.params.substeps
         h = self.period / n
-        tau_m = self.rotors.time_constant
-        f = self._thrust_model.copy() if tau_m > 0 else command.copy()
-        cols = self._torque_cols
+        tau_m = float(self.rotors.time_constant)
         v = self.vehicle
+        ix, iy, iz, kr = float(v.inertia_x), float(v.inertia_y), float(v.inertia_z), float(v.rotational_drag)
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3) = self._cols
+        u = [float(c) for c in command]
+        f = [float(x) for x in self._thrust_model] if tau_m > 0 else list(u)
 
-        def deriv(w, thrust):
-            dw = body_rate_derivative(w, cols @ thrust, v)
-            df = (command - thrust) / tau_m if tau_m > 0 else np.zeros(4)
-            return dw, df
+        def deriv(p, q, r, g):
+            tp = a0 * g[0] + a1 * g[1] + a2 * g[2] + a3 * g[3]
+            tq = b0 * g[0] + b1 * g[1] + b2 * g[2] + b3 * g[3]
+            tr = c0 * g[0] + c1 * g[1] + c2 * g[2] + c3 * g[3]
+            dp = ((iy - iz) * q * r - kr * p + tp) / ix
+            dq = ((iz - ix) * p * r - kr * q + tq) / iy
+            dr = ((ix - iy) * p * q - kr * r + tr) / iz
+            dg = [(u[i] - g[i]) / tau_m for i in range(4)] if tau_m > 0 else [0.0, 0.0, 0.0, 0.0]
+            return dp, dq, dr, dg
 
-        w = omega.copy()
-        integral = np.zeros(4)
+        p, q, r = (float(x) for x in omega)
+        integral = [0.0, 0.0, 0.0, 0.0]
         for _ in range(n):
-            k1w, k1f = deriv(w, f)
-            k2w, k2f = deriv(w + 0.5 * h * k1w, f + 0.5 * h * k1f)
-            k3w, k3f = deriv(w + 0.5 * h * k2w, f + 0.5 * h * k2f)
-            k4w, k4f = deriv(w + h * k3w, f + h * k3f)
-            f_next = f + (h / 6.0) * (k1f + 2 * k2f + 2 * k3f + k4f)
-            integral += 0.5 * h * (f + f_next)
-            w = w + (h / 6.0) * (k1w + 2 * k2w + 2 * k3w + k4w)
+            k1 = deriv(p, q, r, f)
+            k2 = deriv(p + 0.5 * h * k1[0], q + 0.5 * h * k1[1], r + 0.5 * h * k1[2],
+                       [f[i] + 0.5 * h * k1[3][i] for i in range(4)])
+            k3 = deriv(p + 0.5 * h * k2[0], q + 0.5 * h * k2[1], r + 0.5 * h * k2[2],
+                       [f[i] + 0.5 * h * k2[3][i] for i in range(4)])
+            k4 = deriv(p + h * k3[0], q + h * k3[1], r + h * k3[2], [f[i] + h * k3[3][i] for i in range(4)])
+            f_next = [f[i] + (h / 6.0) * (k1[3][i] + 2 * k2[3][i] + 2 * k3[3][i] + k4[3][i]) for i in range(4)]
+            for i in range(4):
+                integral[i] += 0.5 * h * (f[i] + f_next[i])
+            p += (h / 6.0) * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            q += (h / 6.0) * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            r += (h / 6.0) * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
             f = f_next
-        return w, f, integral
+        return np.array([p, q, r]), np.array(f), np.array(integral)
 
     def update(self, omega: np.ndarray, previous_command: np.ndarray | None) -> DiagnoserStep:
         """One tick.

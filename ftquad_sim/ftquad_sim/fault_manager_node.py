@@ -196,7 +196,10 @@ class FaultManagerNode(Node):
         # injection (truth)
         if not self._schedule_done and t + eps >= self.schedule.time:
             self._schedule_done = True
-            self._inject(self.schedule.rotor, self.schedule.health, self.schedule.time, "schedule")
+            # On time: the scheduled time itself (as the headless runner reports it); a schedule
+            # re-armed with a time already past injects now.
+            when = self.schedule.time if t - self.schedule.time < self.period else t
+            self._inject(self.schedule.rotor, self.schedule.health, when, "schedule")
         if self._pending_inject is not None:
             rotor, health = self._pending_inject
             self._pending_inject = None

@@ -65,7 +65,7 @@ class PlantSimulatorNode(Node):
         st = self.params.settings
         self.scenario = sc
         self.settings = st
-        self.plant = Plant(sc.vehicle, sc.rotors, sc.initial_state, sc.noise)
+        self.plant = self._make_plant()
         self.period_ns = int(round(sc.control_period * 1e9))
         self.substeps = int(round(sc.control_period / sc.plant_step))
         self.steps = int(round(sc.duration / sc.control_period))
@@ -105,6 +105,21 @@ class PlantSimulatorNode(Node):
         mode = "lockstep" if self.lockstep else f"paced at {st.real_time_factor}× real time"
         self.get_logger().info(
             f"scenario {sc.name!r}: {self.steps} ticks of {sc.control_period} s ({sc.duration} s), {mode}")
+
+    def _make_plant(self) -> Plant:
+        """The core's Plant; its compiled twin (same model, same RK4) with ``sim.engine: compiled``,
+        warmed up here so the first tick does not wait for the compiler."""
+        from ftquad_control.compiled import resolve_engine
+
+        sc = self.scenario
+        cls = Plant
+        if resolve_engine(sc.params.get("sim.engine")) == "compiled":
+            from .compiled_plant import CompiledPlant
+
+            cls = CompiledPlant
+            scratch = CompiledPlant(sc.vehicle, sc.rotors, sc.initial_state)
+            scratch.step(scratch.applied_thrusts(), sc.plant_step)
+        return cls(sc.vehicle, sc.rotors, sc.initial_state, sc.noise)
 
     # --- properties used by tests and the scenario runner ------------------------------------
 

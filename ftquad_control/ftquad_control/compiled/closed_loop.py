@@ -20,7 +20,7 @@ import numpy as np
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
 from . import layout as L
-from ._numba import jit
+from ._numba import jit, kernel
 from .follower_kernel import FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
 
@@ -80,79 +80,86 @@ class History(NamedTuple):
 @jit
 def run_chunk(ld, st, hist, k0, k1, noise, first, stride):
     """Control periods k0 ≤ k < k1 for vehicles first, first + stride, ...; noise (k1 − k0, N, 12),
-    or (0, N, 12) for none."""
+    or (0, N, 12) for none.
+
+    Period-major: every vehicle advances one period before the next, so the history rows of a
+    period are written together (vehicle-major writes jump N rows per period: 2x slower at N = 256).
+    """
+    W = new_scratch(ld.follower.law)
+    pws = new_plant_scratch()
+    rec = np.zeros(L.RECORD_SIZE)
+    status = np.zeros(2, dtype=np.int64)
+    cmd = np.zeros(L.COMMAND_SIZE)
+    for k in range(k0, k1):
+        for i in range(first, st.state.shape[0], stride):
+            vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
+
+
+@kernel
+def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
+    """Control period k of vehicle i (headless.simulate's loop body)."""
     fd = ld.follower
     T = fd.period
     eps = 1e-9 * T
-    n = st.state.shape[0]
-    with_noise = noise.shape[0] > 0
-    for i in range(first, n, stride):
-        W = new_scratch(fd.law)
-        pws = new_plant_scratch()
-        rec = np.zeros(L.RECORD_SIZE)
-        status = np.zeros(2, dtype=np.int64)
-        cmd = np.zeros(L.COMMAND_SIZE)
-        measured = np.zeros(12)
-        command = np.zeros(4)
-        state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
-        fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
-        rotor = int(fault[FAULT_ROTOR])
-        for k in range(k0, k1):
-            t = k * T
-            if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
-                health[rotor - 1] = fault[FAULT_HEALTH]
-                flags[INJECTED] = 1
-            if flags[INJECTED] and not flags[ANNOUNCED] and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]:
-                if ld.fault_tolerant:
-                    fstate[L.F_MODE] = rotor
-                if fstate[L.F_MODE] != 0:
-                    st.switch_time[i] = t
-                flags[ANNOUNCED] = 1
+    measured, command = W[L.W_MEASURED], W[L.W_COMMAND]
+    state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
+    fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
+    rotor = int(fault[FAULT_ROTOR])
+    t = k * T
+    if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
+        health[rotor - 1] = fault[FAULT_HEALTH]
+        flags[INJECTED] = 1
+    if flags[INJECTED] and not flags[ANNOUNCED] and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]:
+        if ld.fault_tolerant:
+            fstate[L.F_MODE] = rotor
+        if fstate[L.F_MODE] != 0:
+            st.switch_time[i] = t
+        flags[ANNOUNCED] = 1
+    for j in range(12):
+        measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if noise.shape[0] > 0 else state[j]
+    follower_step_one(fd, measured, fstate, rec, status, cmd, W)
+    finite = True
+    rate_max = 0.0
+    for j in range(12):
+        hist.state[k, i, j] = state[j]
+        finite = finite and np.isfinite(state[j])
+    for j in range(3, 6):
+        rate_max = max(rate_max, abs(state[j]))
+    for j in range(4):
+        hist.rotor_command[k, i, j] = cmd[L.C_ROTORS + j]
+        hist.rotor_thrust[k, i, j] = thrust[j] * health[j]
+        hist.wrench[k, i, j] = cmd[L.C_WRENCH + j]
+        hist.saturated[k, i, j] = cmd[L.C_SATURATED + j] != 0.0
+    hist.mode[k, i] = int(fstate[L.F_MODE])
+    hist.status[k, i] = status[L.ST_STATUS]
+    hist.distance[k, i] = cmd[L.C_DIST]
+    hist.speed[k, i] = cmd[L.C_SPEED]
+    hist.arc_length[k, i] = cmd[L.C_ARC]
+    hist.lam[k, i] = fstate[L.F_LAM]
+    hist.yaw_rate[k, i] = cmd[L.C_YAW_RATE]
+    hist.det[k, i] = cmd[L.C_DET]
+    if flags[ALIVE]:
+        code = COMPLETED
+        if not finite:
+            code = NON_FINITE
+        elif cmd[L.C_DIST] > ld.divergence_distance:
+            code = DIVERGED
+        elif rate_max > ld.max_body_rate:
+            code = TUMBLING
+        if code != COMPLETED:
+            flags[ALIVE] = 0
+            flags[END_CODE] = code
+            flags[END_STEP] = k
+    if k == ld.steps:
+        return
+    alive = flags[ALIVE] != 0
+    for j in range(4):
+        command[j] = cmd[L.C_ROTORS + j] if alive else thrust[j] * health[j]
+    for _ in range(ld.substeps):
+        plant_step(ld.plant, state, thrust, health, command, ld.plant_step, st.saturated_steps[i], pws)
+        if not alive:  # ended vehicles are frozen
             for j in range(12):
-                measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if with_noise else state[j]
-            follower_step_one(fd, measured, fstate, rec, status, cmd, W)
-            finite = True
-            rate_max = 0.0
-            for j in range(12):
-                hist.state[k, i, j] = state[j]
-                finite = finite and np.isfinite(state[j])
-            for j in range(3, 6):
-                rate_max = max(rate_max, abs(state[j]))
-            for j in range(4):
-                hist.rotor_command[k, i, j] = cmd[L.C_ROTORS + j]
-                hist.rotor_thrust[k, i, j] = thrust[j] * health[j]
-                hist.wrench[k, i, j] = cmd[L.C_WRENCH + j]
-                hist.saturated[k, i, j] = cmd[L.C_SATURATED + j] != 0.0
-            hist.mode[k, i] = int(fstate[L.F_MODE])
-            hist.status[k, i] = status[L.ST_STATUS]
-            hist.distance[k, i] = cmd[L.C_DIST]
-            hist.speed[k, i] = cmd[L.C_SPEED]
-            hist.arc_length[k, i] = cmd[L.C_ARC]
-            hist.lam[k, i] = fstate[L.F_LAM]
-            hist.yaw_rate[k, i] = cmd[L.C_YAW_RATE]
-            hist.det[k, i] = cmd[L.C_DET]
-            if flags[ALIVE]:
-                code = COMPLETED
-                if not finite:
-                    code = NON_FINITE
-                elif cmd[L.C_DIST] > ld.divergence_distance:
-                    code = DIVERGED
-                elif rate_max > ld.max_body_rate:
-                    code = TUMBLING
-                if code != COMPLETED:
-                    flags[ALIVE] = 0
-                    flags[END_CODE] = code
-                    flags[END_STEP] = k
-            if k == ld.steps:
-                break
-            alive = flags[ALIVE] != 0
-            for j in range(4):
-                command[j] = cmd[L.C_ROTORS + j] if alive else thrust[j] * health[j]
-            for _ in range(ld.substeps):
-                plant_step(ld.plant, state, thrust, health, command, ld.plant_step, st.saturated_steps[i], pws)
-                if not alive:  # ended vehicles are frozen
-                    for j in range(12):
-                        state[j] = hist.state[k, i, j]
+                state[j] = hist.state[k, i, j]
 
 
 def loop_data(scenario, steps: int) -> LoopData:

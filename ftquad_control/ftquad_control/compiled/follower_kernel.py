@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import layout as L
-from ._numba import jit
+from ._numba import jit, kernel
 from .law_kernel import LawData, law_state, new_scratch
 
 __all__ = ["FollowerData", "follower_step_one", "follower_step", "law_batch"]
@@ -27,7 +27,7 @@ class FollowerData(NamedTuple):
     thrust_max: float
 
 
-@jit
+@kernel
 def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
     """One vehicle's command for the next period from its measured state (12,); advances its ζ.
 

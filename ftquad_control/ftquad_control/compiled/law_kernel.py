@@ -23,7 +23,7 @@ from ..paths import Path
 from ..speed_profile import SpeedProfile
 from ..transverse_feedback import LawStatus, SingularityLimits
 from . import layout as L
-from ._numba import jit
+from ._numba import jit, kernel
 from .path_kernel import evaluate, path_arrays
 from .tape import build_tape, eval_tape, pack_tapes
 from .taylor import FACTORIALS
@@ -55,7 +55,7 @@ def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gai
     limits = limits or SingularityLimits()
     pa = path_arrays(path)
     speed_tape = build_tape([sympy.sympify(speed.expr)], ["arc"])
-    tapes = [pa.sigma] + ([pa.s] if pa.s is not None else []) + [speed_tape]
+    tapes = [pa.sigma, speed_tape] + ([pa.s, pa.ds] if pa.s is not None else [])
     packed = pack_tapes(tapes)
     P = np.zeros(L.PARAMS_SIZE)
     P[[L.MASS, L.IX, L.IY, L.IZ]] = vehicle.mass, vehicle.inertia_x, vehicle.inertia_y, vehicle.inertia_z
@@ -72,15 +72,15 @@ def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gai
     for index, vector in pa.vectors.items():
         P[index:index + len(vector)] = vector
     info = np.zeros(L.INFO_SIZE, dtype=np.int64)
-    sigma_range, sigma_out = packed.ranges[0], packed.outputs[0]
-    speed_range, speed_out = packed.ranges[-1], packed.outputs[-1]
-    info[[L.SIGMA_START, L.SIGMA_STOP]] = sigma_range
-    info[L.SIGMA_OUT:L.SIGMA_OUT + 3] = sigma_out
+    info[[L.SIGMA_START, L.SIGMA_STOP]] = packed.ranges[0]
+    info[L.SIGMA_OUT:L.SIGMA_OUT + 3] = packed.outputs[0]
+    info[[L.SPEED_START, L.SPEED_STOP]] = packed.ranges[1]
+    info[L.SPEED_OUT] = packed.outputs[1][0]
     if pa.s is not None:
-        info[[L.S_START, L.S_STOP]] = packed.ranges[1]
-        info[L.S_OUT:L.S_OUT + 2] = packed.outputs[1]
-    info[[L.SPEED_START, L.SPEED_STOP]] = speed_range
-    info[L.SPEED_OUT] = speed_out[0]
+        info[[L.S_START, L.S_STOP]] = packed.ranges[2]
+        info[L.S_OUT:L.S_OUT + 2] = packed.outputs[2]
+        info[[L.DS_START, L.DS_STOP]] = packed.ranges[3]
+        info[L.DS_OUT:L.DS_OUT + 6] = packed.outputs[3]
     info[L.HAS_S] = pa.s is not None
     info[L.CLOSED] = pa.closed
     info[L.TAPE_NODES] = len(packed.value)
@@ -113,7 +113,7 @@ def new_scratch(law):
     return np.zeros((L.W_TAPE + max(law.info[L.TAPE_NODES], 1), L.SCRATCH_WIDTH))
 
 
-@jit
+@kernel
 def position_derivatives(law, mode, x, ys, G, omega_dot):
     """y⁽⁰…⁴⁾ (drift snap) into ys (5, 3), G (3, 1 + k) and the drift ω̇ (position_derivatives.py)."""
     P = law.params
@@ -157,7 +157,7 @@ def position_derivatives(law, mode, x, ys, G, omega_dot):
             G[i, 1 + j] = -(thrust / m) * (R0[i] * w1 - R1[i] * w0)
 
 
-@jit
+@kernel
 def lu_det_solve(A, m, b, lu, out, solve):
     """det A (m × m) by LU with partial pivoting; if ``solve``, also out = A⁻¹ b (as LAPACK getrf/getrs)."""
     for i in range(m):
@@ -195,7 +195,7 @@ def lu_det_solve(A, m, b, lu, out, solve):
     return det
 
 
-@jit
+@kernel
 def tangential_input(law, eta, W):
     """v^η of transverse_feedback.tangential_input: the speed-error chain with its feedforward.
 
@@ -222,13 +222,13 @@ def tangential_input(law, eta, W):
     return feedforward - k[0] * e1 - k[1] * e2 - k[2] * e3
 
 
-@jit
+@kernel
 def wrap_angle(a):
     """Angle wrapped into [−π, π) (nominal_law.wrap_angle; numba's float % is numpy.mod)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
-@jit
+@kernel
 def law_state(law, mode, raw, lam_guess, rec, status_out, W):
     """Linearize and apply the law of ``mode`` at extended state ``raw`` (14,).
 

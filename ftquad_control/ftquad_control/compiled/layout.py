@@ -32,8 +32,10 @@ SIGMA_OUT = 6  # 3 output nodes of σ
 S_OUT = 9  # 2 output nodes of s
 SPEED_OUT = 11
 HAS_S, CLOSED = 12, 13  # 0/1
-TAPE_NODES = 14  # total nodes of the three tapes
-INFO_SIZE = 15
+TAPE_NODES = 14  # total nodes of the tapes
+DS_START, DS_STOP = 15, 16  # node range of the ds tape (∂s_r/∂y_j, as Path._ds)
+DS_OUT = 17  # 6 output nodes, row-major (r, j)
+INFO_SIZE = 23
 
 # --- per-mode table (LawData.modes, (5, MODE_SIZE)); mode 0 nominal, i = rotor i failed -----------
 M_C = 0  # 3: torque per unit thrust

@@ -14,11 +14,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import sympy
 
 from ..paths import LAMBDA, MAX_ORDER, POSITION, Path
 from . import layout as L
 from . import taylor
-from ._numba import jit
+from ._numba import kernel
 from .tape import Tape, build_tape, eval_tape
 from .taylor import FACTORIALS
 
@@ -32,7 +33,12 @@ class PathArrays:
 
     def __init__(self, path: Path):
         self.sigma = build_tape(path.sigma_expr, [LAMBDA])
-        self.s: Tape | None = build_tape(path.s_expr, POSITION) if path.s_expr is not None else None
+        self.s: Tape | None = None
+        self.ds: Tape | None = None  # the symbolic gradient of s, as the reference's Path._ds
+        if path.s_expr is not None:
+            ys = [sympy.Symbol(name, real=True) for name in POSITION]
+            self.s = build_tape(path.s_expr, POSITION)
+            self.ds = build_tape([sympy.diff(e, v) for e in path.s_expr for v in ys], POSITION)
         lo, hi = path.lambda_range
         # The reference's global-search grid (Path._global_guess), sampled once.
         n = 512 if path.closed else int(min(20001, max(512, 64 * (hi - lo))))
@@ -63,7 +69,7 @@ def path_arrays(path: Path) -> PathArrays:
 # --- σ and the derivative table ------------------------------------------------------------------
 
 
-@jit
+@kernel
 def sigma_coefficients(law, lam, n, W):
     """Run the σ tape on the jet λ + h (n coefficients); σ_i's coefficients end in the output rows."""
     inp = W[L.W_INPUTS]
@@ -76,7 +82,7 @@ def sigma_coefficients(law, lam, n, W):
               W[L.W_TAPE:], W)
 
 
-@jit
+@kernel
 def derivative_table(law, lam, W):
     """σ⁽ʲ⁾(λ) for j = 0..5 into the table rows (row i = coordinate, column j)."""
     sigma_coefficients(law, lam, np.int64(TABLE_LEN), W)
@@ -87,7 +93,7 @@ def derivative_table(law, lam, W):
             table[i, j] = row[j] * FACTORIALS[j]
 
 
-@jit
+@kernel
 def _newton_terms(law, y, lam, W):
     """F = σ′·(y − σ), |σ′|² and ∂F/∂λ = σ″·(y − σ) − |σ′|² at λ."""
     sigma_coefficients(law, lam, np.int64(3), W)
@@ -105,7 +111,7 @@ def _newton_terms(law, y, lam, W):
     return F, speed_sq, dF - speed_sq
 
 
-@jit
+@kernel
 def global_guess(law, y):
     """The grid point nearest to y (first of equals), as Path._global_guess."""
     best = 0
@@ -119,7 +125,7 @@ def global_guess(law, y):
     return g[best, 0]
 
 
-@jit
+@kernel
 def project(law, y, lam_guess, W):
     """λ*(y) by Newton on the closest-point condition (Path.project for one state)."""
     P = law.params
@@ -144,7 +150,7 @@ def project(law, y, lam_guess, W):
 # --- jets along λ*(y(t)) ------------------------------------------------------------------------
 
 
-@jit
+@kernel
 def compose_table(table, lam_c, shift, order, out, W):
     """Jets of σ^(shift)(λ(t)), out (3, ≥ order+1), from the table (Path._compose_table).
 
@@ -172,7 +178,36 @@ def compose_table(table, lam_c, shift, order, out, W):
                 pw[k] = nxt[k]
 
 
-@jit
+@kernel
+def compose_table_pair(table, lam_c, order, sig, dsig, W):
+    """compose_table for σ (shift 0) and σ′ (shift 1) together: one set of powers of δ."""
+    n = order + 1
+    delta, pw, nxt = W[L.W_CDELTA], W[L.W_CPOWER], W[L.W_CNXT]
+    for k in range(n):
+        delta[k] = lam_c[k]
+        pw[k] = lam_c[k]
+    delta[0] = 0.0
+    pw[0] = 0.0
+    for i in range(3):
+        for k in range(n):
+            sig[i, k] = 0.0
+            dsig[i, k] = 0.0
+        sig[i, 0] = table[i, 0]
+        dsig[i, 0] = table[i, 1]
+    for j in range(1, n):
+        for i in range(3):
+            g0 = table[i, j] / FACTORIALS[j]
+            g1 = table[i, 1 + j] / FACTORIALS[j]
+            for k in range(j, n):  # δʲ has no terms below tʲ
+                sig[i, k] += g0 * pw[k]
+                dsig[i, k] += g1 * pw[k]
+        if j < order:
+            taylor.mul(pw, delta, nxt, n)
+            for k in range(n):
+                pw[k] = nxt[k]
+
+
+@kernel
 def closest_point_coefficients(y_c, lam0, dF, order, lam_c, W):
     """Taylor coefficients of λ*(y(t)) solving ⟨σ′(λ), y − σ(λ)⟩ = 0 order by order.
 
@@ -184,10 +219,8 @@ def closest_point_coefficients(y_c, lam0, dF, order, lam_c, W):
     for k in range(taylor.MAX_COEFFS):
         lam_c[k] = 0.0
     lam_c[0] = lam0
-    zero, one = np.int64(0), np.int64(1)
     for k in range(1, order + 1):
-        compose_table(table, lam_c, zero, k, sig, W)
-        compose_table(table, lam_c, one, k, dsig, W)
+        compose_table_pair(table, lam_c, k, sig, dsig, W)
         F_k = 0.0
         for i in range(3):
             for j in range(k + 1):
@@ -195,7 +228,7 @@ def closest_point_coefficients(y_c, lam0, dF, order, lam_c, W):
         lam_c[k] = -F_k / dF
 
 
-@jit
+@kernel
 def _cross(a, b, out, n, tmp):
     """Jet cross product a × b of (3, n) rows."""
     for i in range(3):
@@ -206,23 +239,22 @@ def _cross(a, b, out, n, tmp):
             out[i, c] -= tmp[c]
 
 
-@jit
+@kernel
 def _normalize(v, out, n, W):
-    """out = v / |v| for a jet 3-vector (sqrt and inverse by the binomial series, as jets.py)."""
-    sq, tmp, inv = W[L.W_ROW], W[L.W_ROW + 1], W[L.W_ROW + 2]
+    """out = v / |v| for a jet 3-vector."""
+    sq, tmp, norm = W[L.W_ROW], W[L.W_ROW + 1], W[L.W_ROW + 2]
     for c in range(n):
         sq[c] = 0.0
     for i in range(3):
         taylor.mul(v[i], v[i], tmp, n)
         for c in range(n):
             sq[c] += tmp[c]
-    taylor.power(sq, 0.5, tmp, n, W)
-    taylor.power(tmp, -1.0, inv, n, W)
+    taylor.power(sq, 0.5, norm, n)
     for i in range(3):
-        taylor.mul(v[i], inv, out[i], n)
+        taylor.div(v[i], norm, out[i], n)
 
 
-@jit
+@kernel
 def derived_s(law, lam_c, diff, order, out, W):
     """s = (n1·(y − σ), n2·(y − σ)), n1 ∝ a × σ′ and n2 = σ′/|σ′| × n1 (Path._derived_s)."""
     n = order + 1
@@ -248,7 +280,7 @@ def derived_s(law, lam_c, diff, order, out, W):
                 out[r, c] += tmp[c]
 
 
-@jit
+@kernel
 def arc_length(law, lam, W):
     """A(λ), m: unit-speed scaling, or the table node below λ plus Gauss–Legendre (Path.arc_length)."""
     P = law.params
@@ -271,7 +303,7 @@ def arc_length(law, lam, W):
     return law.arc[1, idx] + half * total - P[L.ARC_OFFSET]
 
 
-@jit
+@kernel
 def evaluate(law, y_c, lam_guess, s_out, pi_out, grads, W):
     """Path.evaluate for one state, with gradients.
 
@@ -336,7 +368,7 @@ def evaluate(law, y_c, lam_guess, s_out, pi_out, grads, W):
             taylor.mul(dsig[i], dsig[i], tmp, order)
             for k in range(order):
                 sq[k] += tmp[k]
-        taylor.power(sq, 0.5, root, order, W)
+        taylor.power(sq, 0.5, root, order)
         taylor.mul(root, dlam, rate, order)
     pi_out[0] = arc_length(law, lam0, W)
     for k in range(1, n):
@@ -346,37 +378,43 @@ def evaluate(law, y_c, lam_guess, s_out, pi_out, grads, W):
     return lam0, tube_margin, distance
 
 
-@jit
+@kernel
 def gradients(law, lam0, dF, rows, W):
     """Rows ds1, ds2, dπ at the projected point (Path._gradients): dπ by the implicit-function
-    theorem on the closest-point condition, ds from first-order jets of s (tape or derived)."""
+    theorem on the closest-point condition, ds from the symbolic gradient of s (or, s derived from
+    σ, from first-order jets)."""
     info = law.info
     table = W[L.W_TABLE:L.W_TABLE + 3]
     y0 = W[L.W_POINT]
     speed = math.sqrt(table[0, 1] ** 2 + table[1, 1] ** 2 + table[2, 1] ** 2)
     for j in range(3):
         rows[2, j] = (-speed / dF) * table[j, 1]
-    y_g = W[L.W_YG:L.W_YG + 3]
     work = W[L.W_TAPE:]
-    one, two = np.int64(1), np.int64(2)  # runtime ints: a literal would compile its own copy of each callee
+    if info[L.HAS_S]:
+        inputs = W[L.W_YG:L.W_YG + 3]
+        for i in range(3):
+            inputs[i, 0] = y0[i]
+        eval_tape(law.code, law.value, info[L.DS_START], info[L.DS_STOP], inputs, np.int64(1), work, W)
+        for r in range(2):
+            for j in range(3):
+                rows[r, j] = work[info[L.DS_OUT + 3 * r + j], 0]
+        return
+    # Derived s: first-order jets along each coordinate direction through the closest point.
+    y_g = W[L.W_YG:L.W_YG + 3]
+    lam_g = W[L.W_LAMG]
+    sig, diff, s_c = W[L.W_SIG:L.W_SIG + 3], W[L.W_DIFF:L.W_DIFF + 3], W[L.W_SC:L.W_SC + 2]
+    one = np.int64(1)  # a runtime int: a literal would compile its own copy of each callee
     for direction in range(3):
         for i in range(3):
             for k in range(taylor.MAX_COEFFS):
                 y_g[i, k] = 0.0
             y_g[i, 0] = y0[i]
         y_g[direction, 1] = 1.0
-        if info[L.HAS_S]:
-            eval_tape(law.code, law.value, info[L.S_START], info[L.S_STOP], y_g, two, work, W)
-            for r in range(2):
-                rows[r, direction] = work[info[L.S_OUT + r], 1]
-        else:
-            lam_g = W[L.W_LAMG]
-            sig, diff, s_c = W[L.W_SIG:L.W_SIG + 3], W[L.W_DIFF:L.W_DIFF + 3], W[L.W_SC:L.W_SC + 2]
-            closest_point_coefficients(y_g, lam0, dF, one, lam_g, W)
-            compose_table(table, lam_g, np.int64(0), one, sig, W)
-            for i in range(3):
-                for k in range(2):
-                    diff[i, k] = y_g[i, k] - sig[i, k]
-            derived_s(law, lam_g, diff, one, s_c, W)
-            for r in range(2):
-                rows[r, direction] = s_c[r, 1]
+        closest_point_coefficients(y_g, lam0, dF, one, lam_g, W)
+        compose_table(table, lam_g, np.int64(0), one, sig, W)
+        for i in range(3):
+            for k in range(2):
+                diff[i, k] = y_g[i, k] - sig[i, k]
+        derived_s(law, lam_g, diff, one, s_c, W)
+        for r in range(2):
+            rows[r, direction] = s_c[r, 1]

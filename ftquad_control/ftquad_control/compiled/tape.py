@@ -2,8 +2,8 @@
 
 A tape lists the nodes of an expression DAG in evaluation order; node i holds an opcode, up to two
 argument nodes and a number. :func:`eval_tape` runs the nodes on jets (one
-:mod:`~ftquad_control.compiled.taylor` operation per node: add, Cauchy product, or an elementary
-function composed with its Taylor coefficients), so one evaluation gives an expression and all its
+:mod:`~ftquad_control.compiled.taylor` operation per node: add, Cauchy product, quotient, or an
+elementary function by its Taylor recurrence), so one evaluation gives an expression and all its
 time derivatives up to the jets' order. For σ(λ) this replaces the symbolic derivative table:
 evaluated on the jet λ0 + h, the tape returns σ⁽ʲ⁾(λ0)/j! for every j at once.
 
@@ -23,26 +23,19 @@ import numpy as np
 import sympy
 
 from . import taylor
-from ._numba import jit
+from ._numba import kernel
+from .layout import T_J
 
 __all__ = ["Tape", "TapeError", "PackedTapes", "build_tape", "pack_tapes", "eval_tape", "check_law_supported"]
 
 # Opcodes. a, b: argument nodes; value: the number of CONST / ADDC / SCALE / POW / POWI, the
-# variable index of VAR.
-CONST, VAR, ADD, ADDC, MUL, SCALE, POWI, POW, POWJ = 0, 1, 2, 3, 4, 5, 6, 7, 8
-SIN, COS, TAN, EXP, LOG, ATAN, SINH, COSH, TANH = 9, 10, 11, 12, 13, 14, 15, 16, 17
+# variable index of VAR. SINCOS writes sin into its own row and cos into the next (a PAIR node);
+# SINHCOSH likewise, so sin and cos (sinh and cosh) of one argument cost one evaluation.
+CONST, VAR, ADD, ADDC, MUL, SCALE, POWI, POW, POWJ, DIV = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+SINCOS, SINHCOSH, PAIR, TAN, TANH, EXP, LOG, ATAN = 10, 11, 12, 13, 14, 15, 16, 17
 
-_FUNCTIONS = {
-    sympy.sin: SIN,
-    sympy.cos: COS,
-    sympy.tan: TAN,
-    sympy.exp: EXP,
-    sympy.log: LOG,
-    sympy.atan: ATAN,
-    sympy.sinh: SINH,
-    sympy.cosh: COSH,
-    sympy.tanh: TANH,
-}
+_PAIRED = {sympy.sin: (SINCOS, 0), sympy.cos: (SINCOS, 1), sympy.sinh: (SINHCOSH, 0), sympy.cosh: (SINHCOSH, 1)}
+_FUNCTIONS = {sympy.tan: TAN, sympy.tanh: TANH, sympy.exp: EXP, sympy.log: LOG, sympy.atan: ATAN}
 
 
 class TapeError(ValueError):
@@ -76,6 +69,12 @@ class _Builder:
     def const(self, value: float) -> int:
         return self.node(CONST, value=float(value))
 
+    def product(self, factors) -> int:
+        index = self.visit(factors[0])
+        for factor in factors[1:]:
+            index = self.node(MUL, index, self.visit(factor))
+        return index
+
     def visit(self, expr: sympy.Expr) -> int:
         if expr.is_Symbol:
             if expr.name not in self.variables:
@@ -94,9 +93,11 @@ class _Builder:
             return self.node(ADDC, index, value=float(constant)) if constant != 0 else index
         if expr.is_Mul:
             coeff, factors = expr.as_coeff_mul()
-            index = self.visit(factors[0])
-            for factor in factors[1:]:
-                index = self.node(MUL, index, self.visit(factor))
+            numerator = [f for f in factors if not (f.is_Pow and f.exp == -1)]
+            denominator = [f.base for f in factors if f.is_Pow and f.exp == -1]
+            index = self.product(numerator) if numerator else self.const(1.0)
+            if denominator:
+                index = self.node(DIV, index, self.product(denominator))
             return self.node(SCALE, index, value=float(coeff)) if coeff != 1 else index
         if expr.is_Pow:
             base, exponent = expr.as_base_exp()
@@ -108,6 +109,14 @@ class _Builder:
             if base.is_number:  # c**x = exp(x log c), as jets.Jet.__rpow__
                 return self.node(EXP, self.node(SCALE, self.visit(exponent), value=float(sympy.log(base))))
             return self.node(POWJ, self.visit(base), self.visit(exponent))
+        if expr.func in _PAIRED and len(expr.args) == 1:
+            op, second = _PAIRED[expr.func]
+            a = self.visit(expr.args[0])
+            key = (op, a, -1, 0.0)
+            if key not in self.memo:
+                self.node(op, a)
+                self.nodes.append((PAIR, -1, -1, 0.0))
+            return self.memo[key] + second
         if expr.func in _FUNCTIONS and len(expr.args) == 1:
             return self.node(_FUNCTIONS[expr.func], self.visit(expr.args[0]))
         raise TapeError(f"unsupported expression node {expr.func.__name__} in {expr}")
@@ -160,16 +169,19 @@ def pack_tapes(tapes: Sequence[Tape]) -> PackedTapes:
     return PackedTapes(np.ascontiguousarray(code), np.ascontiguousarray(value), ranges, outputs)
 
 
-@jit
+@kernel
 def eval_tape(code, value, start, stop, inputs, n, work, W):
     """Evaluate nodes start ≤ i < stop on jets of n coefficients; variable j is the jet ``inputs[j]``.
 
-    Node i's jet is left in ``work[i]``; ``W`` is the scratch of the elementary functions.
+    Node i's jet is left in ``work[i]``; the composite functions use rows T_J.. of the scratch W.
     """
+    t0, t1 = W[T_J], W[T_J + 1]
     for i in range(start, stop):
         op = code[i, 0]
         out = work[i]
         v = value[i]
+        if op == PAIR:  # written by the SINCOS / SINHCOSH node before it
+            continue
         if op == CONST:
             for k in range(n):
                 out[k] = 0.0
@@ -191,30 +203,32 @@ def eval_tape(code, value, start, stop, inputs, n, work, W):
             out[0] += v
         elif op == MUL:
             taylor.mul(x, work[code[i, 2]], out, n)
+        elif op == DIV:
+            taylor.div(x, work[code[i, 2]], out, n)
         elif op == SCALE:
             for k in range(n):
                 out[k] = v * x[k]
+        elif op == SINCOS:
+            taylor.sincos(x, out, work[i + 1], n)
+        elif op == SINHCOSH:
+            taylor.sinhcosh(x, out, work[i + 1], n)
         elif op == POWI:
-            taylor.power_int(x, int(v), out, n, W)
+            taylor.power_int(x, int(v), out, n, t0)
         elif op == POW:
-            taylor.power(x, v, out, n, W)
-        elif op == POWJ:
-            taylor.power_jet(x, work[code[i, 2]], out, n, W)
-        elif op == SIN:
-            taylor.sin(x, out, n, W)
-        elif op == COS:
-            taylor.cos(x, out, n, W)
-        elif op == TAN:
-            taylor.tan(x, out, n, W)
+            taylor.power(x, v, out, n)
         elif op == EXP:
-            taylor.exp(x, out, n, W)
+            taylor.exp(x, out, n)
         elif op == LOG:
-            taylor.log(x, out, n, W)
+            taylor.log(x, out, n)
+        elif op == TAN:
+            taylor.sincos(x, t0, t1, n)
+            taylor.div(t0, t1, out, n)
+        elif op == TANH:
+            taylor.sinhcosh(x, t0, t1, n)
+            taylor.div(t0, t1, out, n)
         elif op == ATAN:
-            taylor.atan(x, out, n, W)
-        elif op == SINH:
-            taylor.sinh(x, out, n, W)
-        elif op == COSH:
-            taylor.cosh(x, out, n, W)
-        else:  # TANH
-            taylor.tanh(x, out, n, W)
+            taylor.atan(x, out, n, t0, t1)
+        else:  # POWJ: x**y = exp(y log x), as jets.py
+            taylor.log(x, t0, n)
+            taylor.mul(work[code[i, 2]], t0, t1, n)
+            taylor.exp(t1, out, n)
