@@ -1,50 +1,66 @@
-"""``make demo``: the paper's scenario end to end, then the mid-flight fault and the baseline.
+"""``make demo``: the whole ROS 2 system on the paper's scenario, then a diagnosed mid-flight fault.
 
-1. config/paper.yaml (M2 dead from t = 0, three-rotor law): metrics table, Figs. 1–3 and the extra
-   plots under runs/paper/, metrics JSON in runs/paper/metrics.json.
-2. config/midflight_fault.yaml (nominal flight, M2 fails at 10 s, switch after the detection delay):
-   runs/midflight_fault/.
-3. Baseline: the same mid-flight fault with the nominal law kept in charge (no fault tolerance):
-   runs/baseline_nominal_only/.
+1. ``ftquad_run config/paper.yaml --record runs/paper/bag``: the three nodes as separate processes
+   in lockstep, recorded to an MCAP bag; prints the metrics table, writes runs/paper/metrics.json.
+2. ``ftquad_analyze runs/paper/bag --out runs/paper``: the seed's Figs. 1–3 and the extra plots
+   drawn from the bag, with the same metrics.
+3. ``ftquad_run config/diagnosed_fault.yaml``: nominal flight, M2 fails at 10 s, the diagnoser
+   detects and isolates it from odometry and rotor commands, the controller switches.
+4. Baseline (headless): the same failure with the nominal law kept in charge.
+
+``--headless`` runs the scenarios without ROS instead (seconds instead of minutes).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 
-from .headless_cli import main as headless_main
 from .scenario import CONFIG_DIR
 
 __all__ = ["main"]
 
 
+def _run(args: list[str]) -> int:
+    print("\n$ " + " ".join(["python", "-m", *args]), flush=True)
+    return subprocess.call([sys.executable, "-m", *args])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ftquad demo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--headless", action="store_true", help="run without ROS (the numerical core only)")
     parser.add_argument("--quick", action="store_true", help="shorter runs (15 s each)")
     args = parser.parse_args(argv)
     short = ["--set", "sim.duration=15"] if args.quick else []
-    runs = [
-        ("paper", str(CONFIG_DIR / "paper.yaml"), []),
-        ("midflight_fault", str(CONFIG_DIR / "midflight_fault.yaml"), []),
-        (
-            "baseline_nominal_only",
-            str(CONFIG_DIR / "midflight_fault.yaml"),
-            ["--set", "controller.law=nominal_only", "--set", "sim.duration=13", "--set",
-             "scenario.name=baseline_nominal_only"],
-        ),
-    ]
-    codes = {}
-    for name, params, extra in runs:
-        print(f"\n=== {name} ===", flush=True)
-        out = f"runs/{name}"
-        codes[name] = headless_main([params, "--out", out, "--json", f"{out}/metrics.json", *short, *extra])
-    # The baseline is expected to fail: that is the point of the seed's law.
-    failed = [n for n in ("paper", "midflight_fault") if codes[n] != 0]
+    paper = str(CONFIG_DIR / "paper.yaml")
+    diagnosed = str(CONFIG_DIR / "diagnosed_fault.yaml")
+    midflight = str(CONFIG_DIR / "midflight_fault.yaml")
+    os.environ.setdefault("FTQUAD_EXECUTOR", "events")  # 2–3× faster than the default executor
+    codes = []
+    if args.headless:
+        codes.append(_run(["ftquad_control.headless_cli", paper, "--out", "runs/paper",
+                           "--json", "runs/paper/metrics.json", *short]))
+        codes.append(_run(["ftquad_control.headless_cli", midflight, "--out", "runs/midflight_fault",
+                           "--json", "runs/midflight_fault/metrics.json", *short]))
+    else:
+        codes.append(_run(["ftquad_control.scenario_runner", paper, "--record", "runs/paper/bag",
+                           "--json", "runs/paper/metrics.json", *short]))
+        if codes[-1] == 0:
+            codes.append(_run(["ftquad_control.analyze_cli", "runs/paper/bag", "--out", "runs/paper",
+                               "--json", "runs/paper/metrics_from_bag.json"]))
+        codes.append(_run(["ftquad_control.scenario_runner", diagnosed, "--record", "runs/diagnosed_fault/bag",
+                           "--json", "runs/diagnosed_fault/metrics.json", *short]))
+    print("\nBaseline: the nominal law kept in charge after the failure (expected to lose the vehicle).")
+    _run(["ftquad_control.headless_cli", midflight, "--set", "controller.law=nominal_only",
+          "--set", "sim.duration=13", "--set", "scenario.name=baseline_nominal_only",
+          "--out", "runs/baseline_nominal_only", "--json", "runs/baseline_nominal_only/metrics.json"])
+    failed = sum(1 for c in codes if c != 0)
     if failed:
-        print(f"\nfailed: {', '.join(failed)}", file=sys.stderr)
+        print(f"\n{failed} step(s) failed", file=sys.stderr)
         return 1
-    print("\nbaseline (nominal law after the fault) exit code:", codes["baseline_nominal_only"])
+    print("\nfigures and metrics: runs/paper/, runs/diagnosed_fault/, runs/baseline_nominal_only/")
     return 0
 
 

@@ -26,8 +26,23 @@ from .transverse_feedback import SingularityLimits
 
 __all__ = ["ScenarioError", "Scenario", "FaultSpec", "load_params_file", "flatten_params", "CONFIG_DIR"]
 
-#: The repository's (or installed share/) config folder.
-CONFIG_DIR = FilePath(__file__).resolve().parents[2] / "config"
+def _config_dir() -> FilePath:
+    """The repository's config/ (source or editable install), else the installed share/ftquad_control/config."""
+    source = FilePath(__file__).resolve().parents[2] / "config"
+    if (source / "paper.yaml").is_file():
+        return source
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:
+        return source
+    try:
+        return FilePath(get_package_share_directory("ftquad_control")) / "config"
+    except PackageNotFoundError:
+        return source
+
+
+#: The scenario params files: the repository's config/ or, in a colcon install, share/ftquad_control/config.
+CONFIG_DIR = _config_dir()
 
 LAWS = ("fault_tolerant", "nominal_only")
 

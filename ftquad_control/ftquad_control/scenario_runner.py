@@ -311,8 +311,10 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 from ftquad_sim.bag_recorder_node import BagRecorder
                 from rclpy.parameter import Parameter
 
+                # The effective params file goes into the bag, so the bag says which scenario it records.
                 recorder = BagRecorder(parameter_overrides=[Parameter("output", value=str(record)),
-                                                            Parameter("use_sim_time", value=True)])
+                                                            Parameter("use_sim_time", value=True),
+                                                            Parameter("params_files", value=[str(run_file)])])
                 executor.add_node(recorder)
             # One executor waits on every entity of every node at each spin: leave out the
             # parameter services (six per node; parameters are still validated and settable).
