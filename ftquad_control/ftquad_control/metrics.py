@@ -53,7 +53,9 @@ def run_metrics(
     speed at the same samples.
     """
     t_end = float(time[-1])
-    last = time >= time[0] + (t_end - time[0]) * 2.0 / 3.0
+    start_last = time[0] + (t_end - time[0]) * 2.0 / 3.0
+    # Tolerance: times rebuilt from nanosecond stamps (a bag) differ from the runner's by ulps.
+    last = time >= start_last - 1e-9 * (1.0 + abs(start_last))
     if not np.any(last):
         last = np.ones_like(time, dtype=bool)
     speed_err = speed[last] - desired_speed[last]

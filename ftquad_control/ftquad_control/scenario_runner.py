@@ -334,7 +334,8 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             launch = []
             if record:
                 launch.append((RECORDER_NODE, [sys.executable, "-m", RECORDER_MODULE, "--ros-args",
-                                               "-p", f"output:={record}", "-p", "use_sim_time:=true"]))
+                                               "-p", f"output:={record}", "-p", "use_sim_time:=true",
+                                               "-p", f"params_files:=['{run_file}']"]))
             exe = ["--executor", executor_kind] if executor_kind else []
             for name, module in NODE_MODULES:
                 launch.append((name, [sys.executable, "-m", module, *exe,
