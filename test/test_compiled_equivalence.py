@@ -41,10 +41,11 @@ PATHS = {
         "path.lambda_min": -3.0,
         "path.lambda_max": 3.0,
     },
-    # σ only (s derived from the normal frame): atan, exp, sqrt, tanh, real powers
+    # σ only (s derived from the normal frame): cosh, atan, exp. (A σ with more transcendental terms
+    # takes paths.Path minutes to build: sympy.simplify of |σ′|².)
     "expression_derived": {
         "path.type": "expression",
-        "path.sigma": ["lam", "atan(lam) + exp(-lam**2/2)", "sqrt(1 + lam**2) - tanh(lam) + cosh(lam/4)"],
+        "path.sigma": ["lam", "cosh(lam/4)", "atan(lam) + exp(-lam**2/2)"],
         "path.lambda_min": -3.0,
         "path.lambda_max": 3.0,
     },
@@ -286,13 +287,17 @@ def test_headless_runs_match_reference(name, overrides):
 
 def test_headless_batch_with_ended_vehicles_matches_reference():
     """Per-vehicle faults, one vehicle diverging at once (frozen while the others fly), nominal-only law."""
-    scenario = Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", {"sim.divergence_distance": 0.5})
+    # The paper's start is ≈ 3 m from the curve; vehicle 1 starts ≥ 4.5 m away and ends at once.
+    scenario = Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", {"sim.divergence_distance": 4.0})
     x0 = np.tile(scenario.initial_state, (3, 1))
-    x0[1, 6:9] += [0.0, 0.0, 1.0]  # ≈ 0.9 m from the path: diverged at the first period
+    x0[1, 6:9] += [0.0, 0.0, -2.0]
     x0[2, 6:9] += [0.1, -0.05, 0.05]
     kwargs = dict(size=3, initial_states=x0, fault_rotor=[2, 1, 4], fault_time=[0.4, 0.2, 0.6], detection_delay=0.02,
                   duration=1.0)
-    assert_same_run(*both_engines(scenario, **kwargs))
+    a, b = both_engines(scenario, **kwargs)
+    assert [e.label for e in a.end] == ["completed", "diverged", "completed"]
+    assert np.all(np.isfinite(a.switch_time[[0, 2]]))
+    assert_same_run(a, b)
     nominal = Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", {"controller.law": "nominal_only"})
     assert_same_run(*both_engines(nominal, duration=0.6, fault_time=0.2))
 
@@ -301,8 +306,9 @@ def test_headless_stops_when_every_vehicle_ended():
     scenario = Scenario.from_file(CONFIG_DIR / "paper.yaml", {"sim.divergence_distance": 0.2})
     x0 = np.tile(scenario.initial_state, (2, 1))
     x0[:, 8] += 1.0
-    a, b = both_engines(scenario, size=2, initial_states=x0)
+    a, b = both_engines(scenario, size=2, initial_states=x0, fault_time=0.1)
     assert len(a.time) == 1 and a.end[0].label == "diverged"
+    assert np.all(np.isnan(a.switch_time))  # the fault came after the last period
     assert_same_run(a, b)
 
 

@@ -41,6 +41,10 @@ __all__ = ["PathFollowerNode", "main", "PATH_SAMPLES"]
 
 #: Points of the /ftquad/path message.
 PATH_SAMPLES = 2000
+#: Odometry stamped more than this after the last state answered is refused (sim time, ns): a
+#: plant sends consecutive ticks, and one bogus far-future stamp would otherwise make every later
+#: state look "older than the last one answered".
+MAX_STAMP_JUMP_NS = 1_000_000_000
 
 
 class PathFollowerNode(Node):
@@ -75,6 +79,7 @@ class PathFollowerNode(Node):
         self._stale_reported = False
         self._last_flags = 0
         self.steps = 0
+        self.refused = 0  # odometry messages dropped (contract, non-finite, past or far-future stamp)
         self.step_time = 0.0  # wall time spent in PathFollower.step, s
         self.switches: list[tuple[float, int]] = []  # (sim time, new mode)
         self._publish_path()
@@ -125,8 +130,31 @@ class PathFollowerNode(Node):
             self._diagnoses[record.stamp_ns] = record
             self._try_step()
 
+    def _check_odometry(self, msg) -> str:
+        """Why the odometry cannot be stepped ("" if it can)."""
+        try:
+            state = cv.state_from_odometry(msg, self._yaw_reference)
+        except cv.ConversionError as exc:
+            return f"odometry breaks the contract: {exc}"
+        if not np.all(np.isfinite(state)):
+            return "non-finite odometry"
+        return ""
+
     def _on_odom(self, msg) -> None:
         stamp = cv.ns_from_time(msg.header.stamp)
+        # A bad message is refused before it can claim its stamp: a valid state with the same
+        # stamp (the plant's own, or its resend) is still answered.
+        problem = self._check_odometry(msg)
+        if problem:
+            self.refused += 1
+            self._refuse(stamp, problem)
+            return
+        if self._last_stamp >= 0 and stamp - self._last_stamp > MAX_STAMP_JUMP_NS:
+            self.refused += 1
+            self.get_logger().warning(f"ignoring odometry from the far future ({stamp * 1e-9:.6g} s, more than "
+                                      f"{MAX_STAMP_JUMP_NS * 1e-9:g} s after the last one answered at "
+                                      f"{self._last_stamp * 1e-9:.6g} s)", throttle_duration_sec=1.0)
+            return
         self._last_odom_wall = time.monotonic()
         if self._stale_reported:
             self._stale_reported = False
@@ -136,6 +164,7 @@ class PathFollowerNode(Node):
                 self._pub[key].publish(out)
             return
         if stamp < self._last_stamp:
+            self.refused += 1
             self.get_logger().warning(f"ignoring odometry older than the last one answered "
                                       f"({stamp * 1e-9:.6g} s < {self._last_stamp * 1e-9:.6g} s)",
                                       throttle_duration_sec=1.0)
@@ -224,6 +253,13 @@ class PathFollowerNode(Node):
         if not np.all(np.isfinite(thrusts)):  # the follower already guarantees this; never send NaN
             self._refuse(stamp, "the law produced a non-finite command")
             return
+        numbers = [cmd.distance[0], cmd.speed[0], cmd.arc_length[0], self.follower.lam[0], cmd.yaw_rate[0]]
+        if not np.all(np.isfinite(numbers)):
+            # Unboundedly far from the path: report the largest finite error so the plant ends
+            # the run as diverged (never Inf on the wire).
+            self._refuse(stamp, "the law's path coordinates are non-finite (state unboundedly far from the path)",
+                         transversal_error=float(np.finfo(float).max))
+            return
         wrench = np.nan_to_num(cmd.wrench[0], nan=0.0, posinf=0.0, neginf=0.0)
         record = ControllerStatusRecord(
             stamp_ns=stamp,
@@ -234,7 +270,7 @@ class PathFollowerNode(Node):
             arc_length=float(cmd.arc_length[0]),
             lam=float(self.follower.lam[0]),
             yaw_rate=float(cmd.yaw_rate[0]),
-            det=float(cmd.det[0]),
+            det=float(np.nan_to_num(cmd.det[0], nan=0.0, posinf=0.0, neginf=0.0)),
             saturated=tuple(bool(s) for s in cmd.saturated[0]),
             holding=False,
             note=note,
@@ -245,13 +281,13 @@ class PathFollowerNode(Node):
         for key, message in zip(("controller_status", "wrench_cmd", "rotor_cmd"), out, strict=True):
             self._pub[key].publish(message)
 
-    def _refuse(self, stamp: int, note: str) -> None:
-        self.get_logger().error(f"t = {stamp * 1e-9:.6g} s: {note}; no command sent", throttle_duration_sec=1.0)
-        self._publish_status_only(stamp, note)
+    def _refuse(self, stamp: int, note: str, transversal_error: float = 0.0) -> None:
+        self.get_logger().warning(f"t = {stamp * 1e-9:.6g} s: {note}; no command sent", throttle_duration_sec=1.0)
+        self._publish_status_only(stamp, note, transversal_error)
 
-    def _publish_status_only(self, stamp: int, note: str) -> None:
+    def _publish_status_only(self, stamp: int, note: str, transversal_error: float = 0.0) -> None:
         record = ControllerStatusRecord(stamp_ns=max(stamp, 0), mode=int(self.follower.mode[0]), holding=True,
-                                        transversal_error=0.0, note=note)
+                                        transversal_error=transversal_error, note=note)
         self._pub["controller_status"].publish(cv.record_message(record))
 
 

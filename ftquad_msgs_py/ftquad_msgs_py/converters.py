@@ -190,11 +190,14 @@ def _named(msg: JointState, names: Sequence[str], values, what: str, field: str)
         raise ConversionError(f"{what}: {len(got)} names but {len(vals)} {field} values")
     if got == list(names):
         return vals.copy()
-    try:
-        order = [got.index(n) for n in names]
-    except ValueError:
-        missing = [n for n in names if n not in got]
-        raise ConversionError(f"{what}: missing entries {missing}; expected names {list(names)}") from None
+    missing = [n for n in names if n not in got]
+    if missing:
+        raise ConversionError(f"{what}: missing entries {missing}; expected names {list(names)}")
+    if len(got) != len(names) or len(set(got)) != len(got):
+        extra = [n for n in got if n not in names or got.count(n) > 1]
+        raise ConversionError(f"{what}: unexpected or repeated entries {sorted(set(extra))}; "
+                              f"expected exactly the names {list(names)}")
+    order = [got.index(n) for n in names]
     return vals[order].copy()
 
 

@@ -94,6 +94,7 @@ class FaultManagerNode(Node):
         self._cache: tuple | None = None
         self._status_dirty = True
         self.processed = 0
+        self.dropped = 0  # malformed odometry / rotor commands ignored
         self._publish_status(0)
         self.get_logger().info(
             f"announce: {self.settings.announce}; schedule: "
@@ -141,7 +142,13 @@ class FaultManagerNode(Node):
         try:
             thrusts = cv.rotors_from_message(msg)
         except cv.ConversionError as exc:
-            self.get_logger().error(f"ignoring a rotor command: {exc}", throttle_duration_sec=1.0)
+            self.dropped += 1
+            self.get_logger().warning(f"ignoring a rotor command: {exc}", throttle_duration_sec=1.0)
+            return
+        if not np.all(np.isfinite(thrusts)):
+            self.dropped += 1
+            self.get_logger().warning(f"ignoring a rotor command with non-finite effort {thrusts.tolist()}",
+                                      throttle_duration_sec=1.0)
             return
         stamp = cv.ns_from_time(msg.header.stamp)
         if stamp >= self._last_stamp - self.period_ns:
@@ -156,10 +163,15 @@ class FaultManagerNode(Node):
             self._republish()
             return
         try:
-            omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
-        except AttributeError as exc:  # pragma: no cover - typed messages always have the fields
-            self.get_logger().error(f"ignoring odometry: {exc}")
+            state = cv.state_from_odometry(msg)
+            if not np.all(np.isfinite(state)):
+                raise cv.ConversionError("non-finite odometry")
+        except cv.ConversionError as exc:
+            # Refused before it can claim its stamp: the plant's valid state for it still counts.
+            self.dropped += 1
+            self.get_logger().warning(f"ignoring odometry at {stamp * 1e-9:.6g} s: {exc}", throttle_duration_sec=1.0)
             return
+        omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
         self._odoms[stamp] = omega
         self._odom_seen[stamp] = self._odom_seen.get(stamp, 0) + 1
         self._try_process()

@@ -144,10 +144,10 @@ class PlantSimulatorNode(Node):
                 self.destroy_timer(self._pace_timer)
                 self._pace_timer = self._make_pace_timer()
 
-    def _bad_message(self, what: str, exc: Exception) -> None:
+    def _bad_message(self, what: str, exc: Exception | str) -> None:
         self.warned_bad_messages += 1
-        self.get_logger().error(f"ignoring a {what} message that breaks the contract: {exc}",
-                                throttle_duration_sec=1.0)
+        self.get_logger().warning(f"ignoring a {what} message that breaks the contract: {exc}",
+                                  throttle_duration_sec=1.0)
 
     def _on_command(self, msg) -> None:
         try:
@@ -155,11 +155,24 @@ class PlantSimulatorNode(Node):
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_cmd"].name, exc)
             return
+        if not np.all(np.isfinite(thrusts)):
+            self._bad_message(TOPICS["rotor_cmd"].name, f"non-finite effort {thrusts.tolist()}")
+            return
         stamp = cv.ns_from_time(msg.header.stamp)
         if self.lockstep:
-            if stamp >= self.stamp(self.tick):
-                self._commands[stamp] = thrusts
-                self._try_advance()
+            # Only tick k's odometry is out: a command can answer nothing else (older ticks are
+            # done, later ones not sent yet, an off-grid stamp is no tick at all).
+            if self.state != "running" or stamp != self.stamp(self.tick):
+                if self.state == "running" and stamp > self.stamp(self.tick):
+                    self._bad_message(TOPICS["rotor_cmd"].name,
+                                      f"stamp {stamp * 1e-9:.9g} s answers no pending tick "
+                                      f"(current tick t = {self.sim_time:.9g} s)")
+                elif self.state == "running" and stamp < self.stamp(self.tick) - self.period_ns:
+                    self._bad_message(TOPICS["rotor_cmd"].name,
+                                      f"stamp {stamp * 1e-9:.9g} s is older than the last tick answered")
+                return
+            self._commands[stamp] = thrusts
+            self._try_advance()
         else:
             self._latest_command = thrusts
 
@@ -173,9 +186,15 @@ class PlantSimulatorNode(Node):
             self._bad_message(TOPICS["rotor_health"].name, exc)
             return
         if self.lockstep:
-            if record.stamp_ns >= self.stamp(self.tick):
+            if self.state == "running" and record.stamp_ns > self.stamp(self.tick):
+                self._bad_message(TOPICS["rotor_health"].name, f"stamp {record.stamp_ns * 1e-9:.9g} s answers no "
+                                                               f"pending tick (current t = {self.sim_time:.9g} s)")
+                return
+            self._latest_health = health  # used when the plant does not wait for the fault manager
+            if self.state == "running" and record.stamp_ns == self.stamp(self.tick):
                 self._healths[record.stamp_ns] = health
                 self._try_advance()
+            return
         self._latest_health = health
 
     def _on_controller_status(self, msg) -> None:

@@ -249,4 +249,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
                 break
     sl = slice(0, last + 1)
     history = {name: getattr(hist, name)[sl] for name in History._fields}
-    return history, st.switch_time, flags[:, END_CODE].copy()
+    # A chunk may run ended vehicles past the last recorded period; what happened there is not part
+    # of the run (the reference stops at the period where the last vehicle ended).
+    switch_time = np.where(st.switch_time <= (last + 0.5) * scenario.control_period, st.switch_time, np.nan)
+    return history, switch_time, flags[:, END_CODE].copy()
