@@ -49,7 +49,8 @@ demo: $(INSTALLED)
 	@mkdir -p $(ROS_LOG_DIR)
 	$(PY) -m ftquad_control.demo
 
-test: $(INSTALLED)
+# colcon too, so test_ros_colcon_layout.py builds the packages the way a ROS user does (it skips without it).
+test: $(INSTALLED) $(COLCON_INSTALLED)
 	@mkdir -p $(ROS_LOG_DIR)
 	$(PY) -m pytest -q test
 
