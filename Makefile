@@ -43,6 +43,8 @@ $(INSTALLED): Makefile requirements.txt $(addsuffix /setup.py,$(PKGS))
 	@# packages that existed at install time. Putting the package roots on sys.path as well makes
 	@# the real packages win from any cwd, whenever they were created.
 	printf '%s\n' $(abspath $(PKGS)) > "$$($(PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))')/ftquad_src.pth"
+	@# Compile the numba kernels once (about a minute), so nodes and tests start at once.
+	$(PY) -m ftquad_control.compiled
 	touch $@
 
 demo: $(INSTALLED)

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-
 from ftquad_control.compiled import EngineError, numba_available, resolve_engine
 from ftquad_control.gains import Gains
 from ftquad_control.nominal_law import NominalLaw
@@ -162,7 +161,6 @@ def test_laws_match_reference_at_singular_and_bad_states(paths):
 
 def test_tape_elementary_functions_match_jets():
     """Every opcode of the tapes against jets.py on random order-5 jets."""
-    import sympy
 
     from ftquad_control.compiled import layout as L
     from ftquad_control.compiled.tape import build_tape, eval_tape, pack_tapes
@@ -330,7 +328,6 @@ def test_each_kernel_compiled_once():
     """A literal int passed to a kernel compiles a separate copy of its whole call tree (compile time
     ×2 per literal); the kernels pass runtime ints. Checked on the dispatchers used above."""
     import numba
-
     from ftquad_control.compiled import closed_loop, follower_kernel, law_kernel, path_kernel, tape, taylor
 
     for module in (taylor, tape, path_kernel, law_kernel, follower_kernel, closed_loop):

@@ -9,7 +9,6 @@ wrappers, and the same tests run again, so the compiled kernels face the indepen
 from __future__ import annotations
 
 import pytest
-
 from ftquad_control.compiled import numba_available
 
 pytestmark = pytest.mark.skipif(not numba_available(), reason="numba is not installed (compiled engine)")

@@ -87,13 +87,14 @@ def parse_variation(item: str) -> Variation:
     if key not in VARIABLE_KEYS:
         raise SweepError(f"--vary {key}: not variable per vehicle; accepted: {', '.join(VARIABLE_KEYS)} "
                          f"(use --set {key}=VALUE for one value per run)")
+    offset = spec[0] == "±" or spec.startswith("+-")
+    if offset and key == "fault.rotor":
+        raise SweepError("--vary fault.rotor: use A:B or a list such as 1,2,3,4 for rotors")
     try:
-        if spec[0] in "±" or spec.startswith("+-"):
+        if offset:
             width = float(spec.lstrip("±").removeprefix("+-"))
             if not (math.isfinite(width) and width >= 0):
                 raise ValueError
-            if key == "fault.rotor":
-                raise SweepError("--vary fault.rotor: use A:B or a list such as 1,2,3,4 for rotors")
             return Variation(key, "offset", (width,), spec)
         if ":" in spec:
             lo, hi = (float(v) for v in spec.split(":"))

@@ -30,7 +30,11 @@ jit = functools.partial(numba.njit, cache=True, error_model="numpy", nogil=True)
 kernel = functools.partial(numba.njit, cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 _HERE = Path(__file__).resolve().parent
-_SOURCES = sorted(_HERE.glob("*.py")) + [_HERE.parents[2] / "ftquad_sim" / "ftquad_sim" / "compiled_plant.py"]
+#: The files whose code ends up in cached machine code (api.py & co. hold no kernels).
+_KERNEL_FILES = ("_numba.py", "layout.py", "taylor.py", "tape.py", "path_kernel.py", "law_kernel.py",
+                 "follower_kernel.py", "closed_loop.py")
+_SOURCES = [_HERE / name for name in _KERNEL_FILES]
+_SOURCES.append(_HERE.parents[2] / "ftquad_sim" / "ftquad_sim" / "compiled_plant.py")
 
 
 def _clear_stale_cache() -> None:

@@ -9,37 +9,49 @@ its engine is ``"compiled"``.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from ..transverse_feedback import LawOutput, Linearization
 from . import layout as L
-from .follower_kernel import FollowerData, follower_step, law_batch
-from .law_kernel import law_data
+from .follower_kernel import follower_step, law_batch
+from .law_kernel import law_data, scratch_rows
 
 __all__ = ["CompiledLaw", "CompiledFollowerCore", "linearization_from_record"]
 
 
+# Index expressions of the record fields (built once: a slice object per call costs as much as the view).
+_XI, _ETA, _ZETA = np.s_[:, L.R_XI:L.R_XI + 8], np.s_[:, L.R_ETA:L.R_ETA + 4], np.s_[:, L.R_ZETA:L.R_ZETA + 2]
+_MU, _MU_DOT = np.s_[:, L.R_MU:L.R_MU + 2], np.s_[:, L.R_MU_DOT:L.R_MU_DOT + 2]
+_DRIFT = {True: np.s_[:, L.R_DRIFT:L.R_DRIFT + 4], False: np.s_[:, L.R_DRIFT:L.R_DRIFT + 3]}
+_D, _DET, _LAM = np.s_[:, L.R_D:L.R_D + 16], np.s_[:, L.R_DET], np.s_[:, L.R_LAM]
+_TUBE, _DIST = np.s_[:, L.R_TUBE], np.s_[:, L.R_DIST]
+_INPUTS = {True: np.s_[:, L.R_INPUTS:L.R_INPUTS + 4], False: np.s_[:, L.R_INPUTS:L.R_INPUTS + 3]}
+_WRENCH, _THRUSTS = np.s_[:, L.R_WRENCH:L.R_WRENCH + 4], np.s_[:, L.R_THRUSTS:L.R_THRUSTS + 4]
+_SQUARE = {True: np.s_[:, :4, :4], False: np.s_[:, :3, :3]}
+
+
 def linearization_from_record(rec: np.ndarray, status: np.ndarray, nominal: bool, input_names: tuple[str, ...],
                               solved: bool = True) -> Linearization:
-    """The Linearization of kernel records rec (n, RECORD_SIZE) and status (n, 2); its status includes
-    what the solve found (as after ``control``) when ``solved``, else it is that of ``linearize``."""
-    m = 4 if nominal else 3
+    """The Linearization of kernel records rec (n, RECORD_SIZE) and status (n, 2), as views of rec; its
+    status includes what the solve found (as after ``control``) when ``solved``, else that of ``linearize``."""
     n = rec.shape[0]
     empty = np.zeros((n, 0))
     return Linearization(
-        xi=rec[:, L.R_XI:L.R_XI + 8].reshape(n, 2, 4),
-        eta=rec[:, L.R_ETA:L.R_ETA + 4],
-        zeta=rec[:, L.R_ZETA:L.R_ZETA + 2] if nominal else empty,
-        mu=empty if nominal else rec[:, L.R_MU:L.R_MU + 2],
-        mu_dot=empty if nominal else rec[:, L.R_MU_DOT:L.R_MU_DOT + 2],
-        drift=rec[:, L.R_DRIFT:L.R_DRIFT + m],
-        decoupling=rec[:, L.R_D:L.R_D + 16].reshape(n, 4, 4)[:, :m, :m],
-        det=rec[:, L.R_DET],
+        xi=rec[_XI].reshape(n, 2, 4),
+        eta=rec[_ETA],
+        zeta=rec[_ZETA] if nominal else empty,
+        mu=empty if nominal else rec[_MU],
+        mu_dot=empty if nominal else rec[_MU_DOT],
+        drift=rec[_DRIFT[nominal]],
+        decoupling=rec[_D].reshape(n, 4, 4)[_SQUARE[nominal]],
+        det=rec[_DET],
         input_names=input_names,
-        lam=rec[:, L.R_LAM],
-        tube_margin=rec[:, L.R_TUBE],
-        distance=rec[:, L.R_DIST],
-        status=status[:, L.ST_STATUS if solved else L.ST_LINEARIZED].copy(),
+        lam=rec[_LAM],
+        tube_margin=rec[_TUBE],
+        distance=rec[_DIST],
+        status=status[:, L.ST_STATUS if solved else L.ST_LINEARIZED],
     )
 
 
@@ -62,18 +74,33 @@ class CompiledLaw:
         if self.mode:
             self.mu2_normal = law.mu2_normal
         self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits)
+        self._local = threading.local()
 
     def _run(self, x: np.ndarray, lam_guess) -> tuple[np.ndarray, np.ndarray]:
-        x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+        if not (isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.flags.c_contiguous):
+            x = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
         n = x.shape[0]
+        if x.shape[1] != 14:
+            raise ValueError(f"x: expected extended states of 14 entries, got shape {x.shape}")
         if lam_guess is None:
             guess = np.full(n, np.nan)
+        elif isinstance(lam_guess, np.ndarray) and lam_guess.dtype == np.float64 and lam_guess.shape == (n,):
+            guess = np.ascontiguousarray(lam_guess)
         else:
             guess = np.ascontiguousarray(np.broadcast_to(np.asarray(lam_guess, dtype=float), (n,)))
         rec = np.empty((n, L.RECORD_SIZE))
         status = np.empty((n, 2), dtype=np.int64)
-        law_batch(self.data, self.mode, x, guess, rec, status)
+        d = self.data
+        law_batch(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.mode, x, guess, rec, status,
+                  self._scratch())
         return rec, status
+
+    def _scratch(self) -> np.ndarray:
+        """This thread's scratch array (the kernel writes it; threads must not share one)."""
+        W = getattr(self._local, "W", None)
+        if W is None:
+            W = self._local.W = np.zeros((scratch_rows(self.data), L.SCRATCH_WIDTH))
+        return W
 
     def linearize(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> Linearization:
         rec, status = self._run(x, lam_guess)
@@ -81,14 +108,17 @@ class CompiledLaw:
 
     def control(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> LawOutput:
         rec, status = self._run(x, lam_guess)
-        m = 4 if self.mode == 0 else 3
-        lin = linearization_from_record(rec, status, self.mode == 0, self.input_names)
-        return LawOutput(
-            inputs=rec[:, L.R_INPUTS:L.R_INPUTS + m],
-            wrench=rec[:, L.R_WRENCH:L.R_WRENCH + 4],
-            rotor_thrusts=rec[:, L.R_THRUSTS:L.R_THRUSTS + 4],
-            linearization=lin,
-        )
+        nominal = self.mode == 0
+        lin = linearization_from_record(rec, status, nominal, self.input_names)
+        return LawOutput(inputs=rec[_INPUTS[nominal]], wrench=rec[_WRENCH], rotor_thrusts=rec[_THRUSTS],
+                         linearization=lin)
+
+
+# FollowerCommand fields in the command record.
+_ROTORS, _CWRENCH = np.s_[:, L.C_ROTORS:L.C_ROTORS + 4], np.s_[:, L.C_WRENCH:L.C_WRENCH + 4]
+_CINPUTS, _SATURATED = np.s_[:, L.C_INPUTS:L.C_INPUTS + 4], np.s_[:, L.C_SATURATED:L.C_SATURATED + 4]
+_CDIST, _CSPEED, _CARC = np.s_[:, L.C_DIST], np.s_[:, L.C_SPEED], np.s_[:, L.C_ARC]
+_CYAW, _CDET = np.s_[:, L.C_YAW_RATE], np.s_[:, L.C_DET]
 
 
 class CompiledFollowerCore:
@@ -96,53 +126,71 @@ class CompiledFollowerCore:
 
     def __init__(self, follower):
         law = follower.laws[0]
-        self.data = FollowerData(
-            law=law_data(law.vehicle, law.path, law.speed, law.gains, law.limits),
-            period=float(follower.period),
-            thrust_min=float(follower.rotors.thrust_min),
-            thrust_max=float(follower.rotors.thrust_max),
-        )
+        self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits)
+        self.period = float(follower.period)
+        self.thrust_min = float(follower.rotors.thrust_min)
+        self.thrust_max = float(follower.rotors.thrust_max)
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
+        self._local = threading.local()
+
+    def _scratch(self) -> np.ndarray:
+        W = getattr(self._local, "W", None)
+        if W is None:
+            W = self._local.W = np.zeros((scratch_rows(self.data), L.SCRATCH_WIDTH))
+        return W
+
+    @staticmethod
+    def _own(follower, name: str, dtype) -> np.ndarray:
+        """The follower's state array as the kernel needs it (C-contiguous, right dtype), in place."""
+        value = getattr(follower, name)
+        if not (isinstance(value, np.ndarray) and value.dtype == dtype and value.flags.c_contiguous
+                and value.flags.writeable):
+            value = np.array(value, dtype=dtype)
+            setattr(follower, name, value)
+        return value
 
     def step(self, follower, state: np.ndarray):
         """PathFollower.step on the kernel: the FollowerCommand of the follower's N vehicles; the
         follower's thrust, thrust_rate and lam arrays are advanced in place."""
         from ..path_follower import FollowerCommand
 
-        measured = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
-        n = follower.size
+        measured = state
+        if not (isinstance(state, np.ndarray) and state.dtype == np.float64 and state.flags.c_contiguous
+                and state.ndim == 2):
+            measured = np.ascontiguousarray(np.atleast_2d(np.asarray(state, dtype=float)))
+        n = follower.thrust.shape[0]
         if measured.shape != (n, 12):
             raise ValueError(f"measured state: expected shape ({n}, 12) for {n} vehicles, got {np.shape(state)}")
-        fstate = np.empty((n, 4))
-        fstate[:, L.F_THRUST] = follower.thrust
-        fstate[:, L.F_RATE] = follower.thrust_rate
-        fstate[:, L.F_MODE] = follower.mode
-        fstate[:, L.F_LAM] = follower.lam
+        thrust, rate = self._own(follower, "thrust", np.float64), self._own(follower, "thrust_rate", np.float64)
+        mode, lam = self._own(follower, "mode", np.int64), self._own(follower, "lam", np.float64)
         rec = np.empty((n, L.RECORD_SIZE))
         status = np.empty((n, 2), dtype=np.int64)
         cmd = np.empty((n, L.COMMAND_SIZE))
-        follower_step(self.data, measured, fstate, rec, status, cmd)
-        follower.thrust[:] = fstate[:, L.F_THRUST]
-        follower.thrust_rate[:] = fstate[:, L.F_RATE]
-        follower.lam[:] = fstate[:, L.F_LAM]
-        mode = follower.mode.copy()
+        d = self.data
+        follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
+                      self.thrust_max, measured, thrust, rate, mode, lam, rec, status, cmd, self._scratch())
+        modes = mode.copy()
         return FollowerCommand(
-            rotor_thrusts=cmd[:, L.C_ROTORS:L.C_ROTORS + 4],
-            wrench=cmd[:, L.C_WRENCH:L.C_WRENCH + 4],
-            inputs=cmd[:, L.C_INPUTS:L.C_INPUTS + 4],
-            mode=mode,
-            status=status[:, L.ST_STATUS].copy(),
-            saturated=cmd[:, L.C_SATURATED:L.C_SATURATED + 4] != 0.0,
-            distance=cmd[:, L.C_DIST],
-            speed=cmd[:, L.C_SPEED],
-            arc_length=cmd[:, L.C_ARC],
-            yaw_rate=cmd[:, L.C_YAW_RATE],
-            det=cmd[:, L.C_DET],
-            linearizations=self.linearizations(rec, status, mode),
+            rotor_thrusts=cmd[_ROTORS],
+            wrench=cmd[_CWRENCH],
+            inputs=cmd[_CINPUTS],
+            mode=modes,
+            status=status[:, L.ST_STATUS],
+            saturated=cmd[_SATURATED] != 0.0,
+            distance=cmd[_CDIST],
+            speed=cmd[_CSPEED],
+            arc_length=cmd[_CARC],
+            yaw_rate=cmd[_CYAW],
+            det=cmd[_CDET],
+            linearizations=self.linearizations(rec, status, modes),
         )
 
     def linearizations(self, rec: np.ndarray, status: np.ndarray, mode: np.ndarray) -> dict:
         """mode → (indices, Linearization), as FollowerCommand.linearizations."""
+        first = int(mode[0])
+        if mode.shape[0] == 1 or np.all(mode == first):  # the usual case: one law for every vehicle
+            lin = linearization_from_record(rec, status, first == 0, self.input_names[first])
+            return {first: (np.arange(mode.shape[0]), lin)}
         out = {}
         for m in np.unique(mode):
             idx = np.flatnonzero(mode == m)

@@ -14,8 +14,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import layout as L
-from ._numba import jit, kernel
-from .law_kernel import LawData, law_state, new_scratch
+from ._numba import kernel
+from .law_kernel import LawData, law_state
 
 __all__ = ["FollowerData", "follower_step_one", "follower_step", "law_batch"]
 
@@ -79,17 +79,30 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
     cmd[L.C_YAW_RATE] = (q * math.sin(phi) + r * math.cos(phi)) / math.cos(theta)
 
 
-@jit
-def follower_step(fd, measured, fstate, rec, status, cmd):
-    """PathFollower.step for N vehicles: measured (N, 12), fstate (N, 4), records (N, ·)."""
-    W = new_scratch(fd.law)
+@kernel
+def follower_step(params, info, code, value, modes, arc, guess, period, thrust_min, thrust_max, measured, thrust,
+                  thrust_rate, mode, lam, rec, status, cmd, W):
+    """PathFollower.step for N vehicles: measured (N, 12); the follower's state arrays thrust,
+    thrust_rate, lam (N,) float and mode (N,) int are advanced in place; records (N, ·) out.
+
+    Flat arguments (not a FollowerData tuple) and the caller's scratch W, as law_batch.
+    """
+    fd = FollowerData(LawData(params, info, code, value, modes, arc, guess), period, thrust_min, thrust_max)
+    fstate = W[L.W_FSTATE]
     for i in range(measured.shape[0]):
-        follower_step_one(fd, measured[i], fstate[i], rec[i], status[i], cmd[i], W)
+        fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_MODE], fstate[L.F_LAM] = (
+            thrust[i], thrust_rate[i], mode[i], lam[i])
+        follower_step_one(fd, measured[i], fstate, rec[i], status[i], cmd[i], W)
+        thrust[i], thrust_rate[i], lam[i] = fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_LAM]
 
 
-@jit
-def law_batch(law, mode, states, lam_guess, rec, status):
-    """A law's control at N extended states (N, 14) into rec (N, RECORD_SIZE), status (N, 2)."""
-    W = new_scratch(law)
+@kernel
+def law_batch(params, info, code, value, modes, arc, guess, mode, states, lam_guess, rec, status, W):
+    """A law's control at N extended states (N, 14) into rec (N, RECORD_SIZE), status (N, 2).
+
+    The LawData fields come as separate arrays and the scratch W from the caller: numba types a
+    tuple argument in Python on every call (~2 µs), arrays through a fast path.
+    """
+    law = LawData(params, info, code, value, modes, arc, guess)
     for i in range(states.shape[0]):
         law_state(law, mode, states[i], lam_guess[i], rec[i], status[i], W)

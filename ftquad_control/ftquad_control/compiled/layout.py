@@ -105,4 +105,5 @@ W_RHS, W_U, W_SPEED, W_SPEED_IN = 86, 87, 88, 89
 W_XE = 90  # (14 columns) extended state handed to the law
 W_MEASURED = 91  # (12 columns)
 W_COMMAND = 92  # (4 columns)
-W_TAPE = 93  # tape work rows start here (one per tape node)
+W_FSTATE = 93  # (4 columns) one vehicle's follower state (F_*)
+W_TAPE = 94  # tape work rows start here (one per tape node)

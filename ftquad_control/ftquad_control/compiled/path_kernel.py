@@ -58,7 +58,8 @@ class PathArrays:
             L.ARC_OFFSET: 0.0 if unit else float(path._arc_offset),
         }
         axis = np.asarray(getattr(path, "_axis", (0.0, 0.0, 1.0)), dtype=float)
-        self.vectors = {L.AXIS: axis, L.GL_NODES: np.asarray(Path._GL_NODES), L.GL_WEIGHTS: np.asarray(Path._GL_WEIGHTS)}
+        self.vectors = {L.AXIS: axis, L.GL_NODES: np.asarray(Path._GL_NODES),
+                        L.GL_WEIGHTS: np.asarray(Path._GL_WEIGHTS)}
 
 
 def path_arrays(path: Path) -> PathArrays:

@@ -1,0 +1,276 @@
+"""A plain rclpy ping-pong with the ftquad pipeline's message flow: the messaging limit of figure 4.
+
+Same nodes (plant, fault manager, path follower, plus the runner's collector), same topics, QoS
+and message types, same per-tick dependencies as the lockstep pipeline, with realistic payloads
+(built once with the project's converters and only re-stamped): per tick the plant publishes
+/clock, the ground truth, the odometry and the applied rotor thrusts; the fault manager answers the
+odometry with the rotor health and the diagnosis; the follower answers the odometry and the
+diagnosis with the rotor command, the wrench and its status; the plant waits for the command and
+the health of the tick before the next one; the collector subscribes to what the runner's does.
+No computation: what it measures is what rclpy and the middleware cost for this traffic.
+
+Run in one process (``run_in_process``) or as separate processes (``python bench/_pingpong.py
+--role plant|fault|follower``), like ``ftquad_run`` and ``ftquad_run --in-process``. ``NullRecorder``
+(``--role recorder``) adds what recording costs the messaging: raw subscriptions to every topic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from ftquad_msgs_py import TOPICS, make_executor
+from ftquad_msgs_py import converters as cv
+
+PERIOD_NS = 2_000_000  # the 2 ms control period
+
+
+def _messages() -> dict:
+    state = np.array([0.01, -0.02, 1.3, 0.1, -0.05, 9.5, 1.2, 0.4, 3.9, 0.3, -0.1, 0.05])
+    return {
+        "clock": cv.clock_message(0),
+        "ground_truth": cv.odometry_from_state(state, 0),
+        "odom": cv.odometry_from_state(state, 0),
+        "rotor_thrust": cv.rotor_message([10.9, 0.0, 12.3, 9.8], 0),
+        "rotor_health": cv.record_message(RotorHealthRecord(0, (1.0, 0.0, 1.0, 1.0))),
+        "diagnosis": cv.record_message(DiagnosisRecord(0, 2, 0.0, "injected", 2, 0.98, 0.99, 42.0, 12)),
+        "rotor_cmd": cv.rotor_message([10.9, 0.0, 12.3, 9.8], 0),
+        "wrench_cmd": cv.wrench_message([44.03, 0.12, -0.03, 0.2], 0),
+        "controller_status": cv.record_message(ControllerStatusRecord(0, 2, 0, 0.0123, 0.2999, 12.3456, 8.73,
+                                                                      9.49, -0.0123, (False,) * 4)),
+        "fault_status": cv.record_message(FaultStatusRecord(0, "injected", 2, 0.0, 0.0, 0, None, None, 2, 0.0)),
+    }
+
+
+def _stamp(msg, ns: int):
+    t = cv.time_from_ns(ns)
+    if hasattr(msg, "clock"):
+        msg.clock = t
+    elif hasattr(msg, "header"):
+        msg.header.stamp = t
+    return msg
+
+
+class _Base(Node):
+    def __init__(self, name: str, sim_time: bool, lean: bool):
+        overrides = [Parameter("use_sim_time", value=True)] if sim_time else []
+        super().__init__(name, parameter_overrides=overrides, start_parameter_services=not lean)
+        self.msgs = _messages()
+        self.pub = {}
+
+    def publisher(self, key: str):
+        spec = TOPICS[key]
+        self.pub[key] = self.create_publisher(spec.msg_type, spec.name, spec.qos)
+
+    def subscribe(self, key: str, callback):
+        spec = TOPICS[key]
+        self.create_subscription(spec.msg_type, spec.name, callback, spec.qos)
+
+    def send(self, key: str, ns: int) -> None:
+        self.pub[key].publish(_stamp(self.msgs[key], ns))
+
+
+class PingPlant(_Base):
+    """Publishes a tick, waits for the command and the health with its stamp, publishes the next."""
+
+    def __init__(self, ticks: int, lean: bool = True):
+        super().__init__("plant_simulator", sim_time=False, lean=lean)
+        for key in ("clock", "ground_truth", "odom", "rotor_thrust"):
+            self.publisher(key)
+        self.subscribe("rotor_cmd", self._on_cmd)
+        self.subscribe("rotor_health", self._on_health)
+        self.subscribe("controller_status", lambda msg: None)
+        self.ticks, self.tick = ticks, -1
+        self.cmd = self.health = -1
+        self.start = self.end = None
+
+    def ready(self) -> bool:
+        return all(self.count_subscribers(TOPICS[k].name) for k in ("odom", "ground_truth", "rotor_thrust")) and all(
+            self.count_publishers(TOPICS[k].name) for k in ("rotor_cmd", "rotor_health", "controller_status"))
+
+    def begin(self) -> None:
+        self.start = time.perf_counter()
+        self._publish(0)
+
+    def _publish(self, tick: int) -> None:
+        self.tick = tick
+        ns = tick * PERIOD_NS
+        for key in ("clock", "ground_truth", "odom", "rotor_thrust"):
+            self.send(key, ns)
+
+    def _on_cmd(self, msg) -> None:
+        self.cmd = cv.ns_from_time(msg.header.stamp)
+        self._advance()
+
+    def _on_health(self, msg) -> None:
+        self.health = cv.ns_from_time(msg.header.stamp)
+        self._advance()
+
+    def _advance(self) -> None:
+        ns = self.tick * PERIOD_NS
+        if self.cmd == ns and self.health == ns:
+            if self.tick + 1 >= self.ticks:
+                if self.end is None:
+                    self.end = time.perf_counter()
+                return
+            self._publish(self.tick + 1)
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None
+
+
+class PingFault(_Base):
+    """Answers each odometry with the health and the diagnosis of its stamp."""
+
+    def __init__(self, lean: bool = True):
+        super().__init__("fault_manager", sim_time=True, lean=lean)
+        for key in ("rotor_health", "diagnosis", "fault_status"):
+            self.publisher(key)
+        self.subscribe("odom", self._on_odom)
+        self.subscribe("rotor_cmd", lambda msg: None)
+        self.send("fault_status", 0)
+
+    def _on_odom(self, msg) -> None:
+        ns = cv.ns_from_time(msg.header.stamp)
+        self.send("rotor_health", ns)
+        self.send("diagnosis", ns)
+
+
+class PingFollower(_Base):
+    """Answers the odometry once the diagnosis of the same stamp is there (lockstep with the
+    fault manager) with the command, the wrench and the status."""
+
+    def __init__(self, lean: bool = True):
+        super().__init__("path_follower", sim_time=True, lean=lean)
+        for key in ("rotor_cmd", "wrench_cmd", "controller_status"):
+            self.publisher(key)
+        self.subscribe("odom", self._on_odom)
+        self.subscribe("diagnosis", self._on_diagnosis)
+        self.subscribe("sim_status", lambda msg: None)
+        self.odom = self.diagnosis = -1
+        self.answered = -1
+
+    def _on_odom(self, msg) -> None:
+        self.odom = cv.ns_from_time(msg.header.stamp)
+        self._try()
+
+    def _on_diagnosis(self, msg) -> None:
+        self.diagnosis = cv.ns_from_time(msg.header.stamp)
+        self._try()
+
+    def _try(self) -> None:
+        if self.odom == self.diagnosis and self.odom > self.answered:
+            self.answered = ns = self.odom
+            for key in ("rotor_cmd", "wrench_cmd", "controller_status"):
+                self.send(key, ns)
+
+
+class PingCollector(_Base):
+    """Subscribes to the topics the runner's collector does (and does nothing with them)."""
+
+    KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status", "fault_status",
+            "sim_status")
+
+    def __init__(self):
+        super().__init__("ftquad_run", sim_time=False, lean=True)
+        self.count = 0
+        for key in self.KEYS:
+            self.subscribe(key, self._on_msg)
+
+    def _on_msg(self, msg) -> None:
+        self.count += 1
+
+
+class NullRecorder(Node):
+    """What the MCAP recorder costs the messaging alone: a raw (serialized) subscription to every
+    ftquad topic with its QoS, dropping the bytes."""
+
+    def __init__(self, lean: bool = True):
+        super().__init__("bag_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)],
+                         start_parameter_services=not lean)
+        self.count = 0
+        for spec in TOPICS.values():
+            self.create_subscription(spec.msg_type, spec.name, self._on_bytes, spec.qos, raw=True)
+
+    def _on_bytes(self, data: bytes) -> None:
+        self.count += 1
+
+
+def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool = False) -> float:
+    """Ticks per second of the ping-pong with all four nodes (and the null recorder) in one executor."""
+    executor = make_executor(executor_kind)
+    nodes = [PingCollector(), PingPlant(ticks), PingFault(), PingFollower()] + ([NullRecorder()] if recorder else [])
+    plant = nodes[1]
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 30.0
+        while not plant.ready():
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError("ping-pong: the nodes did not discover each other")
+        plant.begin()
+        while not plant.done:
+            executor.spin_once(timeout_sec=1.0)
+        return (ticks - 1) / (plant.end - plant.start)
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+
+
+def _role_main(argv: list[str]) -> int:
+    import rclpy
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--role", choices=("plant", "fault", "follower", "recorder"), required=True)
+    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--out", default=None, help="plant: write {'ticks_per_s': ...} here")
+    parser.add_argument("--executor", default=None)
+    args = parser.parse_args(argv)
+    rclpy.init(args=[])
+    executor = make_executor(args.executor)
+    # Separate processes keep their parameter services, as the real nodes run by ftquad_run do.
+    node = {"plant": lambda: PingPlant(args.ticks, lean=False), "fault": lambda: PingFault(lean=False),
+            "follower": lambda: PingFollower(lean=False), "recorder": lambda: NullRecorder(lean=False)}[args.role]()
+    executor.add_node(node)
+    try:
+        if args.role == "plant":
+            deadline = time.monotonic() + 60.0
+            while not node.ready():
+                executor.spin_once(timeout_sec=0.05)
+                if time.monotonic() > deadline:
+                    print("ping-pong plant: peers not found", file=sys.stderr)
+                    return 1
+            time.sleep(0.5)  # let the collector's discovery settle too
+            for _ in range(20):
+                executor.spin_once(timeout_sec=0.01)
+            node.begin()
+            while not node.done:
+                executor.spin_once(timeout_sec=1.0)
+            if args.out:
+                with open(args.out, "w") as fh:
+                    json.dump({"ticks_per_s": (args.ticks - 1) / (node.end - node.start)}, fh)
+            return 0
+        while True:
+            executor.spin_once(timeout_sec=1.0)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(_role_main(sys.argv[1:]))

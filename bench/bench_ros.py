@@ -1,0 +1,114 @@
+"""Figure 4: the ROS pipeline in lockstep against the messaging limit, in-process and as processes.
+
+The pipeline: ``ftquad_run config/paper.yaml`` (plant simulator, fault manager and path follower,
+lockstep, 2 ms ticks), its real-time factor as the runner reports it. The limit: a plain rclpy
+ping-pong of the same message types between the same nodes with the same per-tick dependencies
+(bench/_pingpong.py), as a real-time factor (ticks per second × 2 ms). Both are measured in this
+run, interleaved, in each mode; the figure is pipeline / limit. Target ≥ 70 % in-process.
+
+A profile of one in-process pipeline run then splits the wall time between rclpy/middleware and
+ftquad's own code (node callbacks, message conversions, the plant and the follower).
+
+    .venv/bin/python bench/bench_ros.py [--duration 4] [--repeats 2] [--executor single|events]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from _common import command, figure, header, ros_environment
+from _ros_profile import profile_in_process, run_pipeline
+
+TARGET = 0.70
+PERIOD = 0.002
+
+
+def pingpong_in_process(ticks: int, executor: str | None, recorder: bool = False) -> float:
+    from _pingpong import run_in_process
+
+    return run_in_process(ticks, executor, recorder) * PERIOD
+
+
+def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False) -> float:
+    """Plant, fault manager and follower as processes; the collector spins here (as the runner's)."""
+    from _pingpong import PingCollector
+
+    from ftquad_msgs_py import make_executor
+
+    script = str(Path(__file__).with_name("_pingpong.py"))
+    extra = ["--executor", executor] if executor else []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "plant.json")
+        roles = ("fault", "follower") + (("recorder",) if recorder else ())
+        peers = [subprocess.Popen([sys.executable, script, "--role", role, *extra]) for role in roles]
+        plant = subprocess.Popen([sys.executable, script, "--role", "plant", "--ticks", str(ticks), "--out", out,
+                                  *extra])
+        ex = make_executor(executor)
+        collector = PingCollector()
+        ex.add_node(collector)
+        try:
+            while plant.poll() is None:
+                ex.spin_once(timeout_sec=0.05)
+        finally:
+            for p in peers:
+                p.send_signal(2)
+            for p in peers:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+            ex.remove_node(collector)
+            collector.destroy_node()
+            ex.shutdown()
+        if plant.returncode != 0:
+            raise RuntimeError("ping-pong plant process failed")
+        with open(out) as fh:
+            return json.load(fh)["ticks_per_s"] * PERIOD
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=4.0, help="sim time of each pipeline run, s")
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--executor", default=None, help="rclpy executor: single (default) or events")
+    parser.add_argument("--no-profile", action="store_true")
+    args = parser.parse_args()
+    ros_environment()
+    import rclpy
+
+    header("Figure 4: ROS pipeline (lockstep) vs the rclpy messaging limit")
+    ticks = int(round(args.duration / PERIOD))
+    rclpy.init(args=[])
+    try:
+        for mode, in_process in (("in-process", True), ("separate processes", False)):
+            ratios, limits, rtfs = [], [], []
+            for _ in range(args.repeats):
+                limit = (pingpong_in_process if in_process else pingpong_processes)(ticks, args.executor)
+                rtf = run_pipeline(args.duration, in_process, executor=args.executor)
+                limits.append(limit)
+                rtfs.append(rtf)
+                ratios.append(rtf / limit)
+                print(f"  {mode}: ping-pong limit {limit:.3f}×, pipeline {rtf:.3f}× real time "
+                      f"→ {100 * rtf / limit:.0f} %")
+            ratio = statistics.median(ratios)
+            opts = f"--duration {args.duration:g}" + (f" --executor {args.executor}" if args.executor else "")
+            figure(f"ROS pipeline {mode}, fraction of the messaging limit", 100 * ratio, "%",
+                   f"≥ {100 * TARGET:.0f} %" if in_process else None, ratio >= TARGET if in_process else None,
+                   command("bench_ros.py", opts),
+                   note=f"pipeline {statistics.median(rtfs):.3f}× real time, ping-pong {statistics.median(limits):.3f}×"
+                        f" (medians of {args.repeats}, interleaved)")
+        if not args.no_profile:
+            profile_in_process(min(args.duration, 2.0), args.executor)
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
