@@ -74,11 +74,15 @@ def main() -> None:
             start = time.perf_counter()
             load_bag(bag)
             best = min(best, time.perf_counter() - start)
-        print("  per topic (load_bag(bag, topics=[topic]), best of 3):")
+        per_topic = {topic: min(_timed(lambda topic=topic: load_bag(bag, topics=[topic])) for _ in range(3))
+                     for topic in loaded}
+        nearly_empty = [per_topic[t] for t in loaded if loaded[t].count <= 10]
+        scan = min(nearly_empty) if nearly_empty else 0.0  # a topic of a few messages: the file scan alone
+        print(f"  per topic (load_bag(bag, topics=[topic]), best of 3, minus the file scan of {scan * 1e3:.0f} ms):")
         for topic in sorted(loaded, key=lambda t: -loaded[t].count):
-            n = loaded[topic].count
-            t_topic = min(_timed(lambda topic=topic: load_bag(bag, topics=[topic])) for _ in range(3))
-            print(f"    {topic:34s} {n:7d} messages {t_topic * 1e3:8.1f} ms  {n / t_topic:10.4g} messages/s")
+            n, net = loaded[topic].count, max(per_topic[topic] - scan, 1e-6)
+            if n > 100:
+                print(f"    {topic:34s} {n:7d} messages {net * 1e3:7.1f} ms  {n / net:10.4g} messages/s")
         count, naive = per_message_decode(bag)
         print(f"  load_bag: {best:.3f} s; mcap_ros2 per-message decode: {naive:.3f} s for {count} messages")
         figure("bag loader throughput (load_bag, every topic)", messages / best, "messages/s",

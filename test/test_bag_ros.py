@@ -65,11 +65,11 @@ def test_recorded_counts_bytes_and_sim_log_times(recorded):
         # log time = receive time on the sim clock = the tick's stamp (lockstep)
         assert np.array_equal(data.log_time, np.arange(1, TICKS + 1) * TICK_NS)
         assert np.allclose(data.time, data.log_time * 1e-9, rtol=0, atol=1e-12)
-    # QoS as offered: the path latched, the streams volatile
+    # QoS as offered (DDS discovery does not carry the history depth): everything transient local
     qos = {e["topic_metadata"]["name"]: e["topic_metadata"]["offered_qos_profiles"][0]
            for e in meta["topics_with_message_count"]}
     assert qos["/ftquad/path"]["durability"] == "transient_local"
-    assert qos["/ftquad/odom"]["durability"] == "volatile" and qos["/ftquad/odom"]["reliability"] == "reliable"
+    assert qos["/ftquad/odom"]["durability"] == "transient_local" and qos["/ftquad/odom"]["reliability"] == "reliable"
 
 
 class Sink:

@@ -56,8 +56,16 @@ def test_latched_topics_are_transient_local():
     for key in ("fault_status", "path", "sim_status"):
         assert TOPICS[key].qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
         assert TOPICS[key].qos.depth == 1
-    for key in ("odom", "rotor_cmd", "diagnosis", "controller_status"):
-        assert TOPICS[key].qos.durability == DurabilityPolicy.VOLATILE
+    for key in ("fault_status", "path", "sim_status", "clock"):
+        assert TOPICS[key].live_qos == TOPICS[key].qos
+
+
+def test_streams_keep_history_for_late_observers_but_the_loop_subscribes_live():
+    for key in ("odom", "rotor_cmd", "diagnosis", "controller_status", "wrench_cmd", "ground_truth"):
+        offered, live = TOPICS[key].qos, TOPICS[key].live_qos
+        assert offered.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert live.durability == DurabilityPolicy.VOLATILE
+        assert live.depth == offered.depth and live.reliability == offered.reliability
 
 
 def test_markdown_table_lists_every_topic_and_service():

@@ -368,7 +368,9 @@ def test_fault_manager_on_demand_injection_recovery_and_reannouncement(ex, tmp_p
 def test_fault_manager_diagnoses_from_odometry_and_commands_only(ex, tmp_path):
     fm = fm_node(tmp_path, **{"diagnoser.announce": "diagnosed"})
     topics = {s.topic_name for s in fm.subscriptions}
-    assert topics - {"/clock", "/parameter_events"} == {TOPICS["odom"].name, TOPICS["rotor_cmd"].name}
+    # The simulator status only says whether the run goes on (for the silent-plant watchdog).
+    assert topics - {"/clock", "/parameter_events"} == {TOPICS["odom"].name, TOPICS["rotor_cmd"].name,
+                                                         TOPICS["sim_status"].name}
     fm.destroy_node()
 
 
@@ -391,7 +393,13 @@ def test_fault_manager_diagnosed_mode_detects_a_rotor_from_fake_flight(ex, tmp_p
     assert diag[first].announced_rotor == 1 and diag[first].announce_mode == "diagnosed"
     latency = first * 1e-9 - 10 * T
     assert 0 < latency <= fm.params.diagnoser.latency_bound(T) + 1e-12
-    fs = cv.record_from_message(fake.received["fault_status"][-1], FaultStatusRecord)
+    # The latched status is its own topic: it may arrive after the tick's health and diagnosis.
+    def detected():
+        return [r for r in (cv.record_from_message(m, FaultStatusRecord) for m in fake.received["fault_status"])
+                if r.detected_rotor]
+
+    assert rs.spin_until(ex, lambda: bool(detected()), 5), "no fault status with a detection"
+    fs = detected()[-1]
     assert fs.detected_rotor == 1 and fs.detection_latency == pytest.approx(latency) and fs.false_alarms == 0
     assert fs.evidence_loss >= 0.45 and len(fs.evidence_residual) == 3
 

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from ftquad_control.headless import simulate
 from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, Scenario

@@ -80,7 +80,8 @@ def load_params_file(path: str | FilePath, node_name: str | None = None) -> dict
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ScenarioError(f"params file {str(path)!r}: malformed YAML{where}: {getattr(exc, 'problem', exc)}") from None
+        problem = getattr(exc, "problem", exc)
+        raise ScenarioError(f"params file {str(path)!r}: malformed YAML{where}: {problem}") from None
     if not isinstance(data, Mapping):
         raise ScenarioError(f"params file {str(path)!r}: expected a mapping of node names to ros__parameters")
     params: dict[str, Any] = {}
@@ -200,7 +201,8 @@ class Scenario:
         ratio = control_period / plant_step
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ScenarioError(
-                f"controller.period: must be a whole multiple (≥ 1) of sim.step = {plant_step} s, got {control_period} s"
+                f"controller.period: must be a whole multiple (≥ 1) of sim.step = {plant_step} s, "
+                f"got {control_period} s"
             )
         limits = SingularityLimits(
             min_thrust_fraction=_number(params, "controller.min_thrust_fraction", 0.05, 0.0, 1.0),

@@ -35,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 from typing import Any
@@ -49,7 +50,8 @@ from .ros_params import RosParameterError, validate
 from .run_report import expected_hover_yaw_rate
 from .scenario import CONFIG_DIR, ScenarioError, load_params_file
 
-__all__ = ["main", "run_scenario", "RosRun", "NODE_MODULES", "RECORDER_MODULE", "EQUALITY_TOLERANCE"]
+__all__ = ["main", "run_scenario", "RosRun", "ProcessControl", "NODE_MODULES", "RECORDER_MODULE",
+           "EQUALITY_TOLERANCE"]
 
 #: The three nodes: (node name, module run with ``python -m``).
 NODE_MODULES = (
@@ -82,6 +84,7 @@ class RosRun:
         fault_status: the last FaultStatusRecord (None if none arrived).
         problems: why the run counts as failed (empty if it succeeded).
         log_dir: where the node processes' output went (multi-process).
+        events: what a supervisor did to the processes (:attr:`ProcessControl.events`).
     """
 
     result: RunResult | None
@@ -90,6 +93,7 @@ class RosRun:
     fault_status: Any
     problems: list[str] = field(default_factory=list)
     log_dir: str | None = None
+    events: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -120,7 +124,7 @@ def _make_collector():
             self.fault_status: FaultStatusRecord | None = None
             self.sim_status: SimStatusRecord | None = None
             self.bad: list[str] = []
-            self._yaw: float | None = None
+            self.latest_stamp = -1  # newest ground-truth stamp, ns
             handlers = {
                 "ground_truth": self._on_truth,
                 "rotor_cmd": lambda m: self.commands.__setitem__(cv.ns_from_time(m.header.stamp),
@@ -147,11 +151,12 @@ def _make_collector():
             return callback
 
         def _on_truth(self, msg):
-            # The ground truth arrives in tick order; unwrap yaw against the previous tick.
+            # The ground truth arrives in tick order; unwrap yaw against the latest tick.
             stamp = cv.ns_from_time(msg.header.stamp)
-            previous = self.truth.get(max(self.truth)) if self.truth else None
+            previous = self.truth.get(self.latest_stamp)
             ref = None if previous is None else float(previous[2])
             self.truth[stamp] = cv.state_from_odometry(msg, ref)
+            self.latest_stamp = max(self.latest_stamp, stamp)
 
         def _on_status(self, msg):
             record = cv.record_from_message(msg, ControllerStatusRecord)
@@ -228,6 +233,9 @@ def _stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float = 
         try:
             codes[name] = proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            if hasattr(signal, "SIGUSR1"):
+                proc.send_signal(signal.SIGUSR1)  # the node dumps its stacks into its log
+                time.sleep(0.5)
             proc.terminate()
             try:
                 codes[name] = proc.wait(timeout=3.0)
@@ -245,12 +253,79 @@ def _tail(path: FilePath, lines: int = 15) -> str:
     return "\n".join("    " + line for line in text[-lines:])
 
 
+class ProcessControl:
+    """What a ``supervisor`` callback of :func:`run_scenario` may do to the node processes of a
+    multi-process run (process-fault drills and tests): signal one, and have it started again
+    with its original command line after a delay. A process waiting for its restart does not count
+    as crashed; one that is only signalled does, as any crash would (after ``report_after`` s, to
+    watch what the others do meanwhile).
+
+    Attributes:
+        sim_time: the newest ground-truth stamp received, s (-1e-9 before the first).
+        events: what was done, in order ("t = 0.4 s: SIGKILL path_follower (pid 123)", ...).
+    """
+
+    def __init__(self, procs: list[tuple[str, subprocess.Popen]], commands: dict[str, list[str]],
+                 logs: FilePath, env: dict[str, str]) -> None:
+        self._procs = procs  # shared with the runner: a restart replaces the entry
+        self._commands = commands
+        self._logs = logs
+        self._env = env
+        self._restart_at: dict[str, float] = {}
+        self._excused_until: dict[str, float] = {}
+        self.sim_time = -1e-9
+        self.events: list[str] = []
+
+    def process(self, name: str) -> subprocess.Popen:
+        for n, proc in self._procs:
+            if n == name:
+                return proc
+        raise KeyError(f"no process {name!r}; running: {', '.join(n for n, _ in self._procs)}")
+
+    def send_signal(self, name: str, sig: int, restart_after: float | None = None,
+                    report_after: float = 0.0) -> None:
+        """Send ``sig`` to process ``name``. With ``restart_after`` (s of wall time) start it again
+        that long after it has exited; without, its exit ends the run as a crash ``report_after`` s
+        from now."""
+        proc = self.process(name)
+        proc.send_signal(sig)
+        self.events.append(f"t = {self.sim_time:.3f} s: {signal.Signals(sig).name} {name} (pid {proc.pid})")
+        if restart_after is not None:
+            self._restart_at[name] = time.monotonic() + restart_after
+        self._excused_until[name] = time.monotonic() + report_after
+
+    def excused(self, name: str) -> bool:
+        """Whether an exit of ``name`` is expected now (restart pending, or within ``report_after``)."""
+        return name in self._restart_at or time.monotonic() < self._excused_until.get(name, 0.0)
+
+    def poll(self) -> None:
+        """Restart the processes whose delay has passed (called by the runner every spin)."""
+        now = time.monotonic()
+        for name, when in list(self._restart_at.items()):
+            old = self.process(name)
+            if now < when or old.poll() is None:
+                continue
+            with open(self._logs / f"{name}.log", "a") as out:
+                out.write(f"--- exited with status {old.returncode}; restarted by the runner ---\n")
+            out = open(self._logs / f"{name}.log", "a")  # noqa: SIM115 - closed with the process
+            new = subprocess.Popen(self._commands[name], stdout=out, stderr=subprocess.STDOUT, env=self._env)
+            self._procs[[n for n, _ in self._procs].index(name)] = (name, new)
+            del self._restart_at[name]
+            self.events.append(f"t = {self.sim_time:.3f} s: restarted {name} (pid {new.pid}; "
+                               f"it had exited with status {old.returncode})")
+
+
 # --- the run ----------------------------------------------------------------------------------
 
 def run_scenario(params_file: str, overrides: dict | None = None, in_process: bool = False,
                  record: str | None = None, timeout: float | None = None, compare_headless: bool = False,
-                 log_dir: str | None = None, progress=None, executor_kind: str | None = None) -> RosRun:
-    """Run the system once; see the module docstring. ``progress(text)`` gets status lines."""
+                 log_dir: str | None = None, progress=None, executor_kind: str | None = None,
+                 supervisor: Callable[[ProcessControl], None] | None = None) -> RosRun:
+    """Run the system once; see the module docstring. ``progress(text)`` gets status lines;
+    ``supervisor(control)``, multi-process only, is called on every spin of the run with a
+    :class:`ProcessControl` (process-fault drills)."""
+    if supervisor is not None and in_process:
+        raise RunnerError("a supervisor needs node processes: not with in_process=True")
     import rclpy
 
     overrides = dict(overrides or {})
@@ -275,7 +350,8 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
     collector = _make_collector()
     try:
         return _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
-                    effective_params_file(params_file, overrides, tmp.name), executor, collector, executor_kind)
+                    effective_params_file(params_file, overrides, tmp.name), executor, collector, executor_kind,
+                    supervisor)
     finally:
         collector.destroy_node()
         executor.shutdown()
@@ -285,7 +361,7 @@ def run_scenario(params_file: str, overrides: dict | None = None, in_process: bo
 
 
 def _run(in_process, record, timeout, compare_headless, log_dir, say, validated, run_file, executor, collector,
-         executor_kind) -> RosRun:
+         executor_kind, supervisor) -> RosRun:
     """The body of :func:`run_scenario` (which owns the context, the executor and the collector)."""
     scenario = validated.scenario
     period_ns = int(round(scenario.control_period * 1e9))
@@ -299,6 +375,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     exit_status = "runner_error"
     wall_start = wall_end = None
     logs = None
+    control: ProcessControl | None = None
     executor.add_node(collector)
     try:
         if in_process:
@@ -344,10 +421,12 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 out = open(logs / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
                 procs.append((name, subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env)))
             say(f"started {', '.join(f'{n} (pid {p.pid})' for n, p in procs)}; logs in {logs}")
+            if supervisor is not None:
+                control = ProcessControl(procs, dict(launch), logs, env)
 
         def crashed() -> list[str]:
             return [f"{n} exited with status {p.returncode} before the run ended" for n, p in procs
-                    if p.poll() is not None]
+                    if p.poll() is not None and not (control is not None and control.excused(n))]
 
         # 1. wait until every publisher is matched (and the recorder subscribed), then start
         deadline = time.monotonic() + max(60.0, validated.settings.startup_timeout)
@@ -375,6 +454,10 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         last_say = time.monotonic()
         while True:
             executor.spin_once(timeout_sec=0.05)
+            if control is not None:
+                control.sim_time = collector.latest_stamp * 1e-9
+                supervisor(control)
+                control.poll()
             st = collector.sim_status
             if st is not None and st.state == "ended":
                 break
@@ -415,14 +498,14 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         for node in [*nodes, *([recorder] if recorder else [])]:
             executor.remove_node(node)
             node.destroy_node()
-        if logs is not None and problems:
-            for name, _ in procs:
-                tail = _tail(logs / f"{name}.log")
-                if tail:
-                    problems.append(f"{name} log ({logs / (name + '.log')}):\n{tail}")
         for name, code in codes.items():
             if code not in (0, -signal.SIGINT, None) and exit_status != "runner_error":
                 problems.append(f"{name} exited with status {code}")
+        if logs is not None and problems:
+            for name, _ in procs:
+                tail = _tail(logs / f"{name}.log", lines=40 if codes.get(name) not in (0, None) else 15)
+                if tail:
+                    problems.append(f"{name} log ({logs / (name + '.log')}):\n{tail}")
     if collector.bad:
         problems.append(f"{len(collector.bad)} message(s) broke the contract, first: {collector.bad[0]}")
     result, metrics, more = _assemble(collector, scenario, validated, exit_status, period_ns)
@@ -436,7 +519,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     if compare_headless and result is not None:
         problems.extend(_compare_headless(result, scenario, validated, metrics))
     return RosRun(result, metrics, exit_status, collector.fault_status, problems,
-                  None if logs is None else str(logs))
+                  None if logs is None else str(logs), list(control.events) if control is not None else [])
 
 
 def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):

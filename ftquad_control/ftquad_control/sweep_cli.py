@@ -220,8 +220,8 @@ def format_report(report: dict[str, Any]) -> str:
     for key, s in rows:
         lines.append(f"  {key.ljust(width)}  {s['count']:>4} {num(s['min']):>11} {num(s['median']):>11} "
                      f"{num(s['p95']):>11} {num(s['max']):>11}")
-    lines.append(f"  throughput: {report['simulated_vehicle_seconds']:.0f} simulated vehicle-s in "
-                 f"{report['wall_time_s']:.2f} s wall = {report['vehicle_seconds_per_second']:.0f} vehicle-s per s")
+    lines.append(f"  throughput: {report['simulated_vehicle_seconds']:.4g} simulated vehicle-s in "
+                 f"{report['wall_time_s']:.3g} s wall = {report['vehicle_seconds_per_second']:.4g} vehicle-s per s")
     return "\n".join(lines)
 
 

@@ -10,14 +10,19 @@ and exits with status 2.
 from __future__ import annotations
 
 import argparse
+import atexit
+import faulthandler
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
 
-__all__ = ["EXECUTORS", "make_executor", "run_node"]
+__all__ = ["EXECUTORS", "SHUTDOWN_GRACE", "make_executor", "run_node"]
 
 EXECUTORS = ("single", "events")
+#: Wall time a node may take to tear down after it was asked to stop, s.
+SHUTDOWN_GRACE = 5.0
 
 
 def make_executor(kind: str | None = None, context=None):
@@ -43,15 +48,17 @@ def make_executor(kind: str | None = None, context=None):
     return SingleThreadedExecutor(context=context)
 
 
-def run_node(name: str, factory: Callable[[], object], parameter_error: type[Exception],
+def run_node(name: str, factory: Callable[[], object],
+             parameter_error: type[Exception] | tuple[type[Exception], ...],
              args: list[str] | None = None, done: Callable[[object], bool] | None = None,
-             exit_code: Callable[[object], int] | None = None) -> int:
+             exit_code: Callable[[object], int] | None = None, error_label: str = "invalid parameters") -> int:
     """Run one node until Ctrl-C / SIGTERM (or until ``done(node)``); return the exit status.
 
     Args:
         name: executable name, for messages.
         factory: builds the node (after ``rclpy.init``).
-        parameter_error: the exception type meaning "invalid parameters" (exit status 2).
+        parameter_error: the exception type(s) meaning "invalid parameters" (exit status 2).
+        error_label: how the message printed for those begins.
         args: command line (default ``sys.argv``).
         done: optional predicate; the node is spun until it holds.
         exit_code: status when ``done`` ended the spin (default 0).
@@ -65,6 +72,16 @@ def run_node(name: str, factory: Callable[[], object], parameter_error: type[Exc
     parser.add_argument("--executor", choices=EXECUTORS, default=None,
                         help="single (SingleThreadedExecutor, default) or events (EventsExecutor)")
     own = parser.parse_args(remove_ros_args(args=argv)[1:])
+    # `kill -USR1 <pid>` prints every thread's stack: the runner does it to a node that does not
+    # stop when asked, so its log says where it hung.
+    if hasattr(signal, "SIGUSR1"):
+        try:
+            faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
+        except (AttributeError, OSError, ValueError):
+            pass
+    stop = _StopRequest()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, stop.on_signal)  # before rclpy.init, which chains to it
     rclpy.init(args=argv)
     node = None
     code = 0
@@ -73,6 +90,7 @@ def run_node(name: str, factory: Callable[[], object], parameter_error: type[Exc
         executor = make_executor(own.executor)
         node = factory()
         executor.add_node(node)
+        stop.spinning = True
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
         # does not return on SIGINT and never ran callbacks in a separate process.
         while rclpy.ok() and not (done is not None and done(node)):
@@ -83,11 +101,17 @@ def run_node(name: str, factory: Callable[[], object], parameter_error: type[Exc
                 executor.spin_once(timeout_sec=0.05)
             code = exit_code(node) if exit_code else 0
     except parameter_error as exc:
-        print(f"{name}: invalid parameters: {exc}", file=sys.stderr)
+        print(f"{name}: {error_label}: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT shuts the context down from rclpy's signal thread; a take or publish that races
+        # with it fails with whatever the binding raises. That is a clean stop, anything else is not.
+        if rclpy.ok() and not stop.requested:
+            raise
     finally:
+        _arm_shutdown_watchdog()
         if executor is not None:
             try:
                 executor.shutdown()
@@ -96,4 +120,34 @@ def run_node(name: str, factory: Callable[[], object], parameter_error: type[Exc
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
+        # The interpreter's own exit destroys what is left of DDS: watched the same way.
+        atexit.register(_arm_shutdown_watchdog)
     return code
+
+
+class _StopRequest:
+    """SIGINT (Ctrl-C) or SIGTERM while spinning: rclpy's own handler shuts the context down and the spin loop ends
+    at its next check. Python's default handler would also raise KeyboardInterrupt wherever the
+    main thread happens to be, inside rclpy's message conversion or executor bookkeeping included,
+    which turned clean stops into tracebacks (status 1) about once in 20 multi-process runs. Before
+    the node spins (a long path setup), either signal still interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.spinning = False
+
+    def on_signal(self, signum, frame) -> None:
+        self.requested = True
+        if not self.spinning:
+            raise KeyboardInterrupt
+
+
+def _arm_shutdown_watchdog() -> None:
+    """Tearing down DDS can, rarely, block forever, and a node asked to stop must stop: if the
+    process is still alive ``SHUTDOWN_GRACE`` s from now, faulthandler's watchdog (a C thread that
+    needs no GIL) prints every thread's stack to stderr and exits with status 1."""
+    try:
+        faulthandler.dump_traceback_later(SHUTDOWN_GRACE, exit=True, file=sys.__stderr__)
+    except (AttributeError, OSError, ValueError):
+        pass

@@ -30,9 +30,14 @@ Foxglove) reads them without ftquad installed. Why each type:
   inject is the fault manager's ``fault.*`` parameters), a success flag and a message back.
 
 QoS choices: per-tick streams are RELIABLE, KEEP_LAST ``STREAM_DEPTH`` (lockstep needs every
-sample; a recorder that lags a little loses nothing). State that late joiners need (fault status,
-path, simulator status) is RELIABLE + TRANSIENT_LOCAL depth 1 ("latched"). ``/clock`` is RELIABLE
-depth 1 (compatible with the BEST_EFFORT subscription that ``use_sim_time`` creates).
+sample; a recorder that lags a little loses nothing). Their publishers offer TRANSIENT_LOCAL, so
+an observer (recorder, scenario runner, ``ros2 bag record``) whose subscription is matched a few
+ticks late still gets the first ticks: DDS discovery is asymmetric, and a subscriber that already
+sees a publisher may not yet be seen by it. The control loop's own subscriptions are VOLATILE
+(``TopicSpec.live_qos``): a restarted node must not act on a backlog of old states. State that
+late joiners need (fault status, path, simulator status) is RELIABLE + TRANSIENT_LOCAL depth 1
+("latched"). ``/clock`` is RELIABLE depth 1 (compatible with the BEST_EFFORT subscription that
+``use_sim_time`` creates).
 
 Units: SI throughout (s, m, m/s, rad, rad/s, N, N·m). Frames: world NED ``odom_ned`` (z down),
 body FRD ``base_link_frd`` (MISSION.md). Sim time stamps every message; lockstep pairs messages
@@ -51,6 +56,7 @@ __all__ = [
     "ROTOR_NAMES",
         "STREAM_DEPTH",
     "STREAM_QOS",
+    "STREAM_LIVE_QOS",
     "LATCHED_QOS",
     "CLOCK_QOS",
     "TopicSpec",
@@ -70,7 +76,15 @@ ROTOR_NAMES = ("m1", "m2", "m3", "m4")
 #: History depth of the per-tick streams.
 STREAM_DEPTH = 1000
 
+#: What stream publishers offer, and what observers that want every tick request.
 STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=STREAM_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+#: What the control loop's stream subscriptions request: only samples published after matching.
+STREAM_LIVE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=STREAM_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -91,7 +105,7 @@ CLOCK_QOS = QoSProfile(
 
 _QOS = {"stream": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS}
 _QOS_TEXT = {
-    "stream": f"reliable, keep last {STREAM_DEPTH}, volatile",
+    "stream": f"reliable, keep last {STREAM_DEPTH}, transient local (control loop subscribes volatile)",
     "latched": "reliable, keep last 1, transient local (latched)",
     "clock": "reliable, keep last 1, volatile",
 }
@@ -125,7 +139,13 @@ class TopicSpec:
 
     @property
     def qos(self) -> QoSProfile:
+        """What the publisher offers (and what an observer wanting every sample requests)."""
         return _QOS[self.qos_kind]
+
+    @property
+    def live_qos(self) -> QoSProfile:
+        """What a control-loop subscriber requests: streams without their history."""
+        return STREAM_LIVE_QOS if self.qos_kind == "stream" else _QOS[self.qos_kind]
 
     @property
     def qos_text(self) -> str:

@@ -41,17 +41,15 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import os
-import signal
 import sys
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 import yaml
+from ftquad_msgs_py.node_main import run_node
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -354,32 +352,12 @@ def _plain(value: Any) -> Any:
     return [_plain(v) for v in value]
 
 
-def _terminate(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> int:
-    """Console entry point: record until SIGINT/SIGTERM, then finalize the bag."""
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, _terminate)
-    node = None
-    code = 0
-    try:
-        node = BagRecorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagWriterError, ValueError, ParameterException) as exc:
-        print(f"bag_recorder: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            try:
-                node.close()
-            finally:
-                node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Console entry point: record until SIGINT/SIGTERM, then finalize the bag (destroying the
+    node closes it). Both signals stop the spin through rclpy's context shutdown, never by an
+    exception raised in the middle of a write."""
+    return run_node("bag_recorder", BagRecorder, (BagWriterError, ValueError, ParameterException), args,
+                    error_label="error")
 
 
 if __name__ == "__main__":

@@ -25,18 +25,31 @@ In lockstep the tick-k outputs wait for tick k's odometry and tick k−1's comma
 stamps), so runs are deterministic; a command still missing when the plant sends the tick again
 is treated as a gap (the residual window restarts).
 
+Watchdog: no odometry at all (not even a resend) for ``controller.stale_timeout`` (at least two
+``lockstep.resend_period``) of wall time while the run has not ended means the plant is silent:
+one warning, diagnosis paused, and one line when odometry is back.
+
     ros2 run ftquad_sim fault_manager --ros-args --params-file config/paper.yaml
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from ftquad_msgs_py import TOPICS, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord, run_node
+from ftquad_msgs_py import (
+    TOPICS,
+    DiagnosisRecord,
+    FaultStatusRecord,
+    RotorHealthRecord,
+    SimStatusRecord,
+    run_node,
+)
 from ftquad_msgs_py import converters as cv
 
 from .diagnosis import ResidualDiagnoser
@@ -66,9 +79,11 @@ class FaultManagerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_health", "diagnosis", "fault_status")}
-        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].qos)
+        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].live_qos)
         self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
-                                 TOPICS["rotor_cmd"].qos)
+                                 TOPICS["rotor_cmd"].live_qos)
+        self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
+                                 TOPICS["sim_status"].live_qos)
         self.create_service(Trigger, "~/inject", self._srv_inject)
         self.create_service(Trigger, "~/recover", self._srv_recover)
 
@@ -95,6 +110,10 @@ class FaultManagerNode(Node):
         self._status_dirty = True
         self.processed = 0
         self.dropped = 0  # malformed odometry / rotor commands ignored
+        self.run_ended = False
+        self._last_odom_wall: float | None = None
+        self._silence_reported = False
+        self.create_timer(0.1, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._publish_status(0)
         self.get_logger().info(
             f"announce: {self.settings.announce}; schedule: "
@@ -155,7 +174,28 @@ class FaultManagerNode(Node):
             self._commands[stamp] = thrusts
         self._try_process()
 
+    def _on_sim_status(self, msg) -> None:
+        try:
+            record = cv.record_from_message(msg, SimStatusRecord)
+        except cv.ConversionError:
+            return
+        self.run_ended = record.state == "ended"
+
+    def _on_watchdog(self) -> None:
+        if self._last_odom_wall is None or self._silence_reported or self.run_ended:
+            return
+        limit = max(self.settings.stale_timeout, 2.0 * self.settings.resend_period)
+        age = time.monotonic() - self._last_odom_wall
+        if age > limit:
+            self._silence_reported = True
+            self.get_logger().warning(f"no odometry for {age:.3g} s (limit {limit:.3g} s): the plant is silent; "
+                                      f"diagnosis paused at {self._last_stamp * 1e-9:.6g} s")
+
     def _on_odom(self, msg) -> None:
+        self._last_odom_wall = time.monotonic()
+        if self._silence_reported:
+            self._silence_reported = False
+            self.get_logger().info("odometry is back")
         stamp = cv.ns_from_time(msg.header.stamp)
         if stamp < self._last_stamp:
             return

@@ -132,6 +132,17 @@ class CompiledFollowerCore:
         self.thrust_max = float(follower.rotors.thrust_max)
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
         self._local = threading.local()
+        self._compile()
+
+    def _compile(self) -> None:
+        """Compile (or load from numba's cache) the kernel now, on dummy copies of the state, so the
+        first control step of a node is not the one that waits for it."""
+        d = self.data
+        one = np.zeros(1)
+        follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
+                      self.thrust_max, np.zeros((1, 12)), one + d.params[L.HOVER], one.copy(),
+                      np.zeros(1, dtype=np.int64), np.full(1, np.nan), np.empty((1, L.RECORD_SIZE)),
+                      np.empty((1, 2), dtype=np.int64), np.empty((1, L.COMMAND_SIZE)), self._scratch())
 
     def _scratch(self) -> np.ndarray:
         W = getattr(self._local, "W", None)

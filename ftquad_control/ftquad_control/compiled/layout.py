@@ -4,7 +4,8 @@ numba's compile time grows with the number of arrays a function receives (every 
 argument is unpacked and reference-counted in every function of the call chain: a chain taking a
 40-array tuple compiled ~6× slower than one taking 2 arrays). So the kernels see a law as seven
 arrays (:class:`~ftquad_control.compiled.law_kernel.LawData`) and use one 2-D scratch array per
-thread; this module names the slots. Sizes are in the comments.
+thread; this module names the slots. Sizes are in the comments (a row count where the name is a
+block of rows, columns in parentheses).
 """
 
 from __future__ import annotations
@@ -72,9 +73,8 @@ COMMAND_SIZE = 21
 
 # --- scratch W (rows, SCRATCH_WIDTH), one per thread ---------------------------------------------
 SCRATCH_WIDTH = 16  # ≥ 14 (an extended state fits a row); jets use the first MAX_COEFFS columns
-# taylor.py
-T_COEF, T_DELTA, T_POWER, T_NXT = 0, 1, 2, 3
-T_J = 4  # 6 rows of temporaries of the composite functions
+# tape.py: temporaries of the composite opcodes (tan, tanh, atan, small integer powers, x**y)
+T_J = 0  # 2 rows (rows 2..9 are free)
 # path_kernel.py
 W_INPUTS = 10  # 3: tape variables
 W_TABLE = 13  # 3: σ⁽ʲ⁾(λ0), row = coordinate, column = j
