@@ -301,3 +301,20 @@ def test_global_projection_finds_true_closest_point(name):
             if ref.closed:
                 gap = min(gap % ref.period, ref.period - gap % ref.period)
             assert gap < 1e-7
+
+
+def test_a_long_sigma_only_expression_keeps_its_speed_finite_and_exact():
+    """|σ′|² is built as written unless samples say it is constant: sympy.simplify rewrote this one
+    (exp(−λ²/10) split into exp(λ/10)·exp(−λ/5)-like factors) into a form that overflows at λ = ±100
+    and the path was refused as "not finite", after a long simplification."""
+    flat = {"path.type": "expression", "path.lambda_min": -100.0, "path.lambda_max": 100.0,
+            "path.sigma": ["lam + 0.3*sin(2*lam)*cos(lam/3) + 0.1*tanh(lam)",
+                           "0.5*cos(lam)**3 + 0.2*sin(3*lam)*exp(-lam**2/10)", "-1 - 0.1*atan(lam)*sin(lam)"]}
+    path = path_from_params(flat)
+    assert path.unit_scale is None
+    lam = np.linspace(-100.0, 100.0, 801)
+    h = 1e-5
+    fd = (path.sample(lam + h) - path.sample(lam - h)) / (2 * h)
+    speed = np.linalg.norm(np.stack(np.broadcast_arrays(*path.dsigma(lam)), axis=-1), axis=-1)
+    assert np.all(np.isfinite(speed))
+    assert np.allclose(speed, np.linalg.norm(fd, axis=-1), rtol=1e-7, atol=1e-9)

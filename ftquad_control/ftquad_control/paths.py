@@ -16,7 +16,7 @@ normal frame obtained from a fixed reference axis (rank 2 on γ as long as σ′
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +32,16 @@ LAMBDA = "lam"
 MAX_ORDER = 4  # highest time derivative the laws need (relative degree 4)
 POSITION = ("y1", "y2", "y3")
 
+
+
+def _looks_constant(fn: Callable, lambda_range: tuple[float, float], samples: int = 33) -> bool:
+    """Whether ``fn`` takes the same value (to 1e-12 relative) at ``samples`` points of the range."""
+    lo, hi = lambda_range
+    with np.errstate(all="ignore"):
+        values = np.broadcast_to(np.asarray(fn(np.linspace(lo, hi, samples)), dtype=float), (samples,))
+    if not np.all(np.isfinite(values)):
+        return False
+    return bool(np.ptp(values) <= 1e-12 * max(1.0, float(np.max(np.abs(values)))))
 
 class PathError(ValueError):
     """Invalid path parameters; the message names the parameter and what is accepted."""
@@ -111,7 +121,11 @@ class Path:
             table.append([sympy.diff(e, lam) for e in table[-1]])
         self._table_len = len(table)
         self._sigma_table = compile_vector([e for row in table for e in row], [LAMBDA])
-        speed_sq = sympy.simplify(sum(e**2 for e in d1))
+        speed_sq = sum(e**2 for e in d1)
+        # sympy.simplify can take minutes on a long user expression: it is only asked to prove
+        # |σ′|² constant when samples along the range say it is.
+        if _looks_constant(compile_expression(speed_sq, [LAMBDA]), self.lambda_range):
+            speed_sq = sympy.simplify(speed_sq)
         self.unit_scale: float | None = None  # |σ′| when it is constant
         if not speed_sq.free_symbols:
             value = float(speed_sq)
