@@ -88,3 +88,41 @@ def fresh_context():
     if rclpy.ok():
         rclpy.try_shutdown()
     rclpy.init()
+
+
+class LogSpy:
+    """Stands in for a node's logger (``spy(node)``); records (level, text, kwargs) of every call.
+
+    It does not forward the calls: rclpy keys its throttle state by call site, and one forwarding
+    site would mix severities."""
+
+    def __init__(self, logger):
+        self._logger = logger
+        self.calls: list[tuple[str, str, dict]] = []
+
+    def __getattr__(self, name):
+        target = getattr(self._logger, name)
+        if name not in ("debug", "info", "warning", "warn", "error", "fatal"):
+            return target
+
+        def log(text, **kwargs):
+            self.calls.append((name, text, kwargs))
+            return True
+        return log
+
+    def warnings(self, needle: str = "") -> list[tuple[str, str, dict]]:
+        return [c for c in self.calls if c[0] in ("warning", "warn") and needle in c[1]]
+
+    def errors(self) -> list[tuple[str, str, dict]]:
+        return [c for c in self.calls if c[0] in ("error", "fatal")]
+
+
+def spy(node) -> LogSpy:
+    """Replace the node's logger by a :class:`LogSpy` (what ``node.get_logger()`` returns)."""
+    node._logger = LogSpy(node.get_logger())
+    return node._logger
+
+
+def all_throttled(calls) -> bool:
+    """There are calls, and every one of them is throttled."""
+    return bool(calls) and all(kw.get("throttle_duration_sec", 0) > 0 for _, _, kw in calls)

@@ -200,7 +200,7 @@ def _record_strategy(cls):
         elif t == "bool":
             kinds[f.name] = st.booleans()
         elif t == "str":  # ROS strings are C strings: no NUL
-            kinds[f.name] = st.text(st.characters(blacklist_characters="\x00"), max_size=40)
+            kinds[f.name] = st.text(st.characters(codec="utf-8", exclude_characters="\x00"), max_size=40)
         elif t == "tuple[float,...]":
             kinds[f.name] = st.lists(any_float, max_size=4).map(tuple)
         elif t == "tuple[bool,...]":

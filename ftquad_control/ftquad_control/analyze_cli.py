@@ -260,15 +260,21 @@ def main(argv: list[str] | None = None) -> int:
 
     from .figures import write_figures
     from .metrics import format_metrics_table
+    from .output_paths import OutputError, check_file, check_folder, write_text
     from .scenario import ScenarioError
 
-    try:
-        overrides = parse_overrides(args.set)
-        analysis = analyze_bag(args.bag, params=args.params, overrides=overrides)
-    except (BagError, AnalysisError, ScenarioError, ValueError) as exc:
-        return fail(str(exc))
     figures: list[FilePath] = []
     out = FilePath(args.out) if args.out else FilePath(str(FilePath(args.bag).resolve()).rstrip("/") + "_analysis")
+    try:
+        overrides = parse_overrides(args.set)
+        # Outputs first (the checks leave nothing behind): no analysis for nothing, no half-written results.
+        if not args.no_figures:
+            check_folder(out, "figure folder")
+        if args.json:
+            check_file(args.json, "metrics file")
+        analysis = analyze_bag(args.bag, params=args.params, overrides=overrides)
+    except (BagError, AnalysisError, ScenarioError, ValueError, OutputError) as exc:
+        return fail(str(exc))
     try:
         if not args.no_figures:
             figures = write_figures(analysis.figure_data, out)
@@ -277,8 +283,9 @@ def main(argv: list[str] | None = None) -> int:
             payload["sources"] = analysis.sources
             payload["notes"] = analysis.notes
             payload["figures"] = [str(p) for p in figures]
-            FilePath(args.json).parent.mkdir(parents=True, exist_ok=True)
-            FilePath(args.json).write_text(json.dumps(payload, indent=2) + "\n")
+            write_text(args.json, json.dumps(payload, indent=2) + "\n", "metrics file")
+    except OutputError as exc:
+        return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot write output: {exc}")
     print(format_metrics_table(analysis.metrics, title=f"ftquad bag analysis: {args.bag}"))

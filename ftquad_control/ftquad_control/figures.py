@@ -1,7 +1,8 @@
 """The seed's Figs. 1–3 and the extra plots, drawn from plain arrays (a live run or a bag).
 
 Matplotlib with the Agg backend: no display needed. Every function writes one PNG and returns its
-path. Coordinates are plotted as recorded (world NED, z down); the 3-D plot inverts its z axis so
+path; a folder or file that cannot be written raises :class:`~ftquad_control.output_paths.OutputError`
+naming it and the reason. Coordinates are plotted as recorded (world NED, z down); the 3-D plot inverts its z axis so
 that "up" on the page is up in the world.
 """
 
@@ -15,6 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from .output_paths import OutputError, make_folder  # noqa: E402
 
 __all__ = ["FigureData", "write_figures"]
 
@@ -62,9 +65,13 @@ def _events(ax, data: FigureData) -> None:
 
 def _save(fig, out_dir: FilePath, name: str) -> FilePath:
     path = out_dir / name
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise OutputError(f"cannot write the figure {path}: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -147,9 +154,11 @@ def mode_timeline(data: FigureData, out_dir: FilePath) -> FilePath:
 
 
 def write_figures(data: FigureData, out_dir: str | FilePath) -> list[FilePath]:
-    """All plots as PNG files in ``out_dir`` (created if needed)."""
-    out = FilePath(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    """All plots as PNG files in ``out_dir`` (created if needed).
+
+    :raises OutputError: the folder cannot be created or a file in it cannot be written
+    """
+    out = make_folder(out_dir, "figure folder")
     return [
         fig1_path(data, out),
         fig2_speed(data, out),

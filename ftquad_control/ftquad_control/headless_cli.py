@@ -15,6 +15,7 @@ from pathlib import Path as FilePath
 from .cli_common import fail, parse_overrides
 from .headless import RunEnd, simulate
 from .metrics import format_metrics_table
+from .output_paths import OutputError, check_file, check_folder, write_text
 from .run_report import result_figures, result_metrics
 from .scenario import CONFIG_DIR, Scenario, ScenarioError
 
@@ -23,7 +24,16 @@ __all__ = ["main", "run_headless"]
 
 def run_headless(params_file: str, out_dir: str | None, json_file: str | None, overrides: dict,
                  figures: bool = True) -> tuple[dict, list]:
+    """Simulate, then write the figures to ``out_dir`` and the metrics to ``json_file``.
+
+    :raises ScenarioError: bad params; OutputError: an output that cannot be written (checked
+        before the simulation)
+    """
     scenario = Scenario.from_file(params_file, overrides)
+    if figures and out_dir:
+        check_folder(out_dir, "figure folder")
+    if json_file:
+        check_file(json_file, "metrics file")
     start = time.perf_counter()
     result = simulate(scenario)
     wall = time.perf_counter() - start
@@ -32,8 +42,7 @@ def run_headless(params_file: str, out_dir: str | None, json_file: str | None, o
     metrics["real_time_factor"] = float(result.time[-1] / wall) if wall > 0 else None
     paths = result_figures(result, out_dir) if (figures and out_dir) else []
     if json_file:
-        FilePath(json_file).parent.mkdir(parents=True, exist_ok=True)
-        FilePath(json_file).write_text(json.dumps(metrics, indent=2) + "\n")
+        write_text(json_file, json.dumps(metrics, indent=2) + "\n", "metrics file")
     return metrics, paths
 
 
@@ -51,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides = parse_overrides(args.set)
         out = args.out or str(FilePath("runs") / FilePath(args.params).stem)
         metrics, paths = run_headless(args.params, out, args.json, overrides, figures=not args.no_figures)
-    except (ScenarioError, ValueError) as exc:
+    except (ScenarioError, ValueError, OutputError) as exc:
         return fail(str(exc))
     except OSError as exc:
         return fail(f"cannot write output: {exc}")

@@ -12,6 +12,11 @@ answered once the diagnosis of tick k has arrived, so the switch happens at the 
 the headless runner. A repeated state stamp (the plant resending a tick) is answered from the
 cache, never stepped twice.
 
+Status records it cannot trust (undecodable, a key missing or repeated, a non-finite number, a
+rotor outside 0..4, an unknown state; a diagnosis or simulator status stamped before the last
+state answered, or ahead of any state the plant can have sent) are dropped with a throttled
+warning and never acted on.
+
 It never publishes NaN: a state that is non-finite or breaks the contract is not answered (the
 status says why); a singular linearization is reported in the status (law status flags and a
 note) and the follower's command stays finite and within the rotor limits. No new odometry for
@@ -45,6 +50,9 @@ PATH_SAMPLES = 2000
 #: plant sends consecutive ticks, and one bogus far-future stamp would otherwise make every later
 #: state look "older than the last one answered".
 MAX_STAMP_JUMP_NS = 1_000_000_000
+ROTORS = (0, 1, 2, 3, 4)  # 0: none
+ANNOUNCE_MODES = ("injected", "diagnosed")
+SIM_STATES = ("waiting", "running", "ended")
 
 
 class PathFollowerNode(Node):
@@ -62,11 +70,11 @@ class PathFollowerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_cmd", "wrench_cmd", "controller_status", "path")}
-        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].qos)
+        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].live_qos)
         self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name, self._on_diagnosis,
-                                 TOPICS["diagnosis"].qos)
+                                 TOPICS["diagnosis"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
-                                 TOPICS["sim_status"].qos)
+                                 TOPICS["sim_status"].live_qos)
         self.run_ended = False
 
         self._yaw_reference = float(sc.initial_state[2])
@@ -80,6 +88,8 @@ class PathFollowerNode(Node):
         self._last_flags = 0
         self.steps = 0
         self.refused = 0  # odometry messages dropped (contract, non-finite, past or far-future stamp)
+        self.ignored = 0  # diagnosis and sim_status messages dropped (malformed, past or future stamp)
+        self._period_ns = int(round(sc.control_period * 1e9))
         self.step_time = 0.0  # wall time spent in PathFollower.step, s
         self.switches: list[tuple[float, int]] = []  # (sim time, new mode)
         self._publish_path()
@@ -114,19 +124,56 @@ class PathFollowerNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------
 
-    def _on_diagnosis(self, msg) -> None:
+    def _ignore(self, topic: str, why: str) -> None:
+        self.ignored += 1
+        self.get_logger().warning(f"ignoring a {topic} message: {why}", throttle_duration_sec=1.0)
+
+    def _decode(self, msg, cls):
+        """The record of a status message, or None (dropped with a warning) if it is not trusted."""
+        topic = TOPICS["diagnosis" if cls is DiagnosisRecord else "sim_status"].name
         try:
-            record = cv.record_from_message(msg, DiagnosisRecord)
+            record = cv.record_from_message(msg, cls)
         except cv.ConversionError as exc:
-            self.get_logger().error(f"ignoring a diagnosis message: {exc}", throttle_duration_sec=1.0)
+            self._ignore(topic, str(exc))
+            return None
+        problem = cv.record_problem(msg, record)
+        if problem:
+            self._ignore(topic, problem)
+            return None
+        return record
+
+    def _diagnosis_problem(self, record: DiagnosisRecord) -> str:
+        if record.announced_rotor not in ROTORS or record.best_rotor not in ROTORS:
+            return f"rotors are 0..4, got announced_rotor {record.announced_rotor}, best_rotor {record.best_rotor}"
+        if record.announce_mode not in ANNOUNCE_MODES:
+            return f"announce_mode {record.announce_mode!r} is not one of {', '.join(ANNOUNCE_MODES)}"
+        stamp, last = record.stamp_ns, self._last_stamp
+        if self.wait_diagnosis:
+            # In lockstep the plant sends tick k+1 only once tick k is answered.
+            if stamp < last:
+                return f"stamped {stamp * 1e-9:.6g} s, before the last state answered ({last * 1e-9:.6g} s)"
+            if last >= 0 and stamp > last + self._period_ns:
+                return f"stamped {stamp * 1e-9:.6g} s, ahead of any state the plant can have sent " \
+                       f"(last answered {last * 1e-9:.6g} s)"
+            return ""
+        latest = self._latest_diagnosis
+        if latest is not None and stamp < latest.stamp_ns:
+            return f"stamped {stamp * 1e-9:.6g} s, before the latest diagnosis ({latest.stamp_ns * 1e-9:.6g} s)"
+        if last >= 0 and stamp - last > MAX_STAMP_JUMP_NS:
+            return f"stamped {stamp * 1e-9:.6g} s, far ahead of the last state answered ({last * 1e-9:.6g} s)"
+        return ""
+
+    def _on_diagnosis(self, msg) -> None:
+        record = self._decode(msg, DiagnosisRecord)
+        if record is None:
             return
-        if record.announced_rotor not in (0, 1, 2, 3, 4):
-            self.get_logger().error(f"ignoring a diagnosis announcing rotor {record.announced_rotor} (not 0..4)",
-                                    throttle_duration_sec=1.0)
+        problem = self._diagnosis_problem(record)
+        if problem:
+            self._ignore(TOPICS["diagnosis"].name, problem)
             return
-        if self._latest_diagnosis is None or record.stamp_ns >= self._latest_diagnosis.stamp_ns:
+        if not self.wait_diagnosis:
             self._latest_diagnosis = record
-        if self.wait_diagnosis and record.stamp_ns > self._last_stamp:
+        elif record.stamp_ns > self._last_stamp:
             self._diagnoses[record.stamp_ns] = record
             self._try_step()
 
@@ -173,9 +220,23 @@ class PathFollowerNode(Node):
         self._try_step()
 
     def _on_sim_status(self, msg) -> None:
-        try:
-            record = cv.record_from_message(msg, SimStatusRecord)
-        except cv.ConversionError:
+        record = self._decode(msg, SimStatusRecord)
+        if record is None:
+            return
+        stamp, last = record.stamp_ns, self._last_stamp
+        problem = ""
+        if record.state not in SIM_STATES:
+            problem = f"state {record.state!r} is not one of {', '.join(SIM_STATES)}"
+        elif record.state == "ended" and not record.reason:
+            problem = "the run ended without a reason"
+        elif record.tick < 0:
+            problem = f"tick {record.tick} < 0"
+        elif stamp < last:  # the plant's tick is never behind a state it sent
+            problem = f"stamped {stamp * 1e-9:.6g} s, before the last state answered ({last * 1e-9:.6g} s)"
+        elif last >= 0 and stamp - last > MAX_STAMP_JUMP_NS:
+            problem = f"stamped {stamp * 1e-9:.6g} s, far ahead of the last state answered ({last * 1e-9:.6g} s)"
+        if problem:
+            self._ignore(TOPICS["sim_status"].name, problem)
             return
         if record.state == "ended" and not self.run_ended:
             self.run_ended = True  # no new odometry is expected: not stale
@@ -203,7 +264,13 @@ class PathFollowerNode(Node):
                 stamp = max(self._pending)  # answer the newest state; older ones are stale
                 msg = self._pending[stamp]
                 self._pending.clear()
-                self._step(stamp, msg, self._latest_diagnosis)
+                latest = self._latest_diagnosis
+                if latest is not None and latest.stamp_ns - stamp > MAX_STAMP_JUMP_NS:
+                    # It came before any state (so it could not be checked): never act on it.
+                    self._ignore(TOPICS["diagnosis"].name, f"stamped {latest.stamp_ns * 1e-9:.6g} s, far ahead of "
+                                                           f"the first state answered ({stamp * 1e-9:.6g} s)")
+                    self._latest_diagnosis = latest = None
+                self._step(stamp, msg, latest)
                 return
             stamp = min(self._pending)
             diagnosis = self._diagnoses.get(stamp)
@@ -211,7 +278,8 @@ class PathFollowerNode(Node):
                 return  # wait for the fault manager's word on this tick
             msg = self._pending.pop(stamp)
             self._step(stamp, msg, diagnosis)
-            for old in [k for k in self._diagnoses if k <= stamp]:
+            # Done with, or (received before the first state) ahead of any state the plant can send.
+            for old in [k for k in self._diagnoses if k <= stamp or k > stamp + self._period_ns]:
                 del self._diagnoses[old]
 
     def _apply_announcement(self, diagnosis: DiagnosisRecord | None, stamp: int) -> None:

@@ -54,7 +54,10 @@ def path_samples(path: Path, lam: np.ndarray, margin: float = 0.5, count: int = 
 
 
 def result_figures(result: RunResult, out_dir: str | FilePath, vehicle: int = 0) -> list[FilePath]:
-    """Figs. 1–3 and the extra plots of one vehicle as PNG files in out_dir."""
+    """Figs. 1–3 and the extra plots of one vehicle as PNG files in out_dir (created if needed).
+
+    :raises OutputError: the folder cannot be created or a file in it cannot be written
+    """
     i = vehicle
     sc = result.scenario
     data = FigureData(

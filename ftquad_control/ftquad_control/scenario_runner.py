@@ -42,10 +42,12 @@ from typing import Any
 
 import numpy as np
 import yaml
+from ftquad_sim.bag_writer import BagWriterError
 
 from .cli_common import fail, parse_overrides
 from .headless import RunEnd, RunResult
 from .metrics import format_metrics_table, run_metrics
+from .output_paths import OutputError, check_file, check_folder, write_text
 from .ros_params import RosParameterError, validate
 from .run_report import expected_hover_yaw_rate
 from .scenario import CONFIG_DIR, ScenarioError, load_params_file
@@ -679,6 +681,14 @@ def main(argv: list[str] | None = None) -> int:
         return fail(str(exc))
     if args.record and FilePath(args.record).exists():
         return fail(f"--record: {args.record} exists; choose a new bag directory")
+    # Outputs are checked before the run: a long run is not lost to a typo in a path.
+    try:
+        if args.record:
+            check_folder(args.record, "bag directory")
+        if args.json:
+            check_file(args.json, "metrics file")
+    except OutputError as exc:
+        return fail(str(exc))
     progress = None if args.quiet else (lambda text: print(text, flush=True))
     try:
         run = run_scenario(args.params, overrides, in_process=args.in_process, record=args.record,
@@ -687,6 +697,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, RosParameterError) as exc:
         return fail(str(exc))
     except RunnerError as exc:
+        return fail(str(exc), 1)
+    except (OSError, BagWriterError) as exc:  # a log folder that cannot be made, the in-process recorder's
         return fail(str(exc), 1)
     m = run.metrics
     print(format_metrics_table(m, title=f"ftquad ROS run ({m.get('ros_runner')}): {args.params}"))
@@ -704,8 +716,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.record:
         print(f"  recorded to {args.record}")
     if args.json:
-        FilePath(args.json).parent.mkdir(parents=True, exist_ok=True)
-        FilePath(args.json).write_text(json.dumps(m, indent=2) + "\n")
+        try:
+            write_text(args.json, json.dumps(m, indent=2) + "\n", "metrics file")
+        except OutputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
     if not run.ok:
         for problem in run.problems:
             print(f"error: {problem}", file=sys.stderr)

@@ -27,7 +27,6 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
@@ -36,6 +35,7 @@ from .cli_common import fail, parse_overrides
 from .compiled import EngineError
 from .headless import scenario_engine, simulate
 from .metrics import METRIC_KEYS
+from .output_paths import OutputError, check_file, write_text
 from .run_report import result_metrics
 from .scenario import Scenario, ScenarioError
 
@@ -245,17 +245,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         variations = [parse_variation(item) for item in args.vary]
+        if args.json:
+            check_file(args.json, "report file")  # before the sweep, not after it
         report = run_sweep(args.params, args.vehicles, variations, args.seed, parse_overrides(args.set),
                            args.duration, args.batch, args.engine)
-    except (ScenarioError, SweepError, EngineError, ValueError) as exc:
+    except (ScenarioError, SweepError, EngineError, ValueError, OutputError) as exc:
         return fail(str(exc))
     print(format_report(report))
     if args.json:
         try:
-            FilePath(args.json).parent.mkdir(parents=True, exist_ok=True)
-            FilePath(args.json).write_text(json.dumps(report, indent=1) + "\n")
-        except OSError as exc:
-            return fail(f"cannot write {args.json}: {exc}")
+            write_text(args.json, json.dumps(report, indent=1) + "\n", "report file")
+        except OutputError as exc:
+            return fail(str(exc))
         print(f"  wrote {args.json}")
     return 0
 

@@ -45,6 +45,7 @@ __all__ = [
     "points_from_path",
     "record_message",
     "record_from_message",
+    "record_problem",
 ]
 
 _NS = 1_000_000_000
@@ -105,9 +106,20 @@ def euler_from_quaternion(x: float, y: float, z: float, w: float,
         raise ConversionError(f"orientation: expected a unit quaternion, got norm² {n2!r}")
     s = 1.0 / math.sqrt(n2)
     x, y, z, w = x * s, y * s, z * s, w * s
-    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    sin_theta = 2 * (w * y - z * x)
+    if abs(sin_theta) < 1 - 1e-6:
+        phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        theta = math.asin(sin_theta)
+        psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    else:
+        # |θ| within 1.4e-3 rad of π/2, gimbal lock at the end: the atan2 above see cos θ·(…) → 0 and
+        # lose φ and ψ, asin loses θ; φ − ψ and φ + ψ stay well defined in the half-angle form of
+        # q = qz(ψ) qy(θ) qx(φ): w + y, x − z ∝ cos, sin((φ − ψ)/2); w − y, x + z ∝ cos, sin((φ + ψ)/2).
+        diff = 2 * math.atan2(x - z, w + y)
+        total = 2 * math.atan2(x + z, w - y)
+        theta = 2 * math.atan2(math.hypot(w + y, x - z), math.hypot(w - y, x + z)) - math.pi / 2
+        phi = math.remainder((total + diff) / 2, 2 * math.pi)
+        psi = math.remainder((total - diff) / 2, 2 * math.pi)
     if yaw_reference is not None and math.isfinite(yaw_reference):
         psi = _wrap_near(psi, yaw_reference)
     return phi, theta, psi
@@ -162,7 +174,8 @@ def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np
 
     Args:
         yaw_reference: ψ is unwrapped to the value closest to it (the previous yaw), rad.
-    Raises ConversionError for wrong frames or a non-unit quaternion.
+    Raises ConversionError for wrong frames or a non-unit quaternion. Positions and twists are not
+    checked: NaN/Inf come out as NaN/Inf (without a RuntimeWarning), for the caller's isfinite test.
     """
     if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BODY_FRAME:
         raise ConversionError(
@@ -172,7 +185,8 @@ def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np
     o = msg.pose.pose.orientation
     phi, theta, psi = euler_from_quaternion(o.x, o.y, o.z, o.w, yaw_reference)
     t = msg.twist.twist
-    v_world = _rotation(phi, theta, psi) @ np.array([t.linear.x, t.linear.y, t.linear.z])
+    with np.errstate(invalid="ignore", over="ignore"):  # a non-finite twist gives a non-finite state, quietly
+        v_world = _rotation(phi, theta, psi) @ np.array([t.linear.x, t.linear.y, t.linear.z])
     p = msg.pose.pose.position
     return np.array([phi, theta, psi, t.angular.x, t.angular.y, t.angular.z, p.x, p.y, p.z, *v_world])
 
@@ -266,6 +280,17 @@ def points_from_path(msg: Path) -> np.ndarray:
 
 # --- records as DiagnosticArray -------------------------------------------------------------
 
+def _ros_string_problem(text: str) -> str:
+    """Why ``text`` cannot travel as a ROS string ("" if it can)."""
+    if "\x00" in text:
+        return "ROS strings cannot hold NUL characters"
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return "ROS strings are UTF-8 and cannot hold unpaired surrogates"
+    return ""
+
+
 def _encode(value) -> str:
     if value is None:
         return "none"
@@ -276,8 +301,9 @@ def _encode(value) -> str:
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
     if isinstance(value, str):
-        if "\x00" in value:
-            raise ConversionError(f"{value!r}: ROS strings cannot hold NUL characters")
+        problem = _ros_string_problem(value)
+        if problem:
+            raise ConversionError(f"{value!r}: {problem}")
         return value
     if isinstance(value, (tuple, list)):
         return ",".join(_encode(v) for v in value)
@@ -346,7 +372,8 @@ def record_message(record, hardware_id: str = "ftquad") -> DiagnosticArray:
 def record_from_message(msg: DiagnosticArray, expected: type | None = None):
     """The record of a :func:`record_message` (its class chosen by the status name).
 
-    Raises ConversionError naming the status, key and value that do not parse.
+    Raises ConversionError naming the status, key and value that do not parse (or that no ROS string
+    holds: NUL, unpaired surrogates), or for a stamp that is no sim time (sec < 0, nanosec ≥ 1e9).
     """
     if len(msg.status) != 1:
         raise ConversionError(f"diagnostic record: expected exactly one DiagnosticStatus, got {len(msg.status)}")
@@ -356,6 +383,10 @@ def record_from_message(msg: DiagnosticArray, expected: type | None = None):
         raise ConversionError(f"diagnostic record: unknown status name {status.name!r}; known: {sorted(RECORD_TYPES)}")
     if expected is not None and cls is not expected:
         raise ConversionError(f"diagnostic record: expected {expected.NAME!r}, got {status.name!r}")
+    stamp = msg.header.stamp
+    if stamp.sec < 0 or not 0 <= stamp.nanosec < _NS:
+        raise ConversionError(f"{status.name}: stamp (sec {stamp.sec}, nanosec {stamp.nanosec}) is no sim time "
+                              f"(sec ≥ 0, 0 ≤ nanosec < 1e9)")
     decoders = _decoders(cls)
     kwargs = {}
     for kv in status.values:
@@ -363,7 +394,36 @@ def record_from_message(msg: DiagnosticArray, expected: type | None = None):
         if parse is None:
             continue  # unknown keys are tolerated (newer publishers)
         try:
+            problem = _ros_string_problem(kv.value)
+            if problem:
+                raise ValueError(problem)
             kwargs[kv.key] = parse(kv.value)
         except ValueError as exc:
             raise ConversionError(f"{status.name}: key {kv.key!r} has value {kv.value!r}: {exc}") from None
-    return cls(stamp_ns=ns_from_time(msg.header.stamp), **kwargs)
+    return cls(stamp_ns=ns_from_time(stamp), **kwargs)
+
+
+def record_problem(msg: DiagnosticArray, record, finite: Sequence[str] | None = None) -> str:
+    """Why a record decoded from ``msg`` must not be acted on ("" if it may).
+
+    :func:`record_from_message` is lenient, so that newer and older publishers interoperate: it
+    fills a missing key with its default (a missing ``announced_rotor`` reads as 0, a recovery),
+    keeps the last of repeated keys and parses "nan" and "inf". A node about to act on a record
+    asks this instead: every field of the record present exactly once, and the ``finite`` fields
+    (default: every float field) finite numbers. A node names the fields it acts on where others
+    may be NaN by contract (a controller status's λ* when the projection failed).
+    """
+    keys = [kv.key for kv in msg.status[0].values]
+    for f in dataclasses.fields(record):
+        if f.name == "stamp_ns":
+            continue
+        count = keys.count(f.name)
+        if count != 1:
+            return f"key {f.name!r} is {'missing' if count == 0 else 'repeated'}"
+        if finite is not None and f.name not in finite:
+            continue
+        value = getattr(record, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            return f"{f.name} is {value!r}"
+    return ""

@@ -309,7 +309,7 @@ class BagRecorder(Node):
         try:
             self.bag.write(topic, data, now)
         except BagWriterError as exc:
-            self.get_logger().error(f"{topic}: {exc}")
+            self.get_logger().error(f"{topic}: {exc}", throttle_duration_sec=1.0)
             return
         self._received += 1
         self.received_by_topic[topic] = self.received_by_topic.get(topic, 0) + 1
@@ -325,13 +325,19 @@ class BagRecorder(Node):
         self._closed = True
         for sub in self._recording.values():
             self.destroy_subscription(sub)
-        self.bag.close()
+        try:
+            self.bag.close()
+        except BagWriterError as exc:  # e.g. the bag directory was removed or the disk is full
+            self._say(f"bag {self.bag.path} not finalized: {exc}", error=True)
+            return
         counts = ", ".join(f"{n} {t.message_count}" for n, t in self.bag.topics.items())
-        text = f"bag {self.bag.path} closed: {self.bag.message_count} messages ({counts})"
+        self._say(f"bag {self.bag.path} closed: {self.bag.message_count} messages ({counts})")
+
+    def _say(self, text: str, error: bool = False) -> None:
         if self.context.ok():
-            self.get_logger().info(text)
+            (self.get_logger().error if error else self.get_logger().info)(text)
         else:  # after SIGINT the context is shut down: no /rosout any more
-            print(f"[bag_recorder] {text}", file=sys.stderr)
+            print(f"[bag_recorder] {'error: ' if error else ''}{text}", file=sys.stderr)
 
     def destroy_node(self) -> None:
         self.close()

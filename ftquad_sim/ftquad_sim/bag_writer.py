@@ -335,11 +335,26 @@ class _Topic:
 
 
 def _locked(method):
+    """Serialize the method on the writer's lock; a failed file operation is a BagWriterError naming the file."""
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
         with self._lock:
-            return method(self, *args, **kwargs)
+            try:
+                return method(self, *args, **kwargs)
+            except OSError as exc:
+                raise BagWriterError(f"cannot write the bag {self.path}: {_os_reason(self.path, exc)}") from None
     return wrapper
+
+
+def _os_reason(path: Path, exc: OSError) -> str:
+    """``exc`` in words: which file, and why (a parent that is a file named as such)."""
+    for candidate in (path, *path.parents):
+        if candidate.exists():
+            if not candidate.is_dir():
+                return f"{candidate} is a file, not a directory"
+            break
+    where = f"{exc.filename}: " if exc.filename and str(exc.filename) != str(path) else ""
+    return where + (exc.strerror or str(exc))
 
 
 class BagWriter:
@@ -395,7 +410,7 @@ class BagWriter:
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise BagWriterError(f"cannot create bag directory {self.path}: {exc.strerror}") from None
+            raise BagWriterError(f"cannot create bag directory {self.path}: {_os_reason(self.path, exc)}") from None
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self.max_file_size = int(max_file_size)
@@ -415,7 +430,10 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._lock = threading.RLock()  # callbacks of a multi-threaded executor may write concurrently
         self._open_file()
-        self._write_metadata_yaml()
+        try:
+            self._write_metadata_yaml()
+        except OSError as exc:
+            raise BagWriterError(f"cannot write the bag {self.path}: {_os_reason(self.path, exc)}") from None
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -548,8 +566,8 @@ class BagWriter:
         final metadata.yaml. Idempotent."""
         if self._closed:
             return
+        self._closed = True  # also when finishing fails: a second close must not write again
         self._finish_file()
-        self._closed = True
         self._write_metadata_yaml()
 
     def metadata(self) -> dict[str, Any]:

@@ -25,6 +25,11 @@ which. ``sim.exit_on_end: true`` makes the node exit then (status 0 if completed
 ``sim.autostart: false`` the plant waits for a call of its ``~/start`` service (std_srvs/Trigger)
 before the first tick (the scenario runner uses this to start once every subscriber is up).
 
+A controller status that cannot be trusted (undecodable, a key missing or repeated, a non-finite
+number, a negative error, a mode outside 0..4, or stamped for no tick sent: before the run, ahead
+of the current tick, off the tick grid) is dropped with a throttled warning and never ends the
+run. A report of an older tick is honoured: a genuine one can arrive late.
+
     ros2 run ftquad_sim plant_simulator --ros-args --params-file config/paper.yaml
 """
 
@@ -75,11 +80,11 @@ class PlantSimulatorNode(Node):
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
         self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
-                                 TOPICS["rotor_cmd"].qos)
+                                 TOPICS["rotor_cmd"].live_qos)
         self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name, self._on_health,
-                                 TOPICS["rotor_health"].qos)
+                                 TOPICS["rotor_health"].live_qos)
         self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
-                                 self._on_controller_status, TOPICS["controller_status"].qos)
+                                 self._on_controller_status, TOPICS["controller_status"].live_qos)
 
         self.tick = 0
         self.state = "waiting"
@@ -205,10 +210,29 @@ class PlantSimulatorNode(Node):
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["controller_status"].name, exc)
             return
+        # λ*, speed and yaw rate are NaN by contract when the projection failed: only what
+        # ends the run must be finite.
+        problem = cv.record_problem(msg, record, finite=("transversal_error", "mode")) or self._status_problem(record)
+        if problem:
+            self._bad_message(TOPICS["controller_status"].name, problem)
+            return
         if record.transversal_error > self.scenario.divergence_distance:
             self._end("diverged", f"the path follower reports a transversal error of {record.transversal_error:.3g} m "
                                   f"> sim.divergence_distance = {self.scenario.divergence_distance} m "
                                   f"at {record.stamp_ns * 1e-9:.4g} s")
+
+    def _status_problem(self, record: ControllerStatusRecord) -> str:
+        if record.mode not in (0, 1, 2, 3, 4) or len(record.saturated) != 4 or record.transversal_error < 0:
+            return f"expected mode 0..4, 4 saturation flags and an error ≥ 0, got mode {record.mode}, " \
+                   f"saturated {record.saturated}, transversal_error {record.transversal_error}"
+        stamp, now = record.stamp_ns, self.stamp(self.tick)
+        if self.state != "running":
+            return f"stamp {stamp * 1e-9:.9g} s answers no tick: the run is {self.state}"
+        # The follower answers ticks sent. An older tick is no sign of garbage: a paced plant runs
+        # ahead, and a busy executor (or process) can take several commands before a status.
+        if stamp > now or stamp % self.period_ns:
+            return f"stamp {stamp * 1e-9:.9g} s answers no tick sent (current tick t = {self.sim_time:.9g} s)"
+        return ""
 
     def _on_watchdog(self) -> None:
         now = time.monotonic()
