@@ -36,6 +36,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'plant_simulator = ftquad_control.plant_simulator_node:main',
+            'fault_manager = ftquad_control.fault_manager_node:main',
             'path_follower = ftquad_control.path_follower_node:main',
             'ftquad_headless = ftquad_control.headless_cli:main',
             'ftquad_run = ftquad_control.scenario_runner:main',

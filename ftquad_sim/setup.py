@@ -33,8 +33,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant_simulator = ftquad_sim.plant_simulator_node:main',
-            'fault_manager = ftquad_sim.fault_manager_node:main',
             'bag_recorder = ftquad_sim.bag_recorder_node:main',
             'bag_player = ftquad_sim.bag_player_node:main',
         ],

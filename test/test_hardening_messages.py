@@ -19,15 +19,15 @@ import _ros_support as rs
 import numpy as np
 import pytest
 import rclpy
+from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.headless import build_follower
 from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
+from ftquad_control.plant_simulator_node import PlantSimulatorNode
 from ftquad_control.ros_params import validate
 from ftquad_control.scenario import load_params_file
 from ftquad_msgs_py.records import FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.topics import ROTOR_NAMES, TOPICS
-from ftquad_sim.fault_manager_node import FaultManagerNode
 from ftquad_sim.plant import Plant
-from ftquad_sim.plant_simulator_node import PlantSimulatorNode
 from rclpy.executors import SingleThreadedExecutor
 
 from ftquad_msgs_py import converters as cv

@@ -24,11 +24,11 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
+from ftquad_control.plant_simulator_node import PlantSimulatorNode
 from ftquad_control.ros_params import validate
 from ftquad_control.scenario import load_params_file
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, SimStatusRecord
 from ftquad_msgs_py.topics import TOPICS
-from ftquad_sim.plant_simulator_node import PlantSimulatorNode
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 

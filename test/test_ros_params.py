@@ -9,11 +9,11 @@ from collections.abc import Mapping
 import _ros_support as rs
 import pytest
 import rclpy
+from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.path_follower_node import PathFollowerNode
+from ftquad_control.plant_simulator_node import PlantSimulatorNode
 from ftquad_control.ros_params import PARAM_BY_KEY, PARAMS, RosParameterError, validate
 from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file
-from ftquad_sim.fault_manager_node import FaultManagerNode
-from ftquad_sim.plant_simulator_node import PlantSimulatorNode
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
@@ -180,7 +180,7 @@ def test_runtime_changes_are_validated_with_reasons(ros, tmp_path):
 def test_a_node_with_bad_parameters_exits_with_status_2_naming_it(tmp_path):
     params = rs.write_params(tmp_path)
     proc = subprocess.run(
-        [sys.executable, "-m", "ftquad_sim.plant_simulator_node", "--ros-args", "--params-file", params,
+        [sys.executable, "-m", "ftquad_control.plant_simulator_node", "--ros-args", "--params-file", params,
          "-p", "sim.step:=0.5"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "plant_simulator: invalid parameters: sim.step" in proc.stderr

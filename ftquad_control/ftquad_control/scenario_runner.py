@@ -57,8 +57,8 @@ __all__ = ["main", "run_scenario", "RosRun", "ProcessControl", "NODE_MODULES", "
 
 #: The three nodes: (node name, module run with ``python -m``).
 NODE_MODULES = (
-    ("plant_simulator", "ftquad_sim.plant_simulator_node"),
-    ("fault_manager", "ftquad_sim.fault_manager_node"),
+    ("plant_simulator", "ftquad_control.plant_simulator_node"),
+    ("fault_manager", "ftquad_control.fault_manager_node"),
     ("path_follower", "ftquad_control.path_follower_node"),
 )
 #: The MCAP recorder started by ``--record`` (its ``output`` parameter is the bag directory).
@@ -381,8 +381,8 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     executor.add_node(collector)
     try:
         if in_process:
-            from ftquad_sim.fault_manager_node import FaultManagerNode
-            from ftquad_sim.plant_simulator_node import PlantSimulatorNode
+            from ftquad_control.fault_manager_node import FaultManagerNode
+            from ftquad_control.plant_simulator_node import PlantSimulatorNode
 
             from .path_follower_node import PathFollowerNode
 

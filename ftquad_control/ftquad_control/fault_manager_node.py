@@ -29,7 +29,7 @@ Watchdog: no odometry at all (not even a resend) for ``controller.stale_timeout`
 ``lockstep.resend_period``) of wall time while the run has not ended means the plant is silent:
 one warning, diagnosis paused, and one line when odometry is back.
 
-    ros2 run ftquad_sim fault_manager --ros-args --params-file config/paper.yaml
+    ros2 run ftquad_control fault_manager --ros-args --params-file config/paper.yaml
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ import sys
 import time
 
 import numpy as np
+from ftquad_sim.diagnosis import ResidualDiagnoser
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -52,7 +53,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 
-from .diagnosis import ResidualDiagnoser
+from .ros_params import NodeParameters, RosParameterError
 
 __all__ = ["FaultManagerNode", "main"]
 
@@ -65,8 +66,6 @@ class FaultManagerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("fault_manager", **kwargs)
-        from ftquad_control.ros_params import NodeParameters
-
         self.params = NodeParameters(self, live_keys=LIVE_KEYS, on_change=self._on_params)
         sc = self.params.scenario
         self.scenario = sc
@@ -364,8 +363,6 @@ class FaultManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    from ftquad_control.ros_params import RosParameterError
-
     return run_node("fault_manager", FaultManagerNode, RosParameterError, args)
 
 

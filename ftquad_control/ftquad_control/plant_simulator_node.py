@@ -30,7 +30,7 @@ number, a negative error, a mode outside 0..4, or stamped for no tick sent: befo
 of the current tick, off the tick grid) is dropped with a throttled warning and never ends the
 run. A report of an older tick is honoured: a genuine one can arrive late.
 
-    ros2 run ftquad_sim plant_simulator --ros-args --params-file config/paper.yaml
+    ros2 run ftquad_control plant_simulator --ros-args --params-file config/paper.yaml
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import sys
 import time
 
 import numpy as np
+from ftquad_sim.plant import Plant
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -47,7 +48,8 @@ from std_srvs.srv import Trigger
 from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node
 from ftquad_msgs_py import converters as cv
 
-from .plant import Plant
+from .compiled import resolve_engine
+from .ros_params import NodeParameters, RosParameterError
 
 __all__ = ["PlantSimulatorNode", "main"]
 
@@ -60,8 +62,6 @@ class PlantSimulatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("plant_simulator", **kwargs)
-        from ftquad_control.ros_params import NodeParameters
-
         self.params = NodeParameters(self, live_keys={"sim.real_time_factor"}, on_change=self._on_params)
         if self.get_parameter("use_sim_time").value:
             self.get_logger().info("the plant owns sim time: use_sim_time is ignored (set to false)")
@@ -114,12 +114,11 @@ class PlantSimulatorNode(Node):
     def _make_plant(self) -> Plant:
         """The core's Plant; its compiled twin (same model, same RK4) with ``sim.engine: compiled``,
         warmed up here so the first tick does not wait for the compiler."""
-        from ftquad_control.compiled import resolve_engine
 
         sc = self.scenario
         cls = Plant
         if resolve_engine(sc.params.get("sim.engine")) == "compiled":
-            from .compiled_plant import CompiledPlant
+            from ftquad_sim.compiled_plant import CompiledPlant
 
             cls = CompiledPlant
             scratch = CompiledPlant(sc.vehicle, sc.rotors, sc.initial_state)
@@ -415,8 +414,6 @@ class PlantSimulatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    from ftquad_control.ros_params import RosParameterError
-
     return run_node("plant_simulator", PlantSimulatorNode, RosParameterError, args,
                     done=lambda node: node.done and node.settings.exit_on_end,
                     exit_code=lambda node: 0 if node.reason == "completed" else 1)
