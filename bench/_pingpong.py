@@ -70,8 +70,8 @@ class _Base(Node):
         self.pub[key] = self.create_publisher(spec.msg_type, spec.name, spec.qos)
 
     def subscribe(self, key: str, callback):
-        spec = TOPICS[key]
-        self.create_subscription(spec.msg_type, spec.name, callback, spec.qos)
+        spec = TOPICS[key]  # as the nodes do: the loop subscribes without the streams' history
+        self.create_subscription(spec.msg_type, spec.name, callback, spec.live_qos)
 
     def send(self, key: str, ns: int) -> None:
         self.pub[key].publish(_stamp(self.msgs[key], ns))
