@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 import tempfile
@@ -68,6 +69,33 @@ def _hold(times: np.ndarray, source_times: np.ndarray, values: np.ndarray) -> np
     st, sv = source_times[order], values[order]
     idx = np.clip(np.searchsorted(st, times, side="right") - 1, 0, len(st) - 1)
     return sv[idx]
+
+
+def _stamped(topic) -> bool:
+    return "header.stamp.sec" in topic and topic["header.stamp.sec"].dtype != object
+
+
+def _missing_topics(bag) -> list[str]:
+    """The ftquad topics (or groups of alternatives) the analysis reads that have no message in the bag."""
+    groups = [(STATUS_TOPIC,), POSITION_TOPICS, THRUST_TOPICS, (FAULT_TOPIC,), (SIM_TOPIC,), (PATH_TOPIC,)]
+    return [" or ".join(group) for group in groups
+            if not any(name in bag and bag[name].count for name in group)]
+
+
+def _check_status_topic(bag) -> None:
+    """Raise AnalysisError unless the bag has a decoded ``/ftquad/controller_status``, naming what is wrong."""
+    if STATUS_TOPIC not in bag or bag[STATUS_TOPIC].count == 0:
+        topics = ", ".join(f"{name} ({bag[name].type or 'no type'})" for name in bag) or "none"
+        raise AnalysisError(f"bag {bag.path} has no {STATUS_TOPIC} messages, so it is not a recording of an "
+                            f"ftquad run; ftquad topics missing: {'; '.join(_missing_topics(bag))} "
+                            f"(topics in the bag: {topics})")
+    status = bag[STATUS_TOPIC]
+    if status.type.replace("/msg/", "/") != "diagnostic_msgs/DiagnosticArray":
+        raise AnalysisError(f"bag {bag.path}: {STATUS_TOPIC} has type {status.type or 'none'}, not "
+                            "diagnostic_msgs/msg/DiagnosticArray, so it is not a recording of an ftquad run")
+    if not _stamped(status):
+        why = "; ".join(w for w in bag.warnings if STATUS_TOPIC in w) or "no header stamps"
+        raise AnalysisError(f"bag {bag.path}: {STATUS_TOPIC} cannot be read ({why})")
 
 
 def _column(topic, key: str, n: int, default: float = np.nan) -> np.ndarray:
@@ -119,9 +147,7 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
     bag = load_bag(bag_path)
     notes = list(bag.warnings)
     sources: dict[str, str] = {}
-    if STATUS_TOPIC not in bag or bag[STATUS_TOPIC].count == 0:
-        raise AnalysisError(f"bag {bag.path} has no {STATUS_TOPIC} messages, so it is not a recording of an "
-                            f"ftquad run (topics: {', '.join(bag) or 'none'})")
+    _check_status_topic(bag)
     status = bag[STATUS_TOPIC]
     stamps = _stamp_ns(status)
     keep = np.ones(status.count, dtype=bool)
@@ -150,7 +176,7 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
 
     position = np.full((n, 3), np.nan)
     for name in POSITION_TOPICS:
-        if name in bag and bag[name].count:
+        if name in bag and bag[name].count and _stamped(bag[name]):
             topic = bag[name]
             if "position" in topic and topic["position"].dtype != object:
                 values = topic["position"]
@@ -166,7 +192,7 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
 
     thrust = np.full((n, 4), np.nan)
     for name in THRUST_TOPICS:
-        if name in bag and bag[name].count:
+        if name in bag and bag[name].count and _stamped(bag[name]):
             topic = bag[name]
             if all(f"effort.m{i}" in topic for i in range(1, 5)):
                 values = np.stack([topic[f"effort.m{i}"] for i in range(1, 5)], axis=1)
@@ -255,6 +281,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="override a scenario parameter (with --params or the stored one)")
     parser.add_argument("--no-figures", action="store_true", help="metrics only")
     args = parser.parse_args(argv)
+    # The bag reader's and loader's warnings come back as notes (printed below) or in the error:
+    # not also on stderr through logging's last-resort handler.
+    sim_log = logging.getLogger("ftquad_sim")
+    if not any(isinstance(h, logging.NullHandler) for h in sim_log.handlers):
+        sim_log.addHandler(logging.NullHandler())
 
     from ftquad_sim.bag_loader import BagError
 

@@ -33,8 +33,11 @@ Derived fields (ftquad conventions: world NED, body FRD, ZYX Euler angles):
   comma-separated tuples of ftquad records).
 
 Errors: a missing, empty or corrupt bag raises :class:`~ftquad_sim.bag_reader.BagError` with the
-path and the problem. A truncated file (recorder killed) loads up to its last complete chunk;
-``Bag.truncated`` and ``Bag.warnings`` say so.
+path and the problem, and so does a bag of another format (rosbag2 sqlite3, ROS 1), naming it. A
+truncated file (recorder killed) loads up to its last complete chunk; ``Bag.truncated`` and
+``Bag.warnings`` say so. A topic that cannot be decoded (not ROS 2 CDR, no or a foreign schema, a
+schema its messages do not fit) keeps its times, has no fields, and ``Bag.warnings`` says why. A
+valid bag without messages loads empty, with a warning.
 
 No rclpy import.
 """
@@ -152,6 +155,19 @@ def parse_schema(type_name: str, text: str) -> dict[str, list[_Field]]:
         for f in fields:
             if f.base not in _PRIMITIVE and f.base not in _STRING and f.base not in out:
                 raise SchemaError(f"{type_name}: {name}.{f.name} has type {f.base}, not defined in the schema")
+    done: set[str] = set()
+
+    def acyclic(name: str, inside: tuple[str, ...]) -> None:
+        if name in inside:
+            raise SchemaError(f"{type_name}: {' -> '.join((*inside, name))}: a type cannot contain itself")
+        if name not in done:
+            for f in out[name]:
+                if f.base in out:
+                    acyclic(f.base, (*inside, name))
+            done.add(name)
+
+    for name in out:
+        acyclic(name, ())
     return out
 
 
@@ -172,6 +188,9 @@ def _align(offset: int, n: int) -> int:
     return offset + (-rel) % n
 
 
+_EMPTY_SIZE = 8  # a message without fields: the header, one placeholder byte, padding
+
+
 class _Walker:
     def __init__(self, types: dict[str, list[_Field]], root: str) -> None:
         self.types = types
@@ -187,6 +206,8 @@ class _Walker:
         end = self._struct(self.root, 4, "", True)
         if end > len(data):
             raise SchemaError(f"message of {len(data)} bytes is shorter than its layout ({end})")
+        if not self.types[self.root] and len(data) > _EMPTY_SIZE:
+            raise SchemaError(f"the schema stored in the bag has no fields, but the message has {len(data)} bytes")
         return self.layout
 
     def _u32(self, offset: int) -> tuple[int, int]:
@@ -235,6 +256,8 @@ class _Walker:
             else:
                 if count == 0:
                     self._touch(f.base, path)
+                if count > len(self.data) - offset:  # every element takes a byte at least
+                    raise SchemaError(f"{path}: {count} elements cannot fit in a message of {len(self.data)} bytes")
                 for _ in range(count):
                     offset = self._value(f.base, path, offset, False)
         return offset
@@ -509,6 +532,8 @@ class _Gather:
 
     def texts(self, start: np.ndarray, length: np.ndarray, base: np.ndarray) -> np.ndarray:
         """(N,) ``S`` array of the byte strings blob[base+start : base+start+length]."""
+        if np.any(base + start + length > self.end):
+            raise SchemaError("a string runs past the end of its message")
         width = int(length.max()) if len(length) else 0
         if width == 0:
             return np.zeros(len(start), dtype="S1")
@@ -809,6 +834,8 @@ def _decode_topic(topic: BagTopic, datas: list[bytes]) -> dict[str, np.ndarray]:
     short = topic.type.replace("/msg/", "/")
     if short == "diagnostic_msgs/DiagnosticArray":
         return decode_diagnostic_arrays(datas)
+    if not topic.schema_encoding:
+        raise SchemaError("the bag stores no schema for it")
     if topic.schema_encoding != "ros2msg":
         raise SchemaError(f"schema encoding {topic.schema_encoding!r} is not supported (ros2msg only)")
     return decode_cdr_messages(topic.type, topic.schema_text, datas)
@@ -817,9 +844,13 @@ def _decode_topic(topic: BagTopic, datas: list[bytes]) -> dict[str, np.ndarray]:
 def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
     """Load a bag (directory, its metadata.yaml, or one .mcap file) into arrays.
 
+    Topics that are not ROS 2 CDR (a JSON or protobuf channel of an MCAP file from another tool)
+    are kept with their times and no fields, and ``Bag.warnings`` names them (the reader's
+    warning); asked for by name, such a topic raises :class:`BagError`.
+
     :param path: the bag
-    :param topics: only these topics (all if ``None``); unknown names raise :class:`BagError`
-    :raises BagError: missing, empty or corrupt bag, or an unknown topic asked for
+    :param topics: only these topics (all if ``None``); unknown or non-CDR names raise :class:`BagError`
+    :raises BagError: missing, empty or corrupt bag, or an unknown or non-CDR topic asked for
     """
     reader = BagReader(path)
     if topics is not None:
@@ -828,6 +859,11 @@ def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
         if unknown:
             raise BagError(f"bag {reader.path} has no topic {', '.join(unknown)}; "
                            f"topics: {', '.join(reader.topics) or 'none'}")
+        foreign = [reader.topics[t] for t in topics if reader.topics[t].message_encoding != "cdr"]
+        if foreign:
+            raise BagError(f"bag {reader.path}: " + ", ".join(
+                f"{t.name} has message encoding '{t.message_encoding}'" for t in foreign)
+                + ", not ROS 2 CDR, so it cannot be loaded (BagReader gives the raw bytes)")
     raw = reader.raw_by_topic(topics)
     warnings = list(reader.warnings)
     out: dict[str, TopicData] = {}
@@ -843,11 +879,13 @@ def load_bag(path: str | Path, topics: Iterable[str] | None = None) -> Bag:
             datas = [datas[i] for i in order]
             log_time, publish_time = log_time[order], publish_time[order]
         try:
-            fields = _decode_topic(topic, datas) if n else {}
-            if n:
+            fields = {}
+            if n and topic.message_encoding == "cdr":  # (the reader's warnings name the others)
+                fields = _decode_topic(topic, datas)
                 _derive(topic.type, fields)
-        except (SchemaError, struct.error, IndexError, KeyError, ValueError, UnicodeDecodeError) as exc:
-            msg = f"{name} ({topic.type}): not decoded: {exc}"
+        except (SchemaError, struct.error, IndexError, KeyError, ValueError, UnicodeDecodeError,
+                RecursionError) as exc:
+            msg = f"{name} ({topic.type or 'no type'}): not decoded: {exc}"
             warnings.append(msg)
             _LOG.warning(msg)
             fields = {}

@@ -27,10 +27,9 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
+from ftquad_msgs_py.node_main import run_node
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -167,6 +166,10 @@ class BagPlayer(Node):
         if self._thread is not None:
             self._thread.join()
 
+    def destroy_node(self) -> None:
+        self.stop()
+        super().destroy_node()
+
     def _run(self) -> None:
         try:
             if self._stop.wait(self.config.delay):
@@ -212,29 +215,24 @@ class BagPlayer(Node):
             self.published += 1
 
 
+def _started() -> BagPlayer:
+    player = BagPlayer()
+    player.start()
+    return player
+
+
+def _playback_result(player: BagPlayer) -> int:
+    """0, or the playing thread's error re-raised (a BagError is reported by run_node, status 2)."""
+    if player.error is not None:
+        raise player.error
+    return 0
+
+
 def main(args: list[str] | None = None) -> int:
-    """Console entry point: play the bag, exit at its end (or on SIGINT)."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = BagPlayer()
-        node.start()
-        while rclpy.ok() and not node.finished.is_set():
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if node.error is not None:
-            raise node.error
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (BagError, ValueError, ParameterException) as exc:
-        print(f"bag_player: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    """Console entry point: play the bag, exit at its end (or on SIGINT/SIGTERM; destroying the
+    node stops the playing thread)."""
+    return run_node("bag_player", _started, (BagError, ValueError, ParameterException), args,
+                    done=lambda player: player.finished.is_set(), exit_code=_playback_result, error_label="error")
 
 
 if __name__ == "__main__":

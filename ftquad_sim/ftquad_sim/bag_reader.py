@@ -6,7 +6,12 @@ the first incomplete or unreadable one counts, so all messages of the chunks tha
 completely written come back, and the reader notes the file as truncated.
 
 Errors a user can cause (no such path, not a bag, not MCAP, unreadable) raise :class:`BagError`
-with a message that names the file and the problem.
+with a message that names the file and the problem. Bags of other formats are named as such, with
+the tool that converts them: a rosbag2 sqlite3 bag (``ros2 bag convert``) and a ROS 1 bag
+(``rosbags-convert``). An MCAP file that is valid but not all ROS 2 CDR (a Foxglove JSON recording,
+say) is read; :attr:`BagTopic.message_encoding` says what its bytes are, and the reader's
+``warnings`` name the topics that are not CDR. A bag without any message reads as empty, with a
+warning.
 
 No rclpy import.
 """
@@ -30,6 +35,11 @@ __all__ = ["BagError", "BagReader", "BagTopic", "RawMessage", "bag_files"]
 
 _LOG = logging.getLogger(__name__)
 _MAGIC = b"\x89MCAP0\r\n"
+_CDR = "cdr"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_ROS1_MAGICS = (b"#ROSBAG", b"#ROSRECORD")
+_CONVERT_SQLITE = "convert it to MCAP with `ros2 bag convert` (output storage_id: mcap)"
+_CONVERT_ROS1 = "convert it with rosbags-convert (pip install rosbags)"
 _SERVICE_EVENT = "/_service_event"
 
 try:  # pragma: no cover - both are installed with mcap's compression extras
@@ -46,6 +56,31 @@ class BagError(Exception):
     """A bag that does not exist, is not a bag, or cannot be read."""
 
 
+def _other_format(head: bytes) -> str | None:
+    """What a file that starts with ``head`` is, if it is a bag format known not to be MCAP."""
+    if head.startswith(_SQLITE_MAGIC[:8]):
+        return f"a rosbag2 sqlite3 file: sqlite3 storage is not supported (MCAP only); {_CONVERT_SQLITE}"
+    if head.startswith(_ROS1_MAGICS):
+        return f"a ROS 1 bag, not supported (ROS 2 MCAP only); {_CONVERT_ROS1}"
+    return None
+
+
+def _not_mcap(path: Path, head: bytes) -> BagError:
+    """The error for a file that does not start with the MCAP magic."""
+    other = _other_format(head)
+    if other:
+        return BagError(f"{path} is {other}")
+    return BagError(f"{path} is not an MCAP file (bad magic {head[:8]!r})")
+
+
+def _head(path: Path) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(_MAGIC))
+    except OSError:
+        return b""
+
+
 @dataclass
 class BagTopic:
     """A topic as stored in the bag.
@@ -57,6 +92,8 @@ class BagTopic:
     :param qos_text: ``offered_qos_profiles`` of the channel metadata (YAML text)
     :param type_hash: ``RIHS01_...`` from the channel metadata (may be ``""``)
     :param message_count: messages found (summary statistics, or counted while reading)
+    :param message_encoding: the channel's message encoding: ``cdr`` for ROS 2 (others, such as
+        ``json`` or ``protobuf``, are not ROS 2 messages)
     """
 
     name: str
@@ -66,6 +103,7 @@ class BagTopic:
     qos_text: str = ""
     type_hash: str = ""
     message_count: int = 0
+    message_encoding: str = _CDR
 
     @property
     def offered_qos_profiles(self) -> list[dict[str, Any]]:
@@ -117,9 +155,13 @@ def bag_files(path: str | Path) -> tuple[Path, list[Path], dict[str, Any] | None
                          meta_path, type(exc).__name__)
             metadata = None
     files: list[Path] = []
+    storage = metadata.get("storage_identifier", "mcap") if metadata else "mcap"
+    if storage == "sqlite3":
+        raise BagError(f"{p} is a rosbag2 sqlite3 bag: sqlite3 storage is not supported (MCAP only); "
+                       f"{_CONVERT_SQLITE}")
+    if storage != "mcap":
+        raise BagError(f"{p}: rosbag2 storage '{storage}' is not supported (MCAP only)")
     if metadata and metadata.get("relative_file_paths"):
-        if metadata.get("storage_identifier", "mcap") != "mcap":
-            raise BagError(f"{p}: storage '{metadata.get('storage_identifier')}' is not mcap")
         if metadata.get("compression_format"):
             raise BagError(f"{p}: rosbag2 file compression '{metadata['compression_format']}' "
                            "is not supported (MCAP chunk compression is)")
@@ -135,6 +177,10 @@ def bag_files(path: str | Path) -> tuple[Path, list[Path], dict[str, Any] | None
 
         files = sorted(p.glob("*.mcap"), key=index)
     if not files:
+        for other in sorted(p.glob("*.db3")) + sorted(p.glob("*.bag")):
+            what = _other_format(_head(other))
+            if what:
+                raise BagError(f"{p} is not an MCAP bag: {other.name} is {what}")
         raise BagError(f"{p} is not a bag: no metadata.yaml with files and no .mcap file")
     return p, files, metadata
 
@@ -285,7 +331,7 @@ class _FileScan:
 
     def _scan(self, buf: bytes) -> None:
         if len(buf) < len(_MAGIC) or buf[:8] != _MAGIC:
-            raise BagError(f"{self.path} is not an MCAP file (bad magic {buf[:8]!r})")
+            raise _not_mcap(self.path, buf[:8])
         if len(buf) < 17 or buf[8] != _OP_HEADER:
             raise BagError(f"{self.path} is corrupt: no MCAP header record after the magic")
         try:
@@ -301,10 +347,15 @@ class BagReader:
 
     :param path: bag directory, its metadata.yaml, or one .mcap file
     :raises BagError: missing path, not a bag, not an MCAP file
+
+    ``path`` is then the bag directory, or the .mcap file when one was given (so that messages
+    name it, and nothing reads the other files of its folder).
     """
 
     def __init__(self, path: str | Path) -> None:
-        self.path, self.files, self.metadata = bag_files(path)
+        bag_dir, self.files, self.metadata = bag_files(path)
+        given = Path(path)
+        self.path = given if given.is_file() and given.name != "metadata.yaml" else bag_dir
         self.truncated_files: list[Path] = []
         self.warnings: list[str] = []
         self.topics: dict[str, BagTopic] = {}
@@ -316,6 +367,19 @@ class BagReader:
             schemas, channels, counts = self._summary(f)
             for cid, ch in channels.items():
                 self._add_topic(ch, schemas.get(ch.schema_id), counts.get(cid, 0))
+        foreign = [t for t in self.topics.values() if t.message_encoding != _CDR]
+        if foreign:
+            self._warn(f"bag {self.path}: {len(foreign)} topic(s) not in ROS 2 CDR encoding, so not decodable "
+                       "as ROS 2 messages: " + ", ".join(
+                           f"{t.name} (message encoding '{t.message_encoding}', schema "
+                           f"'{t.type or 'none'}' {t.schema_encoding or 'none'})" for t in foreign))
+        if not self.message_count:
+            self._warn(f"bag {self.path} holds no messages "
+                       f"({'topics: ' + ', '.join(self.topics) if self.topics else 'and no topics'})")
+
+    def _warn(self, msg: str) -> None:
+        self.warnings.append(msg)
+        _LOG.warning(msg)
 
     def _add_topic(self, ch: Channel, schema: Schema | None, count: int) -> None:
         topic = self.topics.get(ch.topic)
@@ -327,6 +391,7 @@ class BagReader:
                 schema_text=schema.data.decode("utf-8", "replace") if schema else "",
                 qos_text=ch.metadata.get("offered_qos_profiles", ""),
                 type_hash=ch.metadata.get("topic_type_hash", ""),
+                message_encoding=ch.message_encoding,
             )
             self.topics[ch.topic] = topic
         topic.message_count += count
@@ -337,7 +402,7 @@ class BagReader:
             with open(path, "rb") as f:
                 head = f.read(len(_MAGIC))
                 if head != _MAGIC:
-                    raise BagError(f"{path} is not an MCAP file (bad magic {head[:8]!r})")
+                    raise _not_mcap(path, head)
                 f.seek(0)
                 summary = SeekingReader(f).get_summary()
         except BagError:
@@ -371,8 +436,7 @@ class BagReader:
         msg = (f"{scan.path.name}: no summary (recording not finalized); read sequentially: {n} "
                f"messages in complete chunks, up to byte {scan.stopped_at} of {scan.size} "
                f"({scan.problem or 'complete data section'})")
-        self.warnings.append(msg)
-        _LOG.warning(msg)
+        self._warn(msg)
 
     @property
     def truncated(self) -> bool:
