@@ -59,7 +59,12 @@ def test_a_killed_controller_restarts_in_the_three_rotor_mode_and_the_run_and_th
     result = run.result
     announced = result.time >= 0.11 - 1e-9
     assert np.all(result.mode[announced, 0] == 2)
-    assert log.count("switching to the three-rotor law for failed M2") == 2
+    # The new process takes M2 from the latched fault status before its first step ("resuming"), or,
+    # if that arrives after the resent tick's diagnosis, from the diagnosis ("switching").
+    first, restarted = log.split("restarted by the runner")
+    assert first.count("switching to the three-rotor law for failed M2") == 1
+    assert ("resuming with the three-rotor law for failed M2" in restarted
+            or "switching to the three-rotor law for failed M2" in restarted)
     # Every tick has its command (the plant waited for the new controller), and the vehicle goes
     # on converging to the path (it starts 2.4 m away). The new controller starts its thrust
     # compensator afresh (τf = m·g, τ̇f = 0), which costs a little: measured 1.40 m at 1.44 s

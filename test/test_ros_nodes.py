@@ -231,6 +231,33 @@ def test_follower_answers_each_state_after_its_diagnosis_exactly_like_the_core(e
     assert np.all(np.isfinite(wrench))
 
 
+def test_a_restarted_follower_takes_the_announced_rotor_from_the_latched_fault_status(ex, tmp_path):
+    """A follower started after M2 was announced flies its very first command with the M2 law, even
+    answering at once (no per-tick diagnosis to wait for); a later diagnosis still rules."""
+    fake = add(ex, FakePlant())
+    fault_pub = fake.publisher("fault_status")
+    fault_pub.publish(cv.record_message(FaultStatusRecord(stamp_ns=3 * NS, injected_rotor=2, injected_health=0.0,
+                                                          injected_time=0.004, announced_rotor=2,
+                                                          announced_time=0.006)))
+    node, sc = follower_node(tmp_path, **{"lockstep.wait_for_fault_manager": False})
+    add(ex, node)
+    assert rs.spin_until(ex, lambda: int(node.follower.mode[0]) == 2, 5), "the latched status did not arrive"
+    assert rs.spin_until(ex, lambda: fake.count_subscribers(TOPICS["odom"].name) > 0, 10)
+    x = hover_state(sc)
+    fake.send(x, 4 * NS)
+    assert rs.spin_until(ex, lambda: 4 * NS in fake.commands() and any(s.stamp_ns == 4 * NS for s in fake.statuses()),
+                         5)
+    assert fake.commands()[4 * NS][1] == 0.0  # M2 commanded nothing: the three-rotor law
+    assert [s.mode for s in fake.statuses() if s.stamp_ns == 4 * NS] == [2]
+    # From now on the diagnosis is the authority: a recovery announcement switches back (answering at
+    # once, the newest diagnosis applies from the next state on).
+    fake.diag_pub.publish(cv.record_message(DiagnosisRecord(stamp_ns=5 * NS, announced_rotor=0)))
+    rs.spin_for(ex, 0.3)
+    fake.send(x, 6 * NS)
+    assert rs.spin_until(ex, lambda: any(s.stamp_ns == 6 * NS for s in fake.statuses()), 5)
+    assert [s.mode for s in fake.statuses() if s.stamp_ns == 6 * NS] == [0]
+
+
 def test_follower_publishes_the_path_latched(ex, tmp_path):
     node, sc = follower_node(tmp_path)
     add(ex, node)

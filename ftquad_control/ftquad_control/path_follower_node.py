@@ -6,6 +6,9 @@ stamp, which is how the lockstep plant pairs them), ``/ftquad/wrench_cmd`` and
 ``/ftquad/controller_status``. It runs the nominal law until ``/ftquad/diagnosis`` announces a
 failed rotor, then the three-rotor law for that rotor; the switch is bumpless because both laws
 share the follower's thrust compensator (τf, τ̇f). A recovery announcement (rotor 0) switches back.
+A follower (re)started after an announcement takes the announced rotor from the latched
+``/ftquad/fault_status`` before its first step, so even its first command is the right law; the
+per-tick diagnosis rules from then on.
 
 In lockstep (``sim.lockstep`` and ``lockstep.wait_for_fault_manager``) the state of tick k is
 answered once the diagnosis of tick k has arrived, so the switch happens at the same tick as in
@@ -35,7 +38,14 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from ftquad_msgs_py import TOPICS, ControllerStatusRecord, DiagnosisRecord, SimStatusRecord, run_node
+from ftquad_msgs_py import (
+    TOPICS,
+    ControllerStatusRecord,
+    DiagnosisRecord,
+    FaultStatusRecord,
+    SimStatusRecord,
+    run_node,
+)
 from ftquad_msgs_py import converters as cv
 
 from .headless import build_follower
@@ -75,6 +85,9 @@ class PathFollowerNode(Node):
                                  TOPICS["diagnosis"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
+        self.create_subscription(TOPICS["fault_status"].msg_type, TOPICS["fault_status"].name, self._on_fault_status,
+                                 TOPICS["fault_status"].live_qos)
+        self._diagnosis_seen = False
         self.run_ended = False
 
         self._yaw_reference = float(sc.initial_state[2])
@@ -128,15 +141,16 @@ class PathFollowerNode(Node):
         self.ignored += 1
         self.get_logger().warning(f"ignoring a {topic} message: {why}", throttle_duration_sec=1.0)
 
-    def _decode(self, msg, cls):
-        """The record of a status message, or None (dropped with a warning) if it is not trusted."""
-        topic = TOPICS["diagnosis" if cls is DiagnosisRecord else "sim_status"].name
+    def _decode(self, msg, cls, finite: tuple[str, ...] | None = None):
+        """The record of a status message, or None (dropped with a warning) if it is not trusted
+        (``finite``: the float fields that must be finite, default all)."""
+        topic = TOPICS[{DiagnosisRecord: "diagnosis", FaultStatusRecord: "fault_status"}.get(cls, "sim_status")].name
         try:
             record = cv.record_from_message(msg, cls)
         except cv.ConversionError as exc:
             self._ignore(topic, str(exc))
             return None
-        problem = cv.record_problem(msg, record)
+        problem = cv.record_problem(msg, record, finite)
         if problem:
             self._ignore(topic, problem)
             return None
@@ -163,6 +177,19 @@ class PathFollowerNode(Node):
             return f"stamped {stamp * 1e-9:.6g} s, far ahead of the last state answered ({last * 1e-9:.6g} s)"
         return ""
 
+    def _on_fault_status(self, msg) -> None:
+        if self.steps or self._diagnosis_seen:
+            return  # only a (re)start needs it: the per-tick diagnosis is the authority
+        record = self._decode(msg, FaultStatusRecord, finite=())  # only the announced rotor is used
+        if record is None or record.announced_rotor not in ROTORS:
+            return
+        if record.announced_rotor and self.scenario.law == "fault_tolerant" and \
+                record.announced_rotor != int(self.follower.mode[0]):
+            self.follower.announce_fault(record.announced_rotor)
+            self.switches.append((record.stamp_ns * 1e-9, record.announced_rotor))
+            self.get_logger().warning(f"resuming with the three-rotor law for failed M{record.announced_rotor} "
+                                      f"(latched fault status: announced at {record.announced_time} s)")
+
     def _on_diagnosis(self, msg) -> None:
         record = self._decode(msg, DiagnosisRecord)
         if record is None:
@@ -171,6 +198,7 @@ class PathFollowerNode(Node):
         if problem:
             self._ignore(TOPICS["diagnosis"].name, problem)
             return
+        self._diagnosis_seen = True
         if not self.wait_diagnosis:
             self._latest_diagnosis = record
         elif record.stamp_ns > self._last_stamp:
