@@ -127,11 +127,12 @@ def run_node(name: str, factory: Callable[[], object],
 
 
 class _StopRequest:
-    """SIGINT (Ctrl-C) or SIGTERM while spinning: rclpy's own handler shuts the context down and the spin loop ends
-    at its next check. Python's default handler would also raise KeyboardInterrupt wherever the
-    main thread happens to be, inside rclpy's message conversion or executor bookkeeping included,
-    which turned clean stops into tracebacks (status 1) about once in 20 multi-process runs. Before
-    the node spins (a long path setup), either signal still interrupts at once."""
+    """SIGINT (Ctrl-C) or SIGTERM while spinning: rclpy's own handler shuts the context down and
+    the spin loop ends at its next check (the node exits 0). Python's default handler would also
+    raise KeyboardInterrupt wherever the main thread happens to be, inside rclpy's message
+    conversion or executor bookkeeping included, which turned clean stops into tracebacks
+    (status 1) about once in 20 multi-process runs. Before the node spins (a long path setup),
+    either signal still interrupts at once."""
 
     def __init__(self) -> None:
         self.requested = False
