@@ -85,8 +85,10 @@ class PathFollowerNode(Node):
                                  TOPICS["diagnosis"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
-        self.create_subscription(TOPICS["fault_status"].msg_type, TOPICS["fault_status"].name, self._on_fault_status,
-                                 TOPICS["fault_status"].live_qos)
+        # Only until the first step (see _on_fault_status): one entity fewer for the executor after.
+        self._fault_status_sub = self.create_subscription(
+            TOPICS["fault_status"].msg_type, TOPICS["fault_status"].name, self._on_fault_status,
+            TOPICS["fault_status"].live_qos)
         self._diagnosis_seen = False
         self.run_ended = False
 
@@ -322,6 +324,9 @@ class PathFollowerNode(Node):
 
     def _step(self, stamp: int, msg, diagnosis: DiagnosisRecord | None) -> None:
         self._last_stamp = stamp
+        if self._fault_status_sub is not None:
+            self.destroy_subscription(self._fault_status_sub)
+            self._fault_status_sub = None
         self._apply_announcement(diagnosis, stamp)
         try:
             state = cv.state_from_odometry(msg, self._yaw_reference)
