@@ -126,3 +126,10 @@ def spy(node) -> LogSpy:
 def all_throttled(calls) -> bool:
     """There are calls, and every one of them is throttled."""
     return bool(calls) and all(kw.get("throttle_duration_sec", 0) > 0 for _, _, kw in calls)
+
+
+def add(executor, *nodes):
+    """Add the nodes to the executor; return the node (or the tuple of them)."""
+    for node in nodes:
+        executor.add_node(node)
+    return nodes[0] if len(nodes) == 1 else nodes

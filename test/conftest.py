@@ -1,4 +1,5 @@
-"""Shared fixtures of the math-core verification suite.
+"""Shared fixtures: the reference curves of the math-core verification suite, and ``ex`` (a fresh
+rclpy executor) for the ROS node tests.
 
 The reference curves below are written from the path *definitions* (the seed's Section VII curve
 and the docstring of ``ftquad_control.paths.path_from_params``), never read back from a ``Path``
@@ -260,3 +261,21 @@ def random_states_near(ref: RefPath, vehicle: VehicleParams, rng: np.random.Gene
 def states_near():
     """Factory fixture: ``states_near(ref, vehicle, rng, n)`` (see :func:`random_states_near`)."""
     return random_states_near
+
+
+@pytest.fixture
+def ex():
+    """One rclpy SingleThreadedExecutor in a fresh context (the ROS node tests); every node added
+    to it is destroyed afterwards."""
+    import _ros_support as rs
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rs.fresh_context()
+    executor = SingleThreadedExecutor()
+    yield executor
+    for node in list(executor.get_nodes()):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown()

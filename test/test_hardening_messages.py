@@ -18,7 +18,7 @@ import math
 import _ros_support as rs
 import numpy as np
 import pytest
-import rclpy
+from _ros_support import add, all_throttled, spy
 from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.headless import build_follower
 from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
@@ -28,7 +28,6 @@ from ftquad_control.scenario import load_params_file
 from ftquad_msgs_py.records import FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.topics import ROTOR_NAMES, TOPICS
 from ftquad_sim.plant import Plant
-from rclpy.executors import SingleThreadedExecutor
 
 from ftquad_msgs_py import converters as cv
 
@@ -37,55 +36,6 @@ NS = 2_000_000
 POISON = 29.0  # N: a thrust that would visibly change the state if a bad command were integrated
 
 
-@pytest.fixture
-def ex():
-    rs.fresh_context()
-    executor = SingleThreadedExecutor()
-    yield executor
-    for node in list(executor.get_nodes()):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown()
-
-
-def add(executor, *nodes):
-    for node in nodes:
-        executor.add_node(node)
-    return nodes[0] if len(nodes) == 1 else nodes
-
-
-class LogSpy:
-    """Stands in for a node's logger; records (level, text, kwargs) of every call.
-
-    It does not forward the calls: rclpy keys its throttle state by call site, and one forwarding
-    site would mix severities."""
-
-    def __init__(self, logger):
-        self._logger = logger
-        self.calls: list[tuple[str, str, dict]] = []
-
-    def __getattr__(self, name):
-        target = getattr(self._logger, name)
-        if name not in ("debug", "info", "warning", "warn", "error", "fatal"):
-            return target
-
-        def log(text, **kwargs):
-            self.calls.append((name, text, kwargs))
-            return True
-        return log
-
-    def warnings(self, needle: str = ""):
-        return [c for c in self.calls if c[0] in ("warning", "warn") and needle in c[1]]
-
-
-def spy(node) -> LogSpy:
-    node._logger = LogSpy(node.get_logger())
-    return node._logger
-
-
-def all_throttled(calls) -> bool:
-    return bool(calls) and all(kw.get("throttle_duration_sec", 0) > 0 for _, _, kw in calls)
 
 
 def finite_record(record) -> bool:

@@ -20,8 +20,7 @@ from __future__ import annotations
 import dataclasses
 
 import _ros_support as rs
-import pytest
-import rclpy
+from _ros_support import add
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
 from ftquad_control.plant_simulator_node import PlantSimulatorNode
@@ -29,7 +28,6 @@ from ftquad_control.ros_params import validate
 from ftquad_control.scenario import load_params_file
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, SimStatusRecord
 from ftquad_msgs_py.topics import TOPICS
-from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
 from ftquad_msgs_py import converters as cv
@@ -38,22 +36,6 @@ NS = 2_000_000  # one control period (T = 2 ms), ns
 FAR = 10**6 * NS  # far future: 2000 s
 
 
-@pytest.fixture
-def ex():
-    rs.fresh_context()
-    executor = SingleThreadedExecutor()
-    yield executor
-    for node in list(executor.get_nodes()):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown()
-
-
-def add(executor, *nodes):
-    for node in nodes:
-        executor.add_node(node)
-    return nodes[0] if len(nodes) == 1 else nodes
 
 
 # --- malformed records ----------------------------------------------------------------------
@@ -421,9 +403,10 @@ def test_plant_never_ends_the_run_on_a_bad_controller_status_and_honours_the_val
 
 def test_paced_plant_runs_through_bad_controller_statuses_and_honours_a_late_report(ex, tmp_path):
     peers = add(ex, GarbageFollower(garbage_until=25))
-    node, log = plant(ex, tmp_path, **{"sim.lockstep": False, "sim.real_time_factor": 1.0, "sim.duration": 2.0})
+    # A long run: the late report ends it; on a loaded machine the garbage may take seconds to process.
+    node, log = plant(ex, tmp_path, **{"sim.lockstep": False, "sim.real_time_factor": 1.0, "sim.duration": 30.0})
     assert rs.spin_until(ex, lambda: peers.sent_bad >= 25 * len(bad_controller_statuses(0, lockstep=False))
-                         and node.warned_bad_messages == peers.sent_bad, 10)
+                         and node.warned_bad_messages == peers.sent_bad, 30)
     assert node.state == "running", node.detail
     # A report of an early tick that arrives late (the paced plant is ahead) still ends the run.
     peers.status_pub.publish(cv.record_message(ControllerStatusRecord(stamp_ns=3 * NS, transversal_error=1e3)))

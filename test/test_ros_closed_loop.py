@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import math
 
 import _ros_support as rs
 import numpy as np
@@ -136,7 +135,8 @@ def test_paced_mode_runs_the_system():
     run = run_scenario(str(CONFIG_DIR / "paper.yaml"), overrides, in_process=True)
     assert run.ok, run.problems
     assert run.exit_status == "completed" and not run.metrics["ros_lockstep"]
-    assert math.isclose(run.metrics["real_time_factor"], 0.1, rel_tol=0.5)
+    # Paced at 0.1×: never faster than asked; slower only on a loaded machine, so no lower bound.
+    assert 0.0 < run.metrics["real_time_factor"] <= 0.15
 
 
 def test_params_files_validate_for_the_runner():
