@@ -208,14 +208,20 @@ def bad_odometry(state: np.ndarray, stamp: int) -> list[tuple[str, object]]:
     return out
 
 
-def test_follower_drops_bad_odometry_and_never_publishes_non_finite_or_out_of_limit_commands(ex, tmp_path):
-    fake = add(ex, FakePlant())
+def limited_follower(tmp_path):
+    """A follower answering every state at once, rotor thrust limited to [0, 30] N; and its scenario."""
     overrides = {"fault.rotor": 0, "lockstep.wait_for_fault_manager": False, "rotors.limited": True,
                  "rotors.thrust_min": 0.0, "rotors.thrust_max": 30.0}
     params = rs.write_params(tmp_path, overrides, base="midflight_fault.yaml")
     node = PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False)
     sc = validate(load_params_file(params)).scenario
     assert (sc.rotors.thrust_min, sc.rotors.thrust_max) == (0.0, 30.0)
+    return node, sc
+
+
+def test_follower_drops_bad_odometry_and_never_publishes_non_finite_or_out_of_limit_commands(ex, tmp_path):
+    fake = add(ex, FakePlant())
+    node, sc = limited_follower(tmp_path)
     log = spy(node)
     add(ex, node)
     assert rs.spin_until(ex, lambda: fake.count_subscribers(TOPICS["odom"].name) > 0, 10)
@@ -278,11 +284,7 @@ def test_follower_drops_bad_odometry_and_never_publishes_non_finite_or_out_of_li
 
 def test_follower_never_publishes_non_finite_for_huge_finite_odometry(ex, tmp_path):
     fake = add(ex, FakePlant())
-    overrides = {"fault.rotor": 0, "lockstep.wait_for_fault_manager": False, "rotors.limited": True,
-                 "rotors.thrust_min": 0.0, "rotors.thrust_max": 30.0}
-    params = rs.write_params(tmp_path, overrides, base="midflight_fault.yaml")
-    node = PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False)
-    sc = validate(load_params_file(params)).scenario
+    node, sc = limited_follower(tmp_path)
     add(ex, node)
     assert rs.spin_until(ex, lambda: fake.count_subscribers(TOPICS["odom"].name) > 0, 10)
     for k, (index, value) in enumerate([(6, 1e200), (7, -1e300), (3, 1e150), (11, 1e250), (8, 1e308)]):
