@@ -203,12 +203,20 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
         notes.append(f"no rotor thrusts ({', '.join(THRUST_TOPICS)})")
 
     fault_rotor, fault_time = 0, math.nan
+    detected_rotor, detected_time, false_alarm = 0, math.nan, None
     if FAULT_TOPIC in bag and bag[FAULT_TOPIC].count:
         fs = bag[FAULT_TOPIC]
         if "injected_rotor" in fs and fs["injected_rotor"].dtype != object:
             fault_rotor = int(fs["injected_rotor"][-1])
         if "injected_time" in fs and fs["injected_time"].dtype != object:
             fault_time = float(fs["injected_time"][-1])
+        # The diagnoser's result, as the runner reports it (the latched status's last word).
+        if "detected_rotor" in fs and fs["detected_rotor"].dtype != object:
+            detected_rotor = int(fs["detected_rotor"][-1])
+        if "detected_time" in fs and fs["detected_time"].dtype != object:
+            detected_time = float(fs["detected_time"][-1])
+        if "false_alarms" in fs and fs["false_alarms"].dtype != object:
+            false_alarm = bool(fs["false_alarms"][-1])
     switched = np.flatnonzero(mode != 0)
     switch_time = float(time_s[switched[0]]) if switched.size else math.nan
 
@@ -248,7 +256,8 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
     metrics = run_metrics(
         time=time_s, distance=distance, speed=speed, yaw_rate=yaw_rate, rotor_thrust=thrust,
         saturated=saturated, desired_speed=desired_speed, exit_status=exit_status, fault_rotor=fault_rotor,
-        fault_time=fault_time, switch_time=switch_time, expected_yaw_rate=expected)
+        fault_time=fault_time, switch_time=switch_time, expected_yaw_rate=expected, detected_rotor=detected_rotor,
+        detection_time=detected_time, false_alarm=false_alarm)
     metrics["bag_messages"] = bag.messages
     metrics["bag_truncated"] = bag.truncated
     data = FigureData(

@@ -2,8 +2,21 @@
 
 The plant advances in fixed RK4 steps (``sim.step``, default 1 ms) with the rotor commands held
 over each control period (``controller.period``, default 2 ms). At the fault time the plant's
-rotor loses effectiveness; ``detection_delay`` later the fault is announced to the controller,
-which switches to the three-rotor law for that rotor (unless ``controller.law: nominal_only``).
+rotor loses effectiveness. The fault is announced to the controller, which switches to the
+three-rotor law for that rotor (unless ``controller.law: nominal_only``), as the ROS fault manager
+announces it (``diagnoser.announce``):
+
+* ``injected`` (default, the seed's assumption): ``detection_delay`` after the injection;
+* ``diagnosed``: when the residual diagnoser (:mod:`ftquad_sim.diagnosis`), which sees only the
+  measured body rates and the rotor commands of the previous tick, isolates a rotor — the rotor it
+  isolates, right or wrong.
+
+The diagnoser runs in either mode (as in the fault manager), so every run reports its detection
+time and false alarms. Each control period k, in the fault manager's and the path follower's order:
+inject (t ≥ fault time), announce when ``injected`` and due, measure (state + noise), diagnose
+(ω_k measured, command of tick k − 1), announce when ``diagnosed`` and detected now, run the follower
+on the measurement, then advance the plant. So a lockstep ROS run equals the headless run in both
+modes.
 
 Two engines compute the same loop (``sim.engine``): ``numpy`` is this module's loop over the
 reference classes; ``compiled`` (the default when numba imports) runs it in one numba kernel
@@ -17,6 +30,7 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+from ftquad_sim.diagnosis import DiagnoserParams, ResidualDiagnoser
 from ftquad_sim.plant import Plant
 from ftquad_sim.vehicle import ParameterError
 
@@ -24,7 +38,11 @@ from .compiled import EngineError, resolve_engine
 from .path_follower import NOMINAL, PathFollower
 from .scenario import Scenario
 
-__all__ = ["RunEnd", "RunResult", "simulate", "build_follower"]
+__all__ = ["RunEnd", "RunResult", "simulate", "build_follower", "announce_mode", "diagnoser_params",
+           "ANNOUNCE_MODES"]
+
+#: ``diagnoser.announce`` values: who tells the controller which rotor failed.
+ANNOUNCE_MODES = ("injected", "diagnosed")
 
 
 class RunEnd(enum.Enum):
@@ -61,6 +79,11 @@ class RunResult:
         saturated: (T, N, 4) rotor commands clipped.
         fault_rotor, fault_time, fault_health, switch_time: (N,) the fault timeline (switch_time NaN if
             no switch happened).
+        detected_rotor: (N,) int, the rotor the residual diagnoser detected (0: none).
+        detection_time: (N,) s, when it latched (NaN: nothing detected). Latency: detection_time −
+            fault_time.
+        false_alarm: (N,) bool, the detection named a rotor other than the injected one, or came
+            before the injection.
         end: (N,) RunEnd of each vehicle.
     """
 
@@ -82,6 +105,9 @@ class RunResult:
     fault_time: np.ndarray
     fault_health: np.ndarray
     switch_time: np.ndarray
+    detected_rotor: np.ndarray
+    detection_time: np.ndarray
+    false_alarm: np.ndarray
     end: list[RunEnd]
     scenario: Scenario = field(repr=False)
 
@@ -109,6 +135,21 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
     )
 
 
+def announce_mode(scenario: Scenario) -> str:
+    """The scenario's ``diagnoser.announce`` ("injected" by default, as the ROS nodes)."""
+    mode = scenario.params.get("diagnoser.announce")
+    mode = "injected" if mode is None else mode
+    if mode not in ANNOUNCE_MODES:
+        raise ParameterError(f"diagnoser.announce: unknown mode {mode!r}; accepted: {', '.join(ANNOUNCE_MODES)}")
+    return mode
+
+
+def diagnoser_params(scenario: Scenario) -> DiagnoserParams:
+    """The residual diagnoser's tuning from the scenario's ``diagnoser.*`` keys (unset keys are the
+    defaults; ``body_rate_noise`` defaults to ``noise.body_rate``), as the fault manager reads them."""
+    return DiagnoserParams.from_params({k: v for k, v in scenario.params.items() if v is not None})
+
+
 def _per_vehicle(value, default, size: int, dtype=float) -> np.ndarray:
     arr = np.asarray(default if value is None else value, dtype=dtype)
     return np.broadcast_to(arr, (size,)).copy()
@@ -131,7 +172,8 @@ def simulate(
         scenario: the validated scenario.
         initial_states: (N, 12); default the scenario's initial state for every vehicle.
         fault_rotor, fault_time, fault_health, detection_delay: per-vehicle overrides of the
-            scenario's fault (scalars or (N,) arrays; rotor 0 = no fault).
+            scenario's fault (scalars or (N,) arrays; rotor 0 = no fault). detection_delay is
+            used only with ``diagnoser.announce: injected``.
         duration: override of the scenario's duration, s.
         engine: "compiled" or "numpy"; default the scenario's ``sim.engine`` (compiled when numba
             imports).
@@ -145,12 +187,23 @@ def simulate(
     f_delay = _per_vehicle(detection_delay, scenario.fault.detection_delay, size)
     T = scenario.control_period
     steps = int(round(duration / T))
+    diagnosed = announce_mode(scenario) == "diagnosed"
+    dparams = diagnoser_params(scenario)
     if _use_compiled(scenario, engine):
-        return _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps)
+        return _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps, diagnosed,
+                                  dparams)
     follower = build_follower(scenario, size, engine="numpy")
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
     switch_time = np.full(size, np.nan)
+    # One reference diagnoser per vehicle: the very class the fault manager runs. Its thrust model
+    # starts where the plant's rotors start (hover), as the fault manager's does.
+    diagnosers = [ResidualDiagnoser(scenario.vehicle, scenario.rotors, T, dparams,
+                                    initial_thrust=scenario.vehicle.hover_thrust / 4.0) for _ in range(size)]
+    detected_rotor = np.zeros(size, dtype=np.int64)
+    detection_time = np.full(size, np.nan)
+    false_alarm = np.zeros(size, dtype=bool)
+    previous_command: np.ndarray | None = None  # what the follower sent at tick k − 1
 
     substeps = int(round(T / scenario.plant_step))
     shape = (steps + 1, size)
@@ -182,15 +235,24 @@ def simulate(
             health[newly, f_rotor[newly] - 1] = f_health[newly]
             plant.set_health(health)
             injected |= newly
-        due = injected & ~announced & (t + eps >= f_time + f_delay)
-        if np.any(due):
-            for rotor in np.unique(f_rotor[due]):
-                which = due & (f_rotor == rotor)
-                follower.announce_fault(int(rotor), which)
-            switch_time[due & (follower.mode != NOMINAL)] = t
-            announced |= due
+        if not diagnosed:
+            _announce(follower, injected & ~announced & (t + eps >= f_time + f_delay), f_rotor, t, announced,
+                      switch_time)
         measured = plant.measure()
+        # Diagnosis of the vehicles still flying (an ended run has no more ticks in ROS either).
+        now = np.zeros(size, dtype=bool)
+        for i in np.flatnonzero(alive):
+            step = diagnosers[i].update(measured[i, 3:6], None if previous_command is None else previous_command[i])
+            if step.detected_now:
+                now[i] = True
+                detected_rotor[i] = diagnosers[i].detected_rotor
+                detection_time[i] = t
+                # The fault manager's rule: nothing injected yet, or another rotor than the injected one.
+                false_alarm[i] = not injected[i] or detected_rotor[i] != f_rotor[i]
+        if diagnosed:
+            _announce(follower, now & ~announced, detected_rotor, t, announced, switch_time)
         cmd = follower.step(measured)
+        previous_command = cmd.rotor_thrusts.copy()
         hist["state"][k] = plant.state
         hist["rotor_command"][k] = cmd.rotor_thrusts
         hist["rotor_thrust"][k] = plant.applied_thrusts()
@@ -225,9 +287,23 @@ def simulate(
         fault_time=np.where(f_rotor > 0, f_time, np.nan),
         fault_health=f_health,
         switch_time=switch_time,
+        detected_rotor=detected_rotor,
+        detection_time=detection_time,
+        false_alarm=false_alarm,
         end=end,
         scenario=scenario,
     )
+
+
+def _announce(follower: PathFollower, due: np.ndarray, rotors: np.ndarray, t: float, announced: np.ndarray,
+              switch_time: np.ndarray) -> None:
+    """Announce rotors[i] to the follower for the vehicles ``due``; record the switch at t (s)."""
+    if not np.any(due):
+        return
+    for rotor in np.unique(rotors[due]):
+        follower.announce_fault(int(rotor), due & (rotors == rotor))
+    switch_time[due & (follower.mode != NOMINAL)] = t
+    announced |= due
 
 
 def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
@@ -248,7 +324,8 @@ def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
     return True
 
 
-def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_delay, steps: int) -> RunResult:
+def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_delay, steps: int, diagnosed: bool,
+                       dparams: DiagnoserParams) -> RunResult:
     """The same run as the numpy loop above, by :func:`ftquad_control.compiled.closed_loop.run_loop`."""
     from .compiled.closed_loop import END_CODES, run_loop
 
@@ -257,7 +334,8 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
     faulty = f_rotor > 0
     if not np.all((f_health[faulty] >= 0) & (f_health[faulty] <= 1)):
         raise ParameterError(f"health: each rotor's health must be in [0, 1], got {f_health[faulty].tolist()}")
-    history, switch_time, end_codes = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay, steps)
+    history, switch_time, end_codes, detection = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay, steps,
+                                                          diagnosed=diagnosed, diagnoser=dparams)
     time = np.arange(steps + 1) * scenario.control_period
     return RunResult(
         time=time[: history["state"].shape[0]],
@@ -266,6 +344,9 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
         fault_time=np.where(f_rotor > 0, f_time, np.nan),
         fault_health=f_health,
         switch_time=switch_time,
+        detected_rotor=detection["detected_rotor"],
+        detection_time=detection["detection_time"],
+        false_alarm=detection["false_alarm"],
         end=[RunEnd[END_CODES[int(c)]] for c in end_codes],
         scenario=scenario,
     )

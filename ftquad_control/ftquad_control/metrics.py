@@ -1,4 +1,5 @@
-"""The figures that matter for a run: transversal error, speed, yaw rate, rotor thrusts, switch."""
+"""The figures that matter for a run: transversal error, speed, yaw rate, rotor thrusts, switch,
+and what the residual diagnoser detected (rotor, time, latency, false alarm)."""
 
 from __future__ import annotations
 
@@ -26,6 +27,10 @@ METRIC_KEYS = (
     "fault_time_s",
     "switch_time_s",
     "detection_latency_s",
+    "detected_rotor",
+    "detection_time_s",
+    "diagnoser_latency_s",
+    "false_alarm",
 )
 
 
@@ -46,11 +51,19 @@ def run_metrics(
     fault_time: float,
     switch_time: float,
     expected_yaw_rate: float,
+    detected_rotor: int = 0,
+    detection_time: float | None = None,
+    false_alarm: bool | None = None,
 ) -> dict[str, Any]:
     """Metrics of one vehicle's run from its histories (all (T,) or (T, 4) arrays).
 
     "Last third" is the final third of the run's duration; speed error is against the desired
-    speed at the same samples.
+    speed at the same samples. ``detection_latency_s`` is the time from the fault to the switch of
+    law (s; what the controller experienced, whatever announced the fault);
+    ``diagnoser_latency_s`` the time from the fault to the residual diagnoser's detection (s; None
+    when nothing was detected or the detection was a false alarm). ``detected_rotor`` (0: none),
+    ``detection_time`` (s, None or NaN: none) and ``false_alarm`` (None: unknown, e.g. a bag without
+    the fault status) are the diagnoser's result.
     """
     t_end = float(time[-1])
     start_last = time[0] + (t_end - time[0]) * 2.0 / 3.0
@@ -78,6 +91,12 @@ def run_metrics(
         "detection_latency_s": _none_if_nan(switch_time - fault_time)
         if fault_time is not None and switch_time is not None
         else None,
+        "detected_rotor": int(detected_rotor),
+        "detection_time_s": _none_if_nan(detection_time),
+        "diagnoser_latency_s": _none_if_nan(detection_time - fault_time)
+        if detection_time is not None and fault_time is not None and not false_alarm
+        else None,
+        "false_alarm": None if false_alarm is None else bool(false_alarm),
     }
 
 

@@ -38,6 +38,9 @@ def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
         fault_time=float(result.fault_time[i]),
         switch_time=float(result.switch_time[i]),
         expected_yaw_rate=expected_hover_yaw_rate(result.scenario),
+        detected_rotor=int(result.detected_rotor[i]),
+        detection_time=float(result.detection_time[i]),
+        false_alarm=bool(result.false_alarm[i]),
     )
 
 

@@ -16,7 +16,9 @@ the metrics table of the headless runner (``ftquad_control.metrics``), writes th
 ``--record DIR`` also records the run to an MCAP bag with ``ftquad_sim.bag_recorder_node``
 (started first; the plant starts once it is subscribed to every ftquad topic).
 ``--compare-headless`` runs ``ftquad_control.headless.simulate`` on the same scenario and reports
-the largest position difference (and fails above 1e-9 m in lockstep with ``announce: injected``).
+the largest position difference and the headless diagnoser's detection time (and fails above 1e-9 m,
+or on another detection, in lockstep: the headless loop runs the fault manager's diagnoser and
+announces as it does, in either ``diagnoser.announce`` mode).
 
 Exit status: 0 completed; 1 the run failed (diverged, non-finite, lockstep timeout, a node
 crashed, samples lost, mismatch with the headless run); 2 bad arguments or parameters.
@@ -600,6 +602,10 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         fault_time=np.array([fault_time if fault_rotor else math.nan]),
         fault_health=np.array([fault_health]),
         switch_time=np.array([switch_time]),
+        detected_rotor=np.array([fs.detected_rotor if fs is not None else 0], dtype=np.int64),
+        detection_time=np.array([fs.detected_time if (fs is not None and fs.detected_time is not None)
+                                 else math.nan]),
+        false_alarm=np.array([bool(fs is not None and fs.false_alarms)]),
         lam=np.array([r.lam for r in status])[:, None],
         end=[end],
         scenario=scenario,
@@ -623,6 +629,9 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         fault_time=float(fault_time),
         switch_time=switch_time,
         expected_yaw_rate=expected_hover_yaw_rate(scenario),
+        detected_rotor=int(result.detected_rotor[0]),
+        detection_time=float(result.detection_time[0]),
+        false_alarm=bool(result.false_alarm[0]),
     )
     metrics["ros_unanswered_ticks"] = unanswered
     if fs is not None:
@@ -648,11 +657,20 @@ def _compare_headless(result: RunResult, scenario, validated, metrics: dict) -> 
     diff = float(np.max(np.abs(ref.state[:n, 0, 6:9] - result.state[:n, 0, 6:9])))
     metrics["ros_max_position_difference_m"] = diff
     metrics["ros_compared_ticks"] = n
-    same_timeline = validated.settings.lockstep and validated.settings.announce == "injected"
+    metrics["ros_headless_detection_time_s"] = None if np.isnan(ref.detection_time[0]) else float(ref.detection_time[0])
+    # Lockstep with the fault manager: the same ticks, the same diagnoser on the same measurements,
+    # the same announcement tick (either announce mode), so the same run.
+    same_timeline = validated.settings.lockstep and validated.settings.wait_for_fault_manager
+    problems = []
     if same_timeline and (diff > EQUALITY_TOLERANCE or len(ref.time) != len(result.time)):
-        return [f"the ROS run differs from the headless run by {diff:.3g} m (> {EQUALITY_TOLERANCE} m) "
-                f"over {n} ticks ({len(result.time)} vs {len(ref.time)} ticks)"]
-    return []
+        problems.append(f"the ROS run differs from the headless run by {diff:.3g} m (> {EQUALITY_TOLERANCE} m) "
+                        f"over {n} ticks ({len(result.time)} vs {len(ref.time)} ticks)")
+    same_detection = (int(ref.detected_rotor[0]) == int(result.detected_rotor[0])
+                      and np.array_equal(ref.detection_time[:1], result.detection_time[:1], equal_nan=True))
+    if same_timeline and not same_detection:
+        problems.append(f"the ROS diagnoser detected M{int(result.detected_rotor[0])} at {result.detection_time[0]} s, "
+                        f"the headless one M{int(ref.detected_rotor[0])} at {ref.detection_time[0]} s")
+    return problems
 
 
 # --- command line -----------------------------------------------------------------------------
@@ -712,7 +730,7 @@ def main(argv: list[str] | None = None) -> int:
         extra.append(("max_position_difference_vs_headless_m", m["ros_max_position_difference_m"]))
     for key, value in extra:
         text = f"{value:.6g}" if isinstance(value, float) else ("—" if value is None else str(value))
-        print(f"  {key.ljust(36)}{text}")
+        print(f"  {key.ljust(38)}{text}")
     if args.record:
         print(f"  recorded to {args.record}")
     if args.json:

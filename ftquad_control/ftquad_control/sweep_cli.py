@@ -6,7 +6,9 @@
 Each vehicle gets its own draw of the varied quantities; all of them fly through one batched
 ``headless.simulate`` call (the compiled engine runs the vehicles in parallel). The metrics of every
 vehicle (``run_report.result_metrics``) are summarized as min / median / p95 / max over vehicles,
-next to the throughput in simulated vehicle-seconds per wall-second.
+next to the throughput in simulated vehicle-seconds per wall-second. The residual diagnoser flies
+in every vehicle (it announces the fault with ``diagnoser.announce: diagnosed``): the report's
+``diagnosis`` counts the faults it detected, the false alarms, and its latency distribution.
 
 Variations (``--vary KEY=SPEC``, repeatable):
     ``±D`` (or ``+-D``)   uniform offset in [−D, D] added to the file's value (each component of a vector)
@@ -33,7 +35,7 @@ import numpy as np
 
 from .cli_common import fail, parse_overrides
 from .compiled import EngineError
-from .headless import scenario_engine, simulate
+from .headless import announce_mode, scenario_engine, simulate
 from .metrics import METRIC_KEYS
 from .output_paths import OutputError, check_file, write_text
 from .run_report import result_metrics
@@ -152,7 +154,7 @@ def summarize(per_vehicle: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
     out: dict[str, dict[str, Any]] = {}
     for key in METRIC_KEYS:
         values = [m.get(key) for m in per_vehicle]
-        if key in ("exit_status", "fault_rotor"):
+        if key in ("exit_status", "fault_rotor", "detected_rotor", "false_alarm"):  # labels, counted elsewhere
             continue
         if values and isinstance(values[0], list):
             for r in range(len(values[0])):
@@ -160,6 +162,25 @@ def summarize(per_vehicle: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]
         else:
             out[key] = _summary(values)
     return out
+
+
+def diagnosis_summary(per_vehicle: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """What the residual diagnoser did over the vehicles.
+
+    Returns: faults (vehicles with a fault injected), detected (the injected rotor detected, no
+    false alarm), undetected (faults not detected: losses below ``diagnoser.min_loss``, or runs
+    that ended first), false_alarms (vehicles whose detection named another rotor or came before
+    the injection, faulty or not), latency_s (min / median / p95 / max of the detection latency, s).
+    """
+    faults = [m for m in per_vehicle if m.get("fault_rotor")]
+    detected = [m for m in faults if m.get("detected_rotor") == m.get("fault_rotor") and not m.get("false_alarm")]
+    return {
+        "faults": len(faults),
+        "detected": len(detected),
+        "undetected": sum(1 for m in faults if not m.get("detected_rotor")),
+        "false_alarms": sum(1 for m in per_vehicle if m.get("false_alarm")),
+        "latency_s": _summary([m.get("diagnoser_latency_s") for m in per_vehicle]),
+    }
 
 
 def run_sweep(params_file: str, vehicles: int, variations: Sequence[Variation], seed: int = 0,
@@ -195,12 +216,14 @@ def run_sweep(params_file: str, vehicles: int, variations: Sequence[Variation], 
         "vary": {v.key: v.text for v in variations},
         "set": dict(overrides or {}),
         "engine": chosen,
+        "announce": announce_mode(scenario),
         "duration_s": float(scenario.duration if duration is None else duration),
         "wall_time_s": wall,
         "simulated_vehicle_seconds": simulated,
         "vehicle_seconds_per_second": simulated / wall if wall > 0 else None,
         "exit_status": dict(Counter(m["exit_status"] for m in per_vehicle)),
         "distribution": summarize(per_vehicle),
+        "diagnosis": diagnosis_summary(per_vehicle),
         "per_vehicle": per_vehicle,
     }
 
@@ -220,6 +243,12 @@ def format_report(report: dict[str, Any]) -> str:
     for key, s in rows:
         lines.append(f"  {key.ljust(width)}  {s['count']:>4} {num(s['min']):>11} {num(s['median']):>11} "
                      f"{num(s['p95']):>11} {num(s['max']):>11}")
+    d = report["diagnosis"]
+    lat = d["latency_s"]
+    latency = (f"latency median {lat['median'] * 1e3:.3g} ms, p95 {lat['p95'] * 1e3:.3g} ms, "
+               f"max {lat['max'] * 1e3:.3g} ms" if lat["count"] else "no latency measured")
+    lines.append(f"  diagnoser (announce: {report['announce']}): {d['detected']} of {d['faults']} faults detected, "
+                 f"{d['undetected']} undetected, {d['false_alarms']} false alarm(s); {latency}")
     lines.append(f"  throughput: {report['simulated_vehicle_seconds']:.4g} simulated vehicle-s in "
                  f"{report['wall_time_s']:.3g} s wall = {report['vehicle_seconds_per_second']:.4g} vehicle-s per s")
     return "\n".join(lines)

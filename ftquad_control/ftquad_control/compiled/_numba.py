@@ -34,7 +34,8 @@ _HERE = Path(__file__).resolve().parent
 _KERNEL_FILES = ("_numba.py", "layout.py", "taylor.py", "tape.py", "path_kernel.py", "law_kernel.py",
                  "follower_kernel.py", "closed_loop.py")
 _SOURCES = [_HERE / name for name in _KERNEL_FILES]
-_SOURCES.append(_HERE.parents[2] / "ftquad_sim" / "ftquad_sim" / "compiled_plant.py")
+_SOURCES += [_HERE.parents[2] / "ftquad_sim" / "ftquad_sim" / name
+             for name in ("compiled_plant.py", "compiled_diagnosis.py")]
 
 
 def _clear_stale_cache() -> None:

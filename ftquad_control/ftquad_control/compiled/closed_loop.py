@@ -1,13 +1,16 @@
 """Compiled engine of :func:`ftquad_control.headless.simulate`: the whole closed loop in one kernel.
 
 Per vehicle and control period k (t = k·T), in the reference's order: inject the fault if t ≥ its
-time, announce it after the detection delay, measure (state + noise), run the follower, record,
-check the end conditions, then advance the plant T/step RK4 steps with the command held (a vehicle
-whose run ended is frozen and holds its applied thrusts, as in the reference). Vehicles are
-independent, so they run in parallel: the kernel releases the GIL and one Python thread per core runs
-a strided share of the vehicles (numba's ``prange`` cannot lower the tuple arguments). Time is
-processed in chunks so the sensor noise can be drawn from numpy's generator in the reference's order
-((N, 12) per period) and the run stops when every vehicle has ended.
+time, announce it after the detection delay (``diagnoser.announce: injected``), measure (state +
+noise), run the residual diagnoser on the measured body rates and the command of tick k − 1
+(:mod:`ftquad_sim.compiled_diagnosis`; while the vehicle flies) and announce what it detects now
+(``diagnosed``), run the follower, record, check the end conditions, then advance the plant T/step
+RK4 steps with the command held (a vehicle whose run ended is frozen and holds its applied thrusts,
+as in the reference). Vehicles are independent, so they run in parallel: the kernel releases the GIL
+and one Python thread per core runs a strided share of the vehicles (numba's ``prange`` cannot lower
+the tuple arguments). Time is processed in chunks so the sensor noise can be drawn from numpy's
+generator in the reference's order ((N, 12) per period) and the run stops when every vehicle has
+ended.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
+from ftquad_sim.compiled_diagnosis import diagnoser_constants, diagnoser_update, new_diagnoser_state
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
 from . import layout as L
@@ -41,11 +45,15 @@ class LoopData(NamedTuple):
     max_body_rate: float
     fault_tolerant: bool
     noise_std: np.ndarray  # (12,)
+    diagnoser: np.ndarray  # (DC_SIZE,) residual diagnoser constants (ftquad_sim.compiled_diagnosis)
+    diagnosed: bool  # diagnoser.announce: diagnosed (else injected: announce after the detection delay)
 
 
 # Per-vehicle flags (LoopState.flags columns) and fault columns.
 INJECTED, ANNOUNCED, ALIVE, END_CODE, END_STEP = 0, 1, 2, 3, 4
 FAULT_ROTOR, FAULT_TIME, FAULT_HEALTH, FAULT_DELAY = 0, 1, 2, 3
+# LoopState.detection columns: detected rotor (0 none), detection time (s, NaN none), false alarm 0/1.
+DET_ROTOR, DET_TIME, DET_FALSE_ALARM = 0, 1, 2
 
 
 class LoopState(NamedTuple):
@@ -59,6 +67,8 @@ class LoopState(NamedTuple):
     fault: np.ndarray  # (N, 4) rotor, time, health, detection delay
     flags: np.ndarray  # (N, 5) int64: injected, announced, alive, end code, end step
     switch_time: np.ndarray  # (N,)
+    diagnoser: np.ndarray  # (N, state_size(W)) residual diagnoser states
+    detection: np.ndarray  # (N, 3) DET_* columns
 
 
 class History(NamedTuple):
@@ -109,14 +119,22 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
         health[rotor - 1] = fault[FAULT_HEALTH]
         flags[INJECTED] = 1
-    if flags[INJECTED] and not flags[ANNOUNCED] and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]:
-        if ld.fault_tolerant:
-            fstate[L.F_MODE] = rotor
-        if fstate[L.F_MODE] != 0:
-            st.switch_time[i] = t
-        flags[ANNOUNCED] = 1
+    if (not ld.diagnosed and flags[INJECTED] and not flags[ANNOUNCED]
+            and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]):
+        _announce(ld, st, fstate, flags, i, rotor, t)
     for j in range(12):
         measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if noise.shape[0] > 0 else state[j]
+    if flags[ALIVE]:
+        # What the fault manager sees: measured ω of tick k, the command sent at tick k − 1.
+        found = diagnoser_update(ld.diagnoser, st.diagnoser[i], measured[3:6], hist.rotor_command[max(k - 1, 0), i],
+                                 k > 0)
+        if found != 0:
+            det = st.detection[i]
+            det[DET_ROTOR] = found
+            det[DET_TIME] = t
+            det[DET_FALSE_ALARM] = 1.0 if (not flags[INJECTED] or found != rotor) else 0.0
+            if ld.diagnosed and not flags[ANNOUNCED]:
+                _announce(ld, st, fstate, flags, i, found, t)
     follower_step_one(fd, measured, fstate, rec, status, cmd, W)
     finite = True
     rate_max = 0.0
@@ -162,7 +180,19 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
                 state[j] = hist.state[k, i, j]
 
 
-def loop_data(scenario, steps: int) -> LoopData:
+@kernel
+def _announce(ld, st, fstate, flags, i, rotor, t):
+    """Rotor ``rotor`` announced to vehicle i's follower at t (s): its mode and switch time."""
+    if ld.fault_tolerant:
+        fstate[L.F_MODE] = rotor
+    if fstate[L.F_MODE] != 0:
+        st.switch_time[i] = t
+    flags[ANNOUNCED] = 1
+
+
+def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> LoopData:
+    """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
+    a DiagnoserParams, default the defaults) detects instead of the injected fault."""
     follower = FollowerData(
         law=law_data(scenario.vehicle, scenario.path, scenario.speed, scenario.gains, scenario.limits),
         period=float(scenario.control_period),
@@ -179,6 +209,10 @@ def loop_data(scenario, steps: int) -> LoopData:
         max_body_rate=float(scenario.max_body_rate),
         fault_tolerant=scenario.law == "fault_tolerant",
         noise_std=np.ascontiguousarray(scenario.noise.std_vector(), dtype=float),
+        # The fault manager's diagnoser starts from hover thrust, as the plant's rotors do.
+        diagnoser=diagnoser_constants(scenario.vehicle, scenario.rotors, float(scenario.control_period), diagnoser,
+                                      initial_thrust=scenario.vehicle.hover_thrust / 4.0),
+        diagnosed=bool(diagnosed),
     )
 
 
@@ -190,14 +224,16 @@ def _cores() -> int:
 
 
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
-             threads: int | None = None):
-    """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes).
+             threads: int | None = None, diagnosed: bool = False, diagnoser=None):
+    """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
+    detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool).
 
     Arguments are validated by the caller (headless.simulate): x0 (N, 12), fault arrays (N,).
     threads: worker threads (default: one per available core, at most one per vehicle).
+    diagnosed, diagnoser: see loop_data.
     """
     size = x0.shape[0]
-    ld = loop_data(scenario, steps)
+    ld = loop_data(scenario, steps, diagnosed, diagnoser)
     follower = np.zeros((size, 4))
     follower[:, L.F_THRUST] = scenario.initial_thrust
     follower[:, L.F_LAM] = np.nan
@@ -214,6 +250,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         fault=np.ascontiguousarray(fault),
         flags=flags,
         switch_time=np.full(size, np.nan),
+        diagnoser=new_diagnoser_state(ld.diagnoser, size),
+        detection=np.stack([np.zeros(size), np.full(size, np.nan), np.zeros(size)], axis=1),
     )
     shape = (steps + 1, size)
     hist = History(
@@ -252,4 +290,10 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     # A chunk may run ended vehicles past the last recorded period; what happened there is not part
     # of the run (the reference stops at the period where the last vehicle ended).
     switch_time = np.where(st.switch_time <= (last + 0.5) * scenario.control_period, st.switch_time, np.nan)
-    return history, switch_time, flags[:, END_CODE].copy()
+    # Ended vehicles are not diagnosed, so every detection is inside the recorded periods.
+    detection = {
+        "detected_rotor": st.detection[:, DET_ROTOR].astype(np.int64),
+        "detection_time": st.detection[:, DET_TIME].copy(),
+        "false_alarm": st.detection[:, DET_FALSE_ALARM] != 0.0,
+    }
+    return history, switch_time, flags[:, END_CODE].copy(), detection
