@@ -25,6 +25,12 @@ In lockstep the tick-k outputs wait for tick k's odometry and tick k−1's comma
 stamps), so runs are deterministic; a command still missing when the plant sends the tick again
 is treated as a gap (the residual window restarts).
 
+Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
+up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
+is processed (older ones are stale work, counted in ``skipped_states``), and a state that does not
+follow the last one processed by exactly one tick is a gap for the diagnoser (its residual
+window restarts: its one-period prediction from the last rates does not span a gap).
+
 Watchdog: no odometry at all (not even a resend) for ``controller.stale_timeout`` (at least two
 ``lockstep.resend_period``) of wall time while the run has not ended means the plant is silent:
 one warning, diagnosis paused, and one line when odometry is back.
@@ -50,6 +56,7 @@ from ftquad_msgs_py import (
     RotorHealthRecord,
     SimStatusRecord,
     run_node,
+    take_pending,
 )
 from ftquad_msgs_py import converters as cv
 
@@ -78,9 +85,10 @@ class FaultManagerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_health", "diagnosis", "fault_status")}
-        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].live_qos)
-        self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
-                                 TOPICS["rotor_cmd"].live_qos)
+        self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
+                                                  TOPICS["odom"].live_qos)
+        self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
+                                                     self._on_command, TOPICS["rotor_cmd"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         self.create_service(Trigger, "~/inject", self._srv_inject)
@@ -108,6 +116,7 @@ class FaultManagerNode(Node):
         self._cache: tuple | None = None
         self._status_dirty = True
         self.processed = 0
+        self.skipped_states = 0  # paced: states never processed because a newer one was waiting (stale)
         self.dropped = 0  # malformed odometry / rotor commands ignored
         self.run_ended = False
         self._last_odom_wall: float | None = None
@@ -157,6 +166,15 @@ class FaultManagerNode(Node):
     # --- inputs -------------------------------------------------------------------------------
 
     def _on_command(self, msg) -> None:
+        if self.lockstep:
+            self._receive_command(msg)
+            return
+        for m in [msg, *take_pending(self._command_sub)]:  # cheap: every one is stored by stamp
+            self._receive_command(m, process=False)
+        self._try_process()
+
+    def _receive_command(self, msg, process: bool = True) -> None:
+        """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
         try:
             thrusts = cv.rotors_from_message(msg)
         except cv.ConversionError as exc:
@@ -171,7 +189,8 @@ class FaultManagerNode(Node):
         stamp = cv.ns_from_time(msg.header.stamp)
         if stamp >= self._last_stamp - self.period_ns:
             self._commands[stamp] = thrusts
-        self._try_process()
+        if process:
+            self._try_process()
 
     def _on_sim_status(self, msg) -> None:
         try:
@@ -191,16 +210,29 @@ class FaultManagerNode(Node):
                                       f"diagnosis paused at {self._last_stamp * 1e-9:.6g} s")
 
     def _on_odom(self, msg) -> None:
+        if self.lockstep:
+            self._receive_odom(msg)
+            return
+        # Paced: the newest state waiting is the one to process; newest first, so a refused one
+        # falls back on the state before it.
+        batch = [msg, *take_pending(self._odom_sub)]
+        for i in range(len(batch) - 1, -1, -1):
+            if self._receive_odom(batch[i]):
+                self.skipped_states += i
+                return
+
+    def _receive_odom(self, msg) -> bool:
+        """Handle one odometry message; True if it was taken (processed or answered from the cache)."""
         self._last_odom_wall = time.monotonic()
         if self._silence_reported:
             self._silence_reported = False
             self.get_logger().info("odometry is back")
         stamp = cv.ns_from_time(msg.header.stamp)
         if stamp < self._last_stamp:
-            return
+            return False
         if stamp == self._last_stamp:
             self._republish()
-            return
+            return True
         try:
             state = cv.state_from_odometry(msg)
             if not np.all(np.isfinite(state)):
@@ -209,11 +241,12 @@ class FaultManagerNode(Node):
             # Refused before it can claim its stamp: the plant's valid state for it still counts.
             self.dropped += 1
             self.get_logger().warning(f"ignoring odometry at {stamp * 1e-9:.6g} s: {exc}", throttle_duration_sec=1.0)
-            return
+            return False
         omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
         self._odoms[stamp] = omega
         self._odom_seen[stamp] = self._odom_seen.get(stamp, 0) + 1
         self._try_process()
+        return True
 
     def _try_process(self) -> None:
         while self._odoms:
@@ -230,6 +263,8 @@ class FaultManagerNode(Node):
             omega = self._odoms.pop(stamp)
             self._odom_seen.pop(stamp, None)
             command = self._commands.get(previous) if stamp > 0 else None
+            if not self.lockstep and self._last_stamp >= 0 and previous != self._last_stamp:
+                command = None  # paced: a gap since the last state processed restarts the window
             if self.lockstep and stamp > 0 and command is None:
                 self.get_logger().warning(f"no rotor command for t = {previous * 1e-9:.6g} s: residual window restarts")
             self._process(stamp, omega, command)

@@ -15,6 +15,16 @@ answered once the diagnosis of tick k has arrived, so the switch happens at the 
 the headless runner. A repeated state stamp (the plant resending a tick) is answered from the
 cache, never stepped twice.
 
+Paced (``sim.lockstep: false``) it is a real-time consumer: the states (and diagnoses) that piled
+up while a step ran are taken at once and only the newest is answered, the older ones are stale
+work (counted in ``skipped_states``); answering them in turn would make every later command as
+late as the backlog is long, and the closed loop goes unstable with that delay. The thrust
+compensator (τf, τ̇f) then integrates the last u_d over the sim time that really passed between
+the states answered (PathFollower.step advances it by one period T; the rest of the interval is
+added before the next step), so the controller's state follows sim time, not the number of
+messages answered. The projection's warm start λ* needs nothing: it is the last answered state's
+closest point, a starting guess, not a quantity integrated in time.
+
 Status records it cannot trust (undecodable, a key missing or repeated, a non-finite number, a
 rotor outside 0..4, an unknown state; a diagnosis or simulator status stamped before the last
 state answered, or ahead of any state the plant can have sent) are dropped with a throttled
@@ -45,6 +55,7 @@ from ftquad_msgs_py import (
     FaultStatusRecord,
     SimStatusRecord,
     run_node,
+    take_pending,
 )
 from ftquad_msgs_py import converters as cv
 
@@ -80,9 +91,11 @@ class PathFollowerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_cmd", "wrench_cmd", "controller_status", "path")}
-        self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom, TOPICS["odom"].live_qos)
-        self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name, self._on_diagnosis,
-                                 TOPICS["diagnosis"].live_qos)
+        self.paced = not self.settings.lockstep
+        self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
+                                                  TOPICS["odom"].live_qos)
+        self._diagnosis_sub = self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name,
+                                                       self._on_diagnosis, TOPICS["diagnosis"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         # Only until the first step (see _on_fault_status): one entity fewer for the executor after.
@@ -102,6 +115,9 @@ class PathFollowerNode(Node):
         self._stale_reported = False
         self._last_flags = 0
         self.steps = 0
+        self.skipped_states = 0  # paced: states never answered because a newer one was waiting (stale)
+        self._stepped_stamp = -1  # stamp of the last state the follower stepped (advanced ζ for), ns
+        self._last_u_d: np.ndarray | None = None  # u_d of that step, N/s² (held until the next step)
         self.refused = 0  # odometry messages dropped (contract, non-finite, past or far-future stamp)
         self.ignored = 0  # diagnosis and sim_status messages dropped (malformed, past or future stamp)
         self._period_ns = int(round(sc.control_period * 1e9))
@@ -193,19 +209,30 @@ class PathFollowerNode(Node):
                                       f"(latched fault status: announced at {record.announced_time} s)")
 
     def _on_diagnosis(self, msg) -> None:
+        if not self.paced:
+            self._receive_diagnosis(msg)
+            return
+        # Paced: only the newest trustworthy diagnosis matters (each carries the announced rotor).
+        for m in reversed([msg, *take_pending(self._diagnosis_sub)]):
+            if self._receive_diagnosis(m):
+                return
+
+    def _receive_diagnosis(self, msg) -> bool:
+        """Act on one diagnosis; False if it was dropped (untrusted)."""
         record = self._decode(msg, DiagnosisRecord)
         if record is None:
-            return
+            return False
         problem = self._diagnosis_problem(record)
         if problem:
             self._ignore(TOPICS["diagnosis"].name, problem)
-            return
+            return False
         self._diagnosis_seen = True
         if not self.wait_diagnosis:
             self._latest_diagnosis = record
         elif record.stamp_ns > self._last_stamp:
             self._diagnoses[record.stamp_ns] = record
             self._try_step()
+        return True
 
     def _check_odometry(self, msg) -> str:
         """Why the odometry cannot be stepped ("" if it can)."""
@@ -218,6 +245,19 @@ class PathFollowerNode(Node):
         return ""
 
     def _on_odom(self, msg) -> None:
+        if not self.paced:
+            self._receive_odom(msg)
+            return
+        # Paced: answer the newest state waiting; the older ones are stale work. Newest first, so
+        # a newest state that cannot be answered (refused) falls back on the one before it.
+        batch = [msg, *take_pending(self._odom_sub)]
+        for i in range(len(batch) - 1, -1, -1):
+            if self._receive_odom(batch[i]):
+                self.skipped_states += i
+                return
+
+    def _receive_odom(self, msg) -> bool:
+        """Handle one odometry message; True if it was answered (stepped, or from the cache)."""
         stamp = cv.ns_from_time(msg.header.stamp)
         # A bad message is refused before it can claim its stamp: a valid state with the same
         # stamp (the plant's own, or its resend) is still answered.
@@ -225,13 +265,13 @@ class PathFollowerNode(Node):
         if problem:
             self.refused += 1
             self._refuse(stamp, problem)
-            return
+            return False
         if self._last_stamp >= 0 and stamp - self._last_stamp > MAX_STAMP_JUMP_NS:
             self.refused += 1
             self.get_logger().warning(f"ignoring odometry from the far future ({stamp * 1e-9:.6g} s, more than "
                                       f"{MAX_STAMP_JUMP_NS * 1e-9:g} s after the last one answered at "
                                       f"{self._last_stamp * 1e-9:.6g} s)", throttle_duration_sec=1.0)
-            return
+            return False
         self._last_odom_wall = time.monotonic()
         if self._stale_reported:
             self._stale_reported = False
@@ -239,15 +279,16 @@ class PathFollowerNode(Node):
         if stamp == self._last_stamp and self._cache is not None:
             for key, out in zip(("controller_status", "wrench_cmd", "rotor_cmd"), self._cache, strict=True):
                 self._pub[key].publish(out)
-            return
+            return True
         if stamp < self._last_stamp:
             self.refused += 1
             self.get_logger().warning(f"ignoring odometry older than the last one answered "
                                       f"({stamp * 1e-9:.6g} s < {self._last_stamp * 1e-9:.6g} s)",
                                       throttle_duration_sec=1.0)
-            return
+            return False
         self._pending[stamp] = msg
         self._try_step()
+        return True
 
     def _on_sim_status(self, msg) -> None:
         record = self._decode(msg, SimStatusRecord)
@@ -337,9 +378,13 @@ class PathFollowerNode(Node):
             self._refuse(stamp, "non-finite odometry")
             return
         start = time.perf_counter()
+        if self.paced:
+            self._catch_up(stamp)
         cmd = self.follower.step(state[None, :])
         self.step_time += time.perf_counter() - start
         self.steps += 1
+        self._stepped_stamp = stamp
+        self._last_u_d = np.array(cmd.inputs[:, 0], dtype=float)
         self._yaw_reference = float(state[2])
         thrusts = cmd.rotor_thrusts[0]
         flags = int(cmd.status[0])
@@ -381,6 +426,24 @@ class PathFollowerNode(Node):
         # Status first: the plant checks divergence on it; the command releases the next tick.
         for key, message in zip(("controller_status", "wrench_cmd", "rotor_cmd"), out, strict=True):
             self._pub[key].publish(message)
+
+    def _catch_up(self, stamp: int) -> None:
+        """Paced: integrate the compensator over the part of the interval since the last stepped
+        state that its step did not cover (that step advanced it by one period T).
+
+        τ̈f = u_d is held at the last step's u_d (the zero-order hold of the law), so the
+        compensator ends exactly where one step over the whole interval Δ would have put it:
+        τf + τ̇f Δ + u_d Δ²/2 and τ̇f + u_d Δ. Lockstep never gets here (Δ is always T there)."""
+        if self._stepped_stamp < 0 or self._last_u_d is None:
+            return
+        extra = (stamp - self._stepped_stamp - self._period_ns) * 1e-9  # s
+        if extra <= 0.0:
+            return
+        f = self.follower
+        u_d = self._last_u_d
+        # In place: the compiled engine works on these very arrays.
+        f.thrust += f.thrust_rate * extra + 0.5 * u_d * extra * extra
+        f.thrust_rate += u_d * extra
 
     def _refuse(self, stamp: int, note: str, transversal_error: float = 0.0) -> None:
         self.get_logger().warning(f"t = {stamp * 1e-9:.6g} s: {note}; no command sent", throttle_duration_sec=1.0)

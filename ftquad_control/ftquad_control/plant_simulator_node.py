@@ -13,8 +13,13 @@ Modes (``sim.lockstep``):
   within ``lockstep.resend_period`` is published again (peers answer a repeated stamp from their
   cache); after ``lockstep.timeout`` (``lockstep.startup_timeout`` for the first tick) the run
   ends with reason ``lockstep_timeout`` and the log says which answers were missing.
-* paced: a wall-clock timer advances one tick every T / ``sim.real_time_factor`` seconds with
-  the latest command and health received (the last command is held when none is new).
+* paced: a wall-clock timer advances one tick every T / ``sim.real_time_factor`` seconds, a
+  real-time loop: at each tick's deadline it steps with the command answered for that tick if it
+  is in, else it holds the newest command received (never one older than the last applied) and
+  counts the step in ``late_commands`` (``/ftquad/sim_status``, the runner's metrics). Commands
+  and health that piled up while the plant was busy are taken at once and only the newest is
+  kept (:func:`ftquad_msgs_py.take_pending`): a backlog is stale work, and working through it
+  one message per executor wait would delay every later command by its length.
 
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
@@ -45,7 +50,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node
+from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node, take_pending
 from ftquad_msgs_py import converters as cv
 
 from .compiled import resolve_engine
@@ -79,10 +84,10 @@ class PlantSimulatorNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
-        self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name, self._on_command,
-                                 TOPICS["rotor_cmd"].live_qos)
-        self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name, self._on_health,
-                                 TOPICS["rotor_health"].live_qos)
+        self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
+                                                     self._on_command, TOPICS["rotor_cmd"].live_qos)
+        self._health_sub = self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
+                                                    self._on_health, TOPICS["rotor_health"].live_qos)
         self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
                                  self._on_controller_status, TOPICS["controller_status"].live_qos)
 
@@ -93,7 +98,10 @@ class PlantSimulatorNode(Node):
         self._commands: dict[int, np.ndarray] = {}
         self._healths: dict[int, np.ndarray] = {}
         self._latest_command: np.ndarray | None = None
+        self._latest_command_stamp = -1  # paced: stamp of the state _latest_command answers, ns
         self._latest_health: np.ndarray | None = None
+        self._latest_health_stamp = -1  # paced: stamp of the tick _latest_health applies from, ns
+        self.late_commands = 0  # paced: steps taken without the command for their tick (held one instead)
         self._tick_msgs: tuple | None = None  # the current tick's messages, for resending
         self._sent_at = 0.0  # wall time of the last (re)send of the current tick
         self._tick_started = 0.0  # wall time the current tick was first sent
@@ -153,34 +161,61 @@ class PlantSimulatorNode(Node):
         self.get_logger().warning(f"ignoring a {what} message that breaks the contract: {exc}",
                                   throttle_duration_sec=1.0)
 
-    def _on_command(self, msg) -> None:
+    def _valid_command(self, msg) -> np.ndarray | None:
+        """The thrusts of a rotor command, N, or None (dropped with a throttled warning)."""
         try:
             thrusts = cv.rotors_from_message(msg)
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_cmd"].name, exc)
-            return
+            return None
         if not np.all(np.isfinite(thrusts)):
             self._bad_message(TOPICS["rotor_cmd"].name, f"non-finite effort {thrusts.tolist()}")
+            return None
+        return thrusts
+
+    def _on_command(self, msg) -> None:
+        if not self.lockstep:
+            self._take_commands(msg)
+            return
+        thrusts = self._valid_command(msg)
+        if thrusts is None:
             return
         stamp = cv.ns_from_time(msg.header.stamp)
-        if self.lockstep:
-            # Only tick k's odometry is out: a command can answer nothing else (older ticks are
-            # done, later ones not sent yet, an off-grid stamp is no tick at all).
-            if self.state != "running" or stamp != self.stamp(self.tick):
-                if self.state == "running" and stamp > self.stamp(self.tick):
-                    self._bad_message(TOPICS["rotor_cmd"].name,
-                                      f"stamp {stamp * 1e-9:.9g} s answers no pending tick "
-                                      f"(current tick t = {self.sim_time:.9g} s)")
-                elif self.state == "running" and stamp < self.stamp(self.tick) - self.period_ns:
-                    self._bad_message(TOPICS["rotor_cmd"].name,
-                                      f"stamp {stamp * 1e-9:.9g} s is older than the last tick answered")
-                return
-            self._commands[stamp] = thrusts
-            self._try_advance()
-        else:
-            self._latest_command = thrusts
+        # Only tick k's odometry is out: a command can answer nothing else (older ticks are
+        # done, later ones not sent yet, an off-grid stamp is no tick at all).
+        if self.state != "running" or stamp != self.stamp(self.tick):
+            if self.state == "running" and stamp > self.stamp(self.tick):
+                self._bad_message(TOPICS["rotor_cmd"].name,
+                                  f"stamp {stamp * 1e-9:.9g} s answers no pending tick "
+                                  f"(current tick t = {self.sim_time:.9g} s)")
+            elif self.state == "running" and stamp < self.stamp(self.tick) - self.period_ns:
+                self._bad_message(TOPICS["rotor_cmd"].name,
+                                  f"stamp {stamp * 1e-9:.9g} s is older than the last tick answered")
+            return
+        self._commands[stamp] = thrusts
+        self._try_advance()
 
-    def _on_health(self, msg) -> None:
+    def _take_commands(self, first=None) -> None:
+        """Paced: ``first`` and every command still queued; keep the newest valid one.
+
+        Every message is checked (a bad one is warned about, never applied). A command for a tick
+        the plant has not sent (ahead of the current tick, or off the tick grid) answers no state
+        and is dropped; one older than the command held is stale and dropped silently."""
+        now = self.stamp(self.tick)
+        for msg in ([first] if first is not None else []) + take_pending(self._command_sub):
+            thrusts = self._valid_command(msg)
+            if thrusts is None:
+                continue
+            stamp = cv.ns_from_time(msg.header.stamp)
+            if stamp > now or stamp % self.period_ns:
+                self._bad_message(TOPICS["rotor_cmd"].name, f"stamp {stamp * 1e-9:.9g} s answers no tick sent "
+                                                            f"(current tick t = {self.sim_time:.9g} s)")
+                continue
+            if stamp >= self._latest_command_stamp:
+                self._latest_command, self._latest_command_stamp = thrusts, stamp
+
+    def _valid_health(self, msg) -> tuple[RotorHealthRecord, np.ndarray] | None:
+        """The record and health vector (4 values in [0, 1]) of a rotor health message, or None."""
         try:
             record = cv.record_from_message(msg, RotorHealthRecord)
             health = np.asarray(record.health, dtype=float)
@@ -188,18 +223,32 @@ class PlantSimulatorNode(Node):
                 raise cv.ConversionError(f"health: expected 4 values in [0, 1], got {record.health}")
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_health"].name, exc)
+            return None
+        return record, health
+
+    def _on_health(self, msg) -> None:
+        if not self.lockstep:
+            self._take_healths(msg)
             return
-        if self.lockstep:
-            if self.state == "running" and record.stamp_ns > self.stamp(self.tick):
-                self._bad_message(TOPICS["rotor_health"].name, f"stamp {record.stamp_ns * 1e-9:.9g} s answers no "
-                                                               f"pending tick (current t = {self.sim_time:.9g} s)")
-                return
-            self._latest_health = health  # used when the plant does not wait for the fault manager
-            if self.state == "running" and record.stamp_ns == self.stamp(self.tick):
-                self._healths[record.stamp_ns] = health
-                self._try_advance()
+        valid = self._valid_health(msg)
+        if valid is None:
             return
-        self._latest_health = health
+        record, health = valid
+        if self.state == "running" and record.stamp_ns > self.stamp(self.tick):
+            self._bad_message(TOPICS["rotor_health"].name, f"stamp {record.stamp_ns * 1e-9:.9g} s answers no "
+                                                           f"pending tick (current t = {self.sim_time:.9g} s)")
+            return
+        self._latest_health = health  # used when the plant does not wait for the fault manager
+        if self.state == "running" and record.stamp_ns == self.stamp(self.tick):
+            self._healths[record.stamp_ns] = health
+            self._try_advance()
+
+    def _take_healths(self, first=None) -> None:
+        """Paced: ``first`` and every health message still queued; keep the newest valid one."""
+        for msg in ([first] if first is not None else []) + take_pending(self._health_sub):
+            valid = self._valid_health(msg)
+            if valid is not None and valid[0].stamp_ns >= self._latest_health_stamp:
+                self._latest_health, self._latest_health_stamp = valid[1], valid[0].stamp_ns
 
     def _on_controller_status(self, msg) -> None:
         if self.done:
@@ -351,13 +400,20 @@ class PlantSimulatorNode(Node):
                     del store[old]
 
     def _on_pace(self) -> None:
+        """Paced: the deadline of tick k. Step with tick k's command if it is in, else hold the newest."""
         if self.state != "running":
             return
+        # What arrived before the deadline counts even if the executor has not delivered it yet
+        # (it runs timers before subscriptions within one wait).
+        self._take_commands()
+        self._take_healths()
+        late = self._latest_command_stamp != self.stamp(self.tick)
         command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
-        self._advance(command, self._latest_health)
+        self._advance(command, self._latest_health, late=late)
 
-    def _advance(self, command: np.ndarray, health: np.ndarray | None) -> None:
-        """Apply tick k's health and command over one period; publish tick k+1."""
+    def _advance(self, command: np.ndarray, health: np.ndarray | None, late: bool = False) -> None:
+        """Apply tick k's health and command over one period; publish tick k+1. ``late``: the
+        command is not the one answered for tick k (paced; counted in late_commands)."""
         s = self.stamp(self.tick)
         if health is not None and not np.array_equal(health, self.plant.health[0]):
             self.plant.set_health(health)
@@ -371,6 +427,8 @@ class PlantSimulatorNode(Node):
         if self.tick >= self.steps:
             self._end("completed", f"ran the whole scenario ({self.scenario.duration} s)")
             return
+        if late:
+            self.late_commands += 1
         try:
             for _ in range(self.substeps):
                 self.plant.step(command, self.scenario.plant_step)
@@ -393,7 +451,9 @@ class PlantSimulatorNode(Node):
             self._pace_timer.cancel()
         log = self.get_logger().info if reason == "completed" else self.get_logger().error
         wall = time.monotonic() - (self._wall_start or time.monotonic())
-        log(f"run ended ({reason}): {detail}; {self.sim_time:.6g} s of sim time in {wall:.3g} s of wall time")
+        paced = "" if self.lockstep else (f"; {self.late_commands} of {self.tick} steps without their tick's "
+                                           f"command (late, the last one held)")
+        log(f"run ended ({reason}): {detail}; {self.sim_time:.6g} s of sim time in {wall:.3g} s of wall time{paced}")
         self._publish_status()
 
     def _publish_status(self) -> None:
@@ -408,6 +468,7 @@ class PlantSimulatorNode(Node):
             wall_time=wall,
             real_time_factor=self.sim_time / wall if wall > 0 else 0.0,
             lockstep=self.lockstep,
+            late_commands=self.late_commands,
         )
         self._pub["sim_status"].publish(cv.record_message(record))
         self._last_status = time.monotonic()

@@ -517,6 +517,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     wall = (wall_end - wall_start) if (wall_start and wall_end) else None
     metrics["wall_time_s"] = wall
     metrics["real_time_factor"] = float(result.time[-1] / wall) if (wall and result is not None) else None
+    metrics.update(_plant_pace(collector.sim_status, metrics["real_time_factor"]))
     metrics["ros_runner"] = "in-process" if in_process else "multi-process"
     metrics["ros_lockstep"] = validated.settings.lockstep
     metrics["ros_exit_status"] = exit_status
@@ -524,6 +525,21 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         problems.extend(_compare_headless(result, scenario, validated, metrics))
     return RosRun(result, metrics, exit_status, collector.fault_status, problems,
                   None if logs is None else str(logs), list(control.events) if control is not None else [])
+
+
+def _plant_pace(st, runner_factor: float | None) -> dict[str, Any]:
+    """What the plant says about its pace in its final ``/ftquad/sim_status``: ``real_time_factor``
+    (sim time over the plant's wall time from its first tick to the end; the runner's own
+    measurement, which adds its start and end latency, when the plant gave none),
+    ``late_commands`` (plant steps taken without the command for their tick; 0 in lockstep) and
+    ``late_command_fraction`` (of the steps taken)."""
+    if st is None or st.state != "ended":
+        return {"late_commands": None, "late_command_fraction": None}
+    return {
+        "real_time_factor": float(st.real_time_factor) if st.wall_time > 0 else runner_factor,
+        "late_commands": int(st.late_commands),
+        "late_command_fraction": st.late_commands / st.tick if st.tick > 0 else 0.0,
+    }
 
 
 def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
@@ -721,6 +737,9 @@ def main(argv: list[str] | None = None) -> int:
     m = run.metrics
     print(format_metrics_table(m, title=f"ftquad ROS run ({m.get('ros_runner')}): {args.params}"))
     extra = [("real_time_factor", m.get("real_time_factor")), ("wall_time_s", m.get("wall_time_s"))]
+    if not m.get("ros_lockstep", True):
+        extra += [("late_commands", m.get("late_commands")), ("late_command_fraction", m.get("late_command_fraction")),
+                  ("unanswered_ticks", m.get("ros_unanswered_ticks"))]
     if run.fault_status is not None and run.fault_status.injected_rotor:
         fs = run.fault_status
         extra += [("announce_mode", fs.announce_mode), ("injected", f"M{fs.injected_rotor} at {fs.injected_time} s"),

@@ -5,6 +5,7 @@ records carried as diagnostic key-values, ``converters`` turns core arrays into 
 """
 
 from .node_main import make_executor, run_node
+from .queues import take_pending
 from .records import (
     ControllerStatusRecord,
     DiagnosisRecord,
@@ -30,4 +31,5 @@ __all__ = [
     "SimStatusRecord",
     "make_executor",
     "run_node",
+    "take_pending",
 ]

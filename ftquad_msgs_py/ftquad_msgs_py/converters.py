@@ -409,15 +409,19 @@ def record_problem(msg: DiagnosticArray, record, finite: Sequence[str] | None = 
     :func:`record_from_message` is lenient, so that newer and older publishers interoperate: it
     fills a missing key with its default (a missing ``announced_rotor`` reads as 0, a recovery),
     keeps the last of repeated keys and parses "nan" and "inf". A node about to act on a record
-    asks this instead: every field of the record present exactly once, and the ``finite`` fields
+    asks this instead: every field of the record present exactly once (a field the record class lists
+    in ``ADDED_KEYS``, added in a later release, may be missing), and the ``finite`` fields
     (default: every float field) finite numbers. A node names the fields it acts on where others
     may be NaN by contract (a controller status's λ* when the projection failed).
     """
     keys = [kv.key for kv in msg.status[0].values]
+    added = getattr(type(record), "ADDED_KEYS", frozenset())
     for f in dataclasses.fields(record):
         if f.name == "stamp_ns":
             continue
         count = keys.count(f.name)
+        if count == 0 and f.name in added:
+            continue  # an older publisher's message: the field keeps its default
         if count != 1:
             return f"key {f.name!r} is {'missing' if count == 0 else 'repeated'}"
         if finite is not None and f.name not in finite:

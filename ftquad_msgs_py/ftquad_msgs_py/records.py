@@ -212,6 +212,8 @@ class SimStatusRecord:
         wall_time: s since the first tick.
         real_time_factor: sim_time / wall_time.
         lockstep: lockstep (True) or paced (False).
+        late_commands: plant steps taken without the rotor command for their tick (the last
+            command held instead); always 0 in lockstep, where a tick waits for its command.
     """
 
     stamp_ns: int
@@ -223,8 +225,12 @@ class SimStatusRecord:
     wall_time: float = 0.0
     real_time_factor: float = 0.0
     lockstep: bool = True
+    late_commands: int = 0
 
     NAME = "ftquad/sim_status"
+    #: Keys added after the first release: a message from an older plant (or an older bag) lacks
+    #: them and still counts as complete; the field keeps its default.
+    ADDED_KEYS = frozenset({"late_commands"})
 
     def level(self) -> int:
         if self.state == "ended" and self.reason not in ("completed", ""):

@@ -206,7 +206,8 @@ _TOPIC_LIST = (
               "desired path σ(λ) sampled, positions m (orientation identity)", "path_follower", "users"),
     TopicSpec("sim_status", "/ftquad/sim_status", "diagnostic_msgs/msg/DiagnosticArray", "latched",
               "at start, every ~1 s of wall time, at the end", "—",
-              "state (waiting/running/ended), end reason, tick, sim_time s, real_time_factor",
+              "state (waiting/running/ended), end reason, tick, sim_time s, real_time_factor, late_commands "
+              "(paced: steps taken without their tick's command, the last one held)",
               "plant_simulator", "scenario runner, path_follower (run end), users"),
 )
 

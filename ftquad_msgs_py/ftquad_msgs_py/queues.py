@@ -1,0 +1,44 @@
+"""Drop stale work: take every message already waiting in a subscription's queue at once.
+
+An rclpy executor hands a subscription's callback one message per wait of the executor. A node
+that answers a stream more slowly than it arrives (a paced plant whose follower cannot keep up,
+a follower slowed by the machine) then works through a backlog of up to the subscription's depth
+(1000 samples, 2 s at 2 ms ticks) in arrival order: every answer is as late as the backlog is
+long, and since each wait takes one message again, the backlog never drains. A real-time
+consumer instead calls :func:`take_pending` from its callback, gets the rest of the backlog in
+the same call, and acts on the newest sample only.
+
+The streams keep their depth (late observers and lockstep need every sample): the consumer, not
+the QoS, decides what is stale. Works with rclpy's SingleThreadedExecutor and EventsExecutor (an
+event whose message was taken here finds the queue empty and is skipped).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.exceptions import InvalidHandle
+
+__all__ = ["take_pending"]
+
+
+def take_pending(subscription: Any, limit: int = 10_000) -> list[Any]:
+    """The messages waiting in ``subscription``'s queue, oldest first (taken: the executor will not
+    deliver them again). Empty if none is waiting or the subscription was destroyed.
+
+    Args:
+        subscription: an ``rclpy.subscription.Subscription`` (not a raw one).
+        limit: at most this many messages (a bound on the time spent here, never reached with a
+            finite queue depth).
+    """
+    taken: list[Any] = []
+    try:
+        with subscription.handle:
+            while len(taken) < limit:
+                info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+                if info is None:
+                    break
+                taken.append(info[0])
+    except InvalidHandle:
+        pass
+    return taken

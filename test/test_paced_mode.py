@@ -1,0 +1,218 @@
+"""Paced mode (``sim.lockstep: false``) when the controller cannot keep the plant's pace (issue 13).
+
+Before the fix a follower slower than the plant answered every queued state in turn: each
+executor wait hands a callback one message, so the backlog never drained and the plant applied
+commands for ever older states (0.3 s old in a 20 s three-process run at the real-time factor
+the machine could hold), and the closed loop tumbled. These tests make the follower slow without
+depending on the machine's load: its step waits until the plant has advanced two more ticks, so it
+answers at most one state in two and every command reaches the plant after its tick, whatever the
+speed of the machine. No assertion here is about speed.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import _ros_support as rs
+import numpy as np
+import pytest
+import rclpy
+from ftquad_control.fault_manager_node import FaultManagerNode
+from ftquad_control.headless import build_follower, simulate
+from ftquad_control.path_follower_node import PathFollowerNode
+from ftquad_control.plant_simulator_node import PlantSimulatorNode
+from ftquad_control.scenario import CONFIG_DIR, Scenario
+from rclpy.executors import SingleThreadedExecutor
+
+from ftquad_msgs_py import SimStatusRecord
+from ftquad_msgs_py import converters as cv
+
+T = 0.002  # s, the scenarios' control period
+NS = 2_000_000  # T in ns
+#: Nominal flight from a point on the path, M2 fails at 3 s (announced 50 ms later), 6 s in all:
+#: enough for today's backlog (it grows by one state every two ticks) to tumble the vehicle.
+#: Paced at half real time: the plant idles between ticks, so the slowed follower's thread gets the
+#: interpreter as soon as its wait is over and the follower is close to exactly two ticks late.
+SLOW_RUN = {"sim.lockstep": False, "sim.real_time_factor": 0.5, "sim.duration": 6.0, "fault.time": 3.0,
+            "initial.position": [0.0, 1.0, 3.0]}
+SLOW_TICKS = 2  # plant ticks each follower step takes
+#: The interpreter's thread switch interval during the slow run, s (default 5 ms, 2.5 ticks at this
+#: pace): a shorter one keeps the follower's wake-up latency well below a tick.
+SWITCH_INTERVAL = 0.0005
+
+
+@pytest.fixture
+def context() -> Iterator[None]:
+    rs.fresh_context()
+    yield
+    rclpy.try_shutdown()
+
+
+@dataclass
+class SlowRun:
+    plant: PlantSimulatorNode
+    follower: PathFollowerNode
+    errors: np.ndarray  # (steps, 2): sim time of the state answered (s), its transversal error (m)
+    statuses: list  # every /ftquad/sim_status message received
+
+
+def run_with_slow_follower(tmp_path, overrides: dict, slow_ticks: int) -> SlowRun:
+    """The three nodes in one process, the follower on its own executor thread (so that its wait
+    does not stop the plant) with every PathFollower.step held until the plant has taken
+    ``slow_ticks`` more ticks (capped at 2 s of wall time, so a stopped plant cannot hang it)."""
+    params = rs.write_params(tmp_path, overrides, base="midflight_fault.yaml")
+    plant = PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False), start_parameter_services=False)
+    manager = FaultManagerNode(cli_args=rs.node_args(params), start_parameter_services=False)
+    follower = PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False)
+    probe = rs.Probe(["sim_status"], name="paced_probe")
+    errors: list[tuple[float, float]] = []
+    step = follower.follower.step
+
+    def slow_step(state, *args, **kwargs):
+        start, deadline = plant.tick, time.monotonic() + 2.0
+        while plant.tick < start + slow_ticks and not plant.done and time.monotonic() < deadline:
+            time.sleep(0.0002)  # releases the GIL: the plant keeps its pace meanwhile
+        cmd = step(state, *args, **kwargs)
+        errors.append((follower._last_stamp * 1e-9, float(cmd.distance[0])))
+        return cmd
+
+    follower.follower.step = slow_step
+    main, side = SingleThreadedExecutor(), SingleThreadedExecutor()
+    rs.add(main, plant, manager, probe)
+    side.add_node(follower)
+    stop = threading.Event()
+
+    def spin_side() -> None:
+        while not stop.is_set():
+            side.spin_once(timeout_sec=0.01)
+
+    thread = threading.Thread(target=spin_side, daemon=True)
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    thread.start()
+    try:
+        assert rs.spin_until(main, lambda: plant.done, 300.0), "the run did not end within 300 s of wall time"
+        rs.spin_for(main, 0.2)  # the final sim status
+    finally:
+        stop.set()
+        thread.join(timeout=10.0)
+        sys.setswitchinterval(switch)
+        for executor, nodes in ((main, (plant, manager, probe)), (side, (follower,))):
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown()
+        for node in (manager, follower, probe):
+            node.destroy_node()
+    plant.destroy_node()
+    return SlowRun(plant, follower, np.array(errors), probe.received["sim_status"])
+
+
+def test_a_slow_follower_degrades_the_paced_run_instead_of_tumbling_it(context, tmp_path):
+    run = run_with_slow_follower(tmp_path, SLOW_RUN, SLOW_TICKS)
+    plant, follower = run.plant, run.follower
+    # Today's main: "tumbling" at 5.2 s, the error growing from 1 cm (1.5 s) to 1.8 m (5 s).
+    assert plant.reason == "completed", plant.detail
+    t, err = run.errors[:, 0], run.errors[:, 1]
+    # Nominal flight: the lockstep run stays below 1e-6 m; the paced one with commands two to three
+    # ticks (4-6 ms) late measured 2e-4 m. 1 mm is five times that, and 50 times below today's
+    # 5 cm at the same time: a controller whose state ran on messages instead of sim time
+    # (2 T of sim time per step, T integrated) measured 1 cm.
+    nominal = (t >= 0.5) & (t < SLOW_RUN["fault.time"])
+    assert nominal.sum() > 100 and err[nominal].max() < 1e-3, err[nominal].max()
+    # After the failure: the three-rotor law with late commands, against the same scenario in
+    # lockstep (headless: bit-identical to a lockstep ROS run). Measured 1.4× (10.5 vs 7.5 cm).
+    ref = simulate(Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", SLOW_RUN))
+    after, ref_after = t >= SLOW_RUN["fault.time"], ref.time >= SLOW_RUN["fault.time"]
+    assert err[after].max() <= 2.0 * ref.distance[ref_after, 0].max(), (err[after].max(), ref.distance[ref_after].max())
+    assert int(follower.follower.mode[0]) == 2
+    # Every step was taken without its own command (the follower answers k only at tick k + 2),
+    # and the plant says so: exactly, in its attribute and on /ftquad/sim_status.
+    assert plant.late_commands == plant.tick == int(round(SLOW_RUN["sim.duration"] / T))
+    final = cv.record_from_message(run.statuses[-1], SimStatusRecord)
+    assert final.state == "ended" and final.late_commands == plant.late_commands and final.real_time_factor > 0
+    # The follower dropped the states it had no time for instead of queueing them.
+    assert follower.skipped_states > 0 and follower.steps + follower.skipped_states <= plant.tick + 1
+    assert follower.steps < plant.tick
+
+
+def test_a_paced_follower_answers_only_the_newest_of_the_states_waiting(context, tmp_path):
+    params = rs.write_params(tmp_path, {"sim.lockstep": False}, base="midflight_fault.yaml")
+    ex = SingleThreadedExecutor()
+    follower = rs.add(ex, PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False))
+    fake = rs.add(ex, rs.Probe(["rotor_cmd"], name="fake_plant"))
+    odom = fake.publisher("odom")
+    sc = Scenario.from_file(params)
+    try:
+        assert rs.spin_until(ex, lambda: odom.get_subscription_count() > 0, 10)
+        for k in range(5):  # a burst: the follower is busy (not spinning) while they arrive
+            odom.publish(cv.odometry_from_state(sc.initial_state, k * NS))
+        time.sleep(0.5)  # delivered into the follower's queue by DDS, no spin needed
+        assert rs.spin_until(ex, lambda: follower.steps >= 1 and fake.received["rotor_cmd"], 5)
+        rs.spin_for(ex, 0.3)
+        answered = [cv.ns_from_time(m.header.stamp) for m in fake.received["rotor_cmd"]]
+        # Today's main answers all five in turn, each one stale by the ones before it.
+        assert answered == [4 * NS] and follower.steps == 1 and follower.skipped_states == 4
+    finally:
+        ex.shutdown()
+        for node in (follower, fake):
+            node.destroy_node()
+
+
+def test_the_compensator_follows_the_sim_time_between_the_states_answered(context, tmp_path):
+    """A paced follower that answers the states of 0 and 3T commands at 3T what a follower whose
+    first period lasted 3T commands: the compensator (τf, τ̇f) integrated u_d over the 3T that
+    passed, not over one period per message."""
+    overrides = {"sim.lockstep": False, "initial.position": [0.0, 0.9, 2.9]}  # off the path: u_d ≠ 0
+    params = rs.write_params(tmp_path, overrides, base="midflight_fault.yaml")
+    sc = Scenario.from_file(params)
+    ex = SingleThreadedExecutor()
+    follower = rs.add(ex, PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False))
+    fake = rs.add(ex, rs.Probe(["rotor_cmd"], name="fake_plant"))
+    odom = fake.publisher("odom")
+    x0 = sc.initial_state
+    x1 = x0.copy()
+    x1[6:9] += [0.001, -0.0005, 0.0002]
+    x1[9:12] += [0.01, 0.0, -0.02]
+    try:
+        assert rs.spin_until(ex, lambda: odom.get_subscription_count() > 0, 10)
+        odom.publish(cv.odometry_from_state(x0, 0))
+        assert rs.spin_until(ex, lambda: follower.steps == 1, 5)
+        odom.publish(cv.odometry_from_state(x1, 3 * NS))
+        assert rs.spin_until(ex, lambda: follower.steps == 2 and len(fake.received["rotor_cmd"]) == 2, 5)
+        got = cv.rotors_from_message(fake.received["rotor_cmd"][1])
+    finally:
+        ex.shutdown()
+        for node in (follower, fake):
+            node.destroy_node()
+    # The reference: one step with a 3T period, then one with T, on the states as the node read them.
+    s0 = cv.state_from_odometry(cv.odometry_from_state(x0, 0), float(x0[2]))
+    s1 = cv.state_from_odometry(cv.odometry_from_state(x1, 3 * NS), float(s0[2]))
+    first = build_follower(Scenario.from_file(params, {"controller.period": 3 * T}))
+    u_d = first.step(s0[None, :]).inputs[0, 0]
+    second = build_follower(sc)
+    second.thrust[:], second.thrust_rate[:], second.lam[:] = first.thrust, first.thrust_rate, first.lam
+    want = second.step(s1[None, :]).rotor_thrusts[0]
+    # One period per message (today's main) would be off by u_d·4T² in τf and 2 u_d T in τ̇f.
+    assert abs(u_d) * 4 * T * T > 1e-7
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_sim_status_carries_late_commands_and_older_messages_still_count():
+    record = SimStatusRecord(stamp_ns=4 * NS, state="ended", reason="completed", tick=4, sim_time=4 * T,
+                             wall_time=0.01, real_time_factor=0.8, lockstep=False, late_commands=3)
+    msg = cv.record_message(record)
+    assert cv.record_from_message(msg, SimStatusRecord) == record and cv.record_problem(msg, record) == ""
+    # An older plant (or bag) has no late_commands key: still a complete status, read as 0.
+    msg.status[0].values = [kv for kv in msg.status[0].values if kv.key != "late_commands"]
+    old = cv.record_from_message(msg, SimStatusRecord)
+    assert old.late_commands == 0 and old.tick == 4 and cv.record_problem(msg, old) == ""
+    # Still refused: the key twice, or another key missing.
+    doubled = cv.record_message(record)
+    doubled.status[0].values.append(type(doubled.status[0].values[0])(key="late_commands", value="3"))
+    assert "repeated" in cv.record_problem(doubled, cv.record_from_message(doubled, SimStatusRecord))
+    msg.status[0].values = [kv for kv in msg.status[0].values if kv.key != "tick"]
+    assert "missing" in cv.record_problem(msg, cv.record_from_message(msg, SimStatusRecord))
