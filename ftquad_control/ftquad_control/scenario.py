@@ -24,7 +24,8 @@ from .paths import Path, PathError, path_from_params
 from .speed_profile import SpeedProfile, SpeedProfileError
 from .transverse_feedback import SingularityLimits
 
-__all__ = ["ScenarioError", "Scenario", "FaultSpec", "load_params_file", "flatten_params", "CONFIG_DIR"]
+__all__ = ["ScenarioError", "Scenario", "FaultSpec", "check_rotor_limits", "load_params_file", "flatten_params",
+           "CONFIG_DIR"]
 
 def _config_dir() -> FilePath:
     """The repository's config/ (source or editable install), else the installed share/ftquad_control/config."""
@@ -142,6 +143,37 @@ class FaultSpec:
         return self.rotor != 0
 
 
+def check_rotor_limits(vehicle: VehicleParams, rotors: RotorParams, fault: FaultSpec, law: str) -> None:
+    """Refuse rotor limits that cannot hold the vehicle up in the flight the scenario asks for.
+
+    Four rotors hover at m g / 4 each. After a failure the three-rotor law flies the seed's spinning
+    equilibrium, where the two rotors adjacent to the failed one carry m g / 2 each and the opposite
+    rotor sits at 0 N (on the path-following manifold the law commands exactly 0 N there: see
+    coning.py), so it needs thrust_max ≥ m g / 2 and thrust_min ≤ 0. Raises ScenarioError naming the
+    parameters and the thrust that would be needed.
+    """
+    if not rotors.bounded:
+        return
+    weight = vehicle.hover_thrust
+    limits = f"[{rotors.thrust_min:g}, {rotors.thrust_max:g}] N"
+    if not rotors.thrust_min <= weight / 4 <= rotors.thrust_max:
+        raise ScenarioError(
+            f"rotors.thrust_min/thrust_max: {limits} cannot hover the vehicle on four rotors: each must give "
+            f"m g / 4 = {weight / 4:.4g} N (m = {vehicle.mass:g} kg, g = {vehicle.gravity:g} m/s²)"
+        )
+    if fault.active and law == "fault_tolerant":
+        if rotors.thrust_max < weight / 2:
+            raise ScenarioError(
+                f"rotors.thrust_max: {rotors.thrust_max:g} N cannot hold the vehicle after M{fault.rotor} fails: the "
+                f"three-rotor equilibrium needs m g / 2 = {weight / 2:.4g} N on each rotor adjacent to it"
+            )
+        if rotors.thrust_min > 0.0:
+            raise ScenarioError(
+                f"rotors.thrust_min: {rotors.thrust_min:g} N > 0 makes the three-rotor equilibrium infeasible: it "
+                f"holds the rotor opposite M{fault.rotor} at 0 N"
+            )
+
+
 @dataclass
 class Scenario:
     """Everything a closed-loop run needs, validated."""
@@ -210,6 +242,7 @@ class Scenario:
             min_tube_margin=_number(params, "controller.min_tube_margin", 0.1, 0.0, 1.0),
             min_normalized_det=_number(params, "controller.min_normalized_det", 1e-9, 0.0, 1.0),
         )
+        check_rotor_limits(vehicle, rotors, fault, law)
         return cls(
             vehicle=vehicle,
             rotors=rotors,
