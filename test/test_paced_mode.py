@@ -201,6 +201,31 @@ def test_the_compensator_follows_the_sim_time_between_the_states_answered(contex
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
+def test_a_paced_plant_holds_the_newest_command_and_drops_ones_for_ticks_not_sent(context, tmp_path):
+    params = rs.write_params(tmp_path, {"sim.lockstep": False, "sim.real_time_factor": 0.2, "sim.duration": 0.1})
+    ex = SingleThreadedExecutor()
+    peers = rs.add(ex, rs.Probe(["odom"], name="paced_peers"))
+    cmd = peers.publisher("rotor_cmd")
+    plant = PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False), start_parameter_services=False)
+    rs.add(ex, plant)
+    try:
+        assert rs.spin_until(ex, lambda: plant.state == "running", 10)
+        cmd.publish(cv.rotor_message([11.0] * 4, 0))
+        assert rs.spin_until(ex, lambda: plant._latest_command is not None, 5)
+        cmd.publish(cv.rotor_message([99.0] * 4, 5000 * NS))  # 10 s: a tick this 0.1 s run never sends
+        cmd.publish(cv.rotor_message([98.0] * 4, NS + 1))  # off the tick grid
+        assert rs.spin_until(ex, lambda: plant.done, 10)
+        assert plant.reason == "completed", plant.detail
+        # Held: the command for tick 0. No later tick got its own command (tick 0 may not have either:
+        # its command was sent once the test saw the run start).
+        assert np.array_equal(plant._latest_command, np.full(4, 11.0)) and plant.warned_bad_messages >= 2
+        assert plant.tick == 50 and plant.tick - 1 <= plant.late_commands <= plant.tick
+    finally:
+        ex.shutdown()
+        for node in (plant, peers):
+            node.destroy_node()
+
+
 def test_sim_status_carries_late_commands_and_older_messages_still_count():
     record = SimStatusRecord(stamp_ns=4 * NS, state="ended", reason="completed", tick=4, sim_time=4 * T,
                              wall_time=0.01, real_time_factor=0.8, lockstep=False, late_commands=3)
