@@ -226,6 +226,33 @@ def test_a_paced_plant_holds_the_newest_command_and_drops_ones_for_ticks_not_sen
             node.destroy_node()
 
 
+def test_a_paced_follower_takes_a_status_sent_before_its_newest_state_as_no_garbage(context, tmp_path):
+    """The plant's periodic status and its next state travel on different topics; a follower that
+    keeps the pace may answer the state first. Only an "ended" behind the states answered is wrong."""
+    params = rs.write_params(tmp_path, {"sim.lockstep": False}, base="midflight_fault.yaml")
+    ex = SingleThreadedExecutor()
+    follower = rs.add(ex, PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False))
+    fake = rs.add(ex, rs.Probe([], name="fake_plant"))
+    odom, status = fake.publisher("odom"), fake.publisher("sim_status")
+    sc = Scenario.from_file(params)
+    try:
+        assert rs.spin_until(ex, lambda: odom.get_subscription_count() > 0 and status.get_subscription_count() > 0, 10)
+        odom.publish(cv.odometry_from_state(sc.initial_state, 4 * NS))
+        assert rs.spin_until(ex, lambda: follower.steps == 1, 5)
+        running = SimStatusRecord(stamp_ns=3 * NS, state="running", tick=3, sim_time=3 * T, lockstep=False)
+        status.publish(cv.record_message(running))
+        rs.spin_for(ex, 0.3)
+        assert follower.ignored == 0 and not follower.run_ended
+        ended = SimStatusRecord(stamp_ns=3 * NS, state="ended", reason="completed", tick=3, sim_time=3 * T,
+                                lockstep=False)
+        status.publish(cv.record_message(ended))
+        assert rs.spin_until(ex, lambda: follower.ignored == 1, 5) and not follower.run_ended
+    finally:
+        ex.shutdown()
+        for node in (follower, fake):
+            node.destroy_node()
+
+
 def test_sim_status_carries_late_commands_and_older_messages_still_count():
     record = SimStatusRecord(stamp_ns=4 * NS, state="ended", reason="completed", tick=4, sim_time=4 * T,
                              wall_time=0.01, real_time_factor=0.8, lockstep=False, late_commands=3)

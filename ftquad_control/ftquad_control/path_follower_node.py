@@ -302,6 +302,10 @@ class PathFollowerNode(Node):
             problem = "the run ended without a reason"
         elif record.tick < 0:
             problem = f"tick {record.tick} < 0"
+        elif stamp < last and self.paced and record.state == "running" and last - stamp <= MAX_STAMP_JUMP_NS:
+            # Paced: the plant's periodic status and the states it sends next travel on different
+            # topics, and a follower that keeps up may get the next state first. Nothing to act on.
+            return
         elif stamp < last:  # the plant's tick is never behind a state it sent
             problem = f"stamped {stamp * 1e-9:.6g} s, before the last state answered ({last * 1e-9:.6g} s)"
         elif last >= 0 and stamp - last > MAX_STAMP_JUMP_NS:
