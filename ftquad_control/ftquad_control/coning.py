@@ -27,10 +27,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from ftquad_sim.dynamics import rotation_matrix
 from ftquad_sim.mixing import mixer_matrix
 from ftquad_sim.vehicle import ParameterError, VehicleParams
 
-__all__ = ["OPPOSITE_ROTOR", "ConingEquilibrium", "coning_equilibrium", "coning_attitude"]
+__all__ = ["OPPOSITE_ROTOR", "ConingEquilibrium", "ConingSettings", "coning_equilibrium", "coning_attitude",
+           "coning_reference", "bias_torque_direction"]
 
 #: The rotor on the other end of the failed rotor's arm (same spin direction as the failed one).
 OPPOSITE_ROTOR = {1: 3, 2: 4, 3: 1, 4: 2}
@@ -153,3 +155,87 @@ def coning_attitude(equilibrium: ConingEquilibrium, yaw: float = 0.0) -> np.ndar
     phi = math.atan2(rotation[2, 1], rotation[2, 2])
     psi = math.atan2(rotation[1, 0], rotation[0, 0])
     return np.array([phi, theta, psi])
+
+
+@dataclass(frozen=True)
+class ConingSettings:
+    """The coning reference of the feasible three-rotor law (``controller.coning_*``).
+
+    Attributes:
+        bias: thrust the rotor opposite the failed one holds on average once the spin is up, N;
+            0 disables the reference and leaves the seed's law exactly.
+        full_spin: |r| above which the full bias is used, rad/s; below it the bias fades as
+            (|r|/full_spin)⁸, so the orbit amplitude (∝ bias/r⁴) stays bounded during spin-up.
+    """
+
+    bias: float = 0.0
+    full_spin: float = 4.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.bias) and 0.0 <= self.bias <= 10.0):
+            raise ParameterError(f"controller.coning_bias: must be in [0, 10] N, got {self.bias!r}")
+        if not (math.isfinite(self.full_spin) and 0.1 <= self.full_spin <= 100.0):
+            raise ParameterError(f"controller.coning_spin: must be in [0.1, 100] rad/s, got {self.full_spin!r}")
+
+    @property
+    def enabled(self) -> bool:
+        return self.bias > 0.0
+
+
+def bias_torque_direction(vehicle: VehicleParams, failed_rotor: int) -> np.ndarray:
+    """Body torque (τp, τq) per newton of the opposite rotor's bias, N·m/N, shape (2,).
+
+    The bias raises the opposite rotor by δ and lowers the two adjacent ones by δ/2 each (τf and the
+    two-sided torque unchanged), so only the opposite rotor's torque remains: its mixer column.
+    """
+    thrusts = np.full(4, -0.5)
+    thrusts[failed_rotor - 1] = 0.0
+    thrusts[OPPOSITE_ROTOR[failed_rotor] - 1] = 1.0
+    return mixer_matrix(vehicle)[1:3] @ thrusts
+
+
+def coning_reference(x: np.ndarray, gradients: np.ndarray, vehicle: VehicleParams, failed_rotor: int,
+                     settings: ConingSettings) -> np.ndarray:
+    """Reference chains of (α1, α2, π) that make the path outputs follow the coning orbit, (N, 3, 5).
+
+    At spin r the bias torque t = δ·``bias_torque_direction`` is balanced by the gyroscopic and drag
+    torques of small body rates (p̄, q̄) (linearized Euler equation about ω = (0, 0, r)):
+
+        [k_r, (I_z − I_y) r; (I_x − I_z) r, k_r] (p̄, q̄) = t.
+
+    The spin axis is then tilted from body z by c = (p̄, q̄)/r, the horizontal thrust τf·c rotates with
+    the body, and the centre of mass runs δy = A R (c_x e1 + c_y e2), A = −τf/(m Ω²), Ω² = r² + p̄² + q̄²;
+    its k-th derivative rotates c by k quarter turns and scales by r^k (d/dt R e1 = r R e2,
+    d/dt R e2 = −r R e1 to first order in the tilt). The references are gradients · δy⁽ᵏ⁾, k = 0..4.
+
+    Args:
+        x: extended states (N, 14) (attitude, rates, ..., τf at column 12).
+        gradients: (N, 3, 3) rows dα1, dα2, dπ with respect to position.
+    """
+    n = x.shape[0]
+    ref = np.zeros((n, 3, 5))
+    if not settings.enabled:
+        return ref
+    r = x[:, 5]
+    fade = np.minimum(1.0, (np.abs(r) / settings.full_spin) ** 8)
+    active = fade > 0.0
+    if not np.any(active):
+        return ref
+    xa, ra = x[active], r[active]
+    torque = settings.bias * fade[active, None] * bias_torque_direction(vehicle, failed_rotor)  # (n, 2)
+    ix, iy, iz, k_r = vehicle.inertia_x, vehicle.inertia_y, vehicle.inertia_z, vehicle.rotational_drag
+    a12, a21 = (iz - iy) * ra, (ix - iz) * ra
+    det = k_r * k_r - a12 * a21
+    p_bar = (k_r * torque[:, 0] - a12 * torque[:, 1]) / det
+    q_bar = (k_r * torque[:, 1] - a21 * torque[:, 0]) / det
+    cx, cy = p_bar / ra, q_bar / ra
+    amplitude = -xa[:, 12] / (vehicle.mass * (ra * ra + p_bar * p_bar + q_bar * q_bar))
+    R = rotation_matrix(xa[:, 0], xa[:, 1], xa[:, 2])  # (n, 3, 3)
+    offsets = np.empty((xa.shape[0], 5, 3))
+    scale = amplitude.copy()
+    for k in range(5):
+        offsets[:, k] = scale[:, None] * (R[:, :, 0] * cx[:, None] + R[:, :, 1] * cy[:, None])
+        cx, cy = -cy, cx
+        scale = scale * ra
+    ref[active] = np.einsum("nij,nkj->nik", gradients[active], offsets)
+    return ref

@@ -132,6 +132,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         limits=scenario.limits,
         fault_tolerant=scenario.law == "fault_tolerant",
         engine=scenario_engine(scenario, engine),
+        coning=scenario.coning,
     )
 
 

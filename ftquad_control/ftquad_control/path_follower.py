@@ -17,6 +17,7 @@ from ftquad_sim.rotors import RotorParams, saturate
 from ftquad_sim.vehicle import VehicleParams
 
 from .compiled import EngineError, resolve_engine
+from .coning import ConingSettings
 from .gains import Gains
 from .nominal_law import NominalLaw
 from .paths import Path
@@ -73,6 +74,7 @@ class PathFollower:
         size: number of vehicles N.
         fault_tolerant: if False the nominal law stays in charge after an announced fault
             (the baseline the seed improves on).
+        coning: the coning reference of the three-rotor laws (None: the seed's law exactly).
         engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
             reference code); default compiled when numba imports. Both give the same commands.
     """
@@ -90,15 +92,17 @@ class PathFollower:
         limits: SingularityLimits | None = None,
         fault_tolerant: bool = True,
         engine: str | None = None,
+        coning: ConingSettings | None = None,
     ):
         self.vehicle = vehicle
         self.path = path
         self.rotors = rotors
         self.period = float(control_period)
         self.fault_tolerant = fault_tolerant
+        self.coning = coning or ConingSettings()
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
         for rotor in (1, 2, 3, 4):
-            self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits)
+            self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits, self.coning)
         self.thrust = np.full(size, float(initial_thrust))
         self.thrust_rate = np.zeros(size)
         self.mode = np.zeros(size, dtype=np.int64)

@@ -163,6 +163,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("controller.tangential_poles", _DA, None, "Poles of the speed chain, 1/s (3 negative numbers)."),
     _p("controller.yaw_poles", _DA, None, "Poles of the yaw chain (nominal law), 1/s (2 negative numbers)."),
     _p("controller.yaw_reference", _D, None, "ψ reference of the nominal law, rad (default 0)."),
+    _p("controller.coning_bias", _D, None, "Thrust the rotor opposite the failed one holds on average (coning "
+       "reference of the three-rotor law), N (default 0: the seed's law exactly).", 0.0, 10.0, "in [0, 10]"),
+    _p("controller.coning_spin", _D, None, "|r| above which the full coning bias is used, rad/s (default 4).", 0.1,
+       100.0, "in [0.1, 100]"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -19,6 +19,7 @@ from ftquad_sim.plant import NoiseParams
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
 
+from .coning import ConingSettings
 from .gains import Gains
 from .paths import Path, PathError, path_from_params
 from .speed_profile import SpeedProfile, SpeedProfileError
@@ -188,6 +189,7 @@ class Scenario:
     initial_state: np.ndarray
     initial_thrust: float
     fault: FaultSpec
+    coning: ConingSettings = field(default_factory=ConingSettings)
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -243,6 +245,13 @@ class Scenario:
             min_normalized_det=_number(params, "controller.min_normalized_det", 1e-9, 0.0, 1.0),
         )
         check_rotor_limits(vehicle, rotors, fault, law)
+        try:
+            coning = ConingSettings(
+                bias=_number(params, "controller.coning_bias", 0.0, 0.0, 10.0),
+                full_spin=_number(params, "controller.coning_spin", 4.0, 0.1, 100.0),
+            )
+        except ParameterError as exc:
+            raise ScenarioError(str(exc)) from None
         return cls(
             vehicle=vehicle,
             rotors=rotors,
@@ -251,6 +260,7 @@ class Scenario:
             speed=speed,
             gains=gains,
             limits=limits,
+            coning=coning,
             initial_state=x0,
             initial_thrust=thrust_ratio * vehicle.hover_thrust,
             fault=fault,

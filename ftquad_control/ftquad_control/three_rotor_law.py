@@ -18,6 +18,7 @@ import numpy as np
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
+from .coning import ConingSettings, coning_reference
 from .gains import Gains
 from .paths import Path
 from .position_derivatives import position_derivatives
@@ -48,6 +49,10 @@ class ThreeRotorLaw:
         gains: closed-loop poles.
         failed_rotor: 1..4 (the seed's case is 2).
         limits: singularity thresholds.
+        coning: the coning reference (:mod:`coning`); None or a zero bias is the seed's law exactly.
+            With a bias δ > 0 the chains track the relaxed-hover orbit in which the rotor opposite
+            the failed one holds δ on average instead of the seed's 0 N (the thrust limit of a real
+            rotor); D and the drift are the seed's, only the auxiliary inputs change.
     """
 
     def __init__(
@@ -58,8 +63,10 @@ class ThreeRotorLaw:
         gains: Gains,
         failed_rotor: int = 2,
         limits: SingularityLimits | None = None,
+        coning: ConingSettings | None = None,
     ):
         self.vehicle = vehicle
+        self.coning = coning or ConingSettings()
         self.path = path
         self.speed = speed
         self.gains = gains
@@ -89,6 +96,9 @@ class ThreeRotorLaw:
         mu = np.stack([x[:, 2], omega @ self.mu2_normal], axis=1)
         psi_dot = (omega[:, 1] * np.sin(phi) + omega[:, 2] * np.cos(phi)) / np.cos(theta)
         mu_dot = np.stack([psi_dot, derivs.omega_dot_drift @ self.mu2_normal], axis=1)
+        reference = None
+        if self.coning.enabled:
+            reference = coning_reference(x, out.gradients, self.vehicle, self.failed_rotor, self.coning)
         return Linearization(
             xi=out.xi,
             eta=out.eta,
@@ -103,14 +113,24 @@ class ThreeRotorLaw:
             tube_margin=out.tube_margin,
             distance=out.distance,
             status=status,
+            reference=reference,
         )
 
     def auxiliary(self, lin: Linearization) -> np.ndarray:
-        """(v^ξ1, v^ξ2, v^η), shape (N, 3)."""
-        return np.concatenate(
-            [transversal_input(lin.xi, self.gains), tangential_input(lin.eta, self.speed, self.gains)[:, None]],
-            axis=1,
-        )
+        """(v^ξ1, v^ξ2, v^η), shape (N, 3).
+
+        With a coning reference ρ (N, 3, 5) the chains are driven to it: v^ξ_j = ρ_j⁽⁴⁾ − Σ k_i (ξ_j,i − ρ_j⁽ⁱ⁾)
+        and v^η = ρ_π⁽⁴⁾ + (the speed chain of η − ρ_π).
+        """
+        if lin.reference is None:
+            return np.concatenate(
+                [transversal_input(lin.xi, self.gains), tangential_input(lin.eta, self.speed, self.gains)[:, None]],
+                axis=1,
+            )
+        ref = lin.reference
+        v_xi = ref[:, :2, 4] + transversal_input(lin.xi - ref[:, :2, :4], self.gains)
+        v_eta = ref[:, 2, 4] + tangential_input(lin.eta - ref[:, 2, :4], self.speed, self.gains)
+        return np.concatenate([v_xi, v_eta[:, None]], axis=1)
 
     def control(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> LawOutput:
         """Feedback (16) at extended states x (N, 14); finite everywhere, see ``linearization.status``."""

@@ -140,6 +140,9 @@ class Linearization:
         tube_margin: (N,), 1 on the path.
         distance: transversal error |y − σ(λ*)|, m, (N,).
         status: per-state LawStatus flags, (N,) int.
+        reference: (N, 3, 5) the chains (α1, α2, π) are driven to, with their first four
+            derivatives (the coning orbit of the feasible three-rotor law, :mod:`coning`); None when
+            the law drives them to the path itself (the seed's law).
     """
 
     xi: np.ndarray
@@ -155,6 +158,7 @@ class Linearization:
     tube_margin: np.ndarray
     distance: np.ndarray
     status: np.ndarray
+    reference: np.ndarray | None = None
 
 
 @dataclass

@@ -29,11 +29,12 @@ _D, _DET, _LAM = np.s_[:, L.R_D:L.R_D + 16], np.s_[:, L.R_DET], np.s_[:, L.R_LAM
 _TUBE, _DIST = np.s_[:, L.R_TUBE], np.s_[:, L.R_DIST]
 _INPUTS = {True: np.s_[:, L.R_INPUTS:L.R_INPUTS + 4], False: np.s_[:, L.R_INPUTS:L.R_INPUTS + 3]}
 _WRENCH, _THRUSTS = np.s_[:, L.R_WRENCH:L.R_WRENCH + 4], np.s_[:, L.R_THRUSTS:L.R_THRUSTS + 4]
+_REF = np.s_[:, L.R_REF:L.R_REF + 15]
 _SQUARE = {True: np.s_[:, :4, :4], False: np.s_[:, :3, :3]}
 
 
 def linearization_from_record(rec: np.ndarray, status: np.ndarray, nominal: bool, input_names: tuple[str, ...],
-                              solved: bool = True) -> Linearization:
+                              solved: bool = True, coning: bool = False) -> Linearization:
     """The Linearization of kernel records rec (n, RECORD_SIZE) and status (n, 2), as views of rec; its
     status includes what the solve found (as after ``control``) when ``solved``, else that of ``linearize``."""
     n = rec.shape[0]
@@ -52,6 +53,7 @@ def linearization_from_record(rec: np.ndarray, status: np.ndarray, nominal: bool
         tube_margin=rec[_TUBE],
         distance=rec[_DIST],
         status=status[:, L.ST_STATUS if solved else L.ST_LINEARIZED],
+        reference=rec[_REF].reshape(n, 3, 5) if coning and not nominal else None,
     )
 
 
@@ -73,7 +75,8 @@ class CompiledLaw:
         self.mode = 0 if law.failed_rotor is None else int(law.failed_rotor)
         if self.mode:
             self.mu2_normal = law.mu2_normal
-        self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits)
+        self.coning = getattr(law, "coning", None)
+        self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits, self.coning)
         self._local = threading.local()
 
     def _run(self, x: np.ndarray, lam_guess) -> tuple[np.ndarray, np.ndarray]:
@@ -95,6 +98,10 @@ class CompiledLaw:
                   self._scratch())
         return rec, status
 
+    @property
+    def _coning_on(self) -> bool:
+        return self.coning is not None and self.coning.enabled
+
     def _scratch(self) -> np.ndarray:
         """This thread's scratch array (the kernel writes it; threads must not share one)."""
         W = getattr(self._local, "W", None)
@@ -104,12 +111,13 @@ class CompiledLaw:
 
     def linearize(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> Linearization:
         rec, status = self._run(x, lam_guess)
-        return linearization_from_record(rec, status, self.mode == 0, self.input_names, solved=False)
+        return linearization_from_record(rec, status, self.mode == 0, self.input_names, solved=False,
+                                         coning=self._coning_on)
 
     def control(self, x: np.ndarray, lam_guess: np.ndarray | None = None) -> LawOutput:
         rec, status = self._run(x, lam_guess)
         nominal = self.mode == 0
-        lin = linearization_from_record(rec, status, nominal, self.input_names)
+        lin = linearization_from_record(rec, status, nominal, self.input_names, coning=self._coning_on)
         return LawOutput(inputs=rec[_INPUTS[nominal]], wrench=rec[_WRENCH], rotor_thrusts=rec[_THRUSTS],
                          linearization=lin)
 
@@ -126,7 +134,8 @@ class CompiledFollowerCore:
 
     def __init__(self, follower):
         law = follower.laws[0]
-        self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits)
+        self.coning_on = follower.coning.enabled
+        self.data = law_data(law.vehicle, law.path, law.speed, law.gains, law.limits, follower.coning)
         self.period = float(follower.period)
         self.thrust_min = float(follower.rotors.thrust_min)
         self.thrust_max = float(follower.rotors.thrust_max)
@@ -200,10 +209,11 @@ class CompiledFollowerCore:
         """mode → (indices, Linearization), as FollowerCommand.linearizations."""
         first = int(mode[0])
         if mode.shape[0] == 1 or np.all(mode == first):  # the usual case: one law for every vehicle
-            lin = linearization_from_record(rec, status, first == 0, self.input_names[first])
+            lin = linearization_from_record(rec, status, first == 0, self.input_names[first], coning=self.coning_on)
             return {first: (np.arange(mode.shape[0]), lin)}
         out = {}
         for m in np.unique(mode):
             idx = np.flatnonzero(mode == m)
-            out[int(m)] = (idx, linearization_from_record(rec[idx], status[idx], m == 0, self.input_names[int(m)]))
+            out[int(m)] = (idx, linearization_from_record(rec[idx], status[idx], m == 0, self.input_names[int(m)],
+                                                          coning=self.coning_on))
         return out

@@ -194,7 +194,8 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
     """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
     a DiagnoserParams, default the defaults) detects instead of the injected fault."""
     follower = FollowerData(
-        law=law_data(scenario.vehicle, scenario.path, scenario.speed, scenario.gains, scenario.limits),
+        law=law_data(scenario.vehicle, scenario.path, scenario.speed, scenario.gains, scenario.limits,
+                     scenario.coning),
         period=float(scenario.control_period),
         thrust_min=float(scenario.rotors.thrust_min),
         thrust_max=float(scenario.rotors.thrust_max),

@@ -18,6 +18,7 @@ import sympy
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
+from ..coning import ConingSettings, bias_torque_direction
 from ..gains import Gains
 from ..paths import Path
 from ..speed_profile import SpeedProfile
@@ -50,9 +51,10 @@ class LawData(NamedTuple):
 
 
 def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gains,
-             limits: SingularityLimits | None = None) -> LawData:
+             limits: SingularityLimits | None = None, coning: ConingSettings | None = None) -> LawData:
     """Tables of both laws for every mode (raises TapeError for an unsupported path expression)."""
     limits = limits or SingularityLimits()
+    coning = coning or ConingSettings()
     pa = path_arrays(path)
     speed_tape = build_tape([sympy.sympify(speed.expr)], ["arc"])
     tapes = [pa.sigma, speed_tape] + ([pa.s, pa.ds] if pa.s is not None else [])
@@ -67,6 +69,7 @@ def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gai
     P[L.YAW_REF] = gains.yaw_reference
     P[[L.MIN_THRUST, L.MIN_COS, L.MIN_TUBE, L.MIN_DET]] = (limits.min_thrust_fraction, limits.min_cos,
                                                           limits.min_tube_margin, limits.min_normalized_det)
+    P[[L.CONE_BIAS, L.CONE_SPIN]] = coning.bias, coning.full_spin
     for index, value in pa.scalars.items():
         P[index] = value
     for index, vector in pa.vectors.items():
@@ -100,6 +103,7 @@ def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gai
         if mode:  # as ThreeRotorLaw.mu2_normal
             cols = tm.B / vehicle.inertia[:, None]
             row[L.M_MU2:L.M_MU2 + 3] = -vehicle.inertia[tm.input_indices[0]] * np.cross(cols[:, 0], cols[:, 1])
+            row[L.M_CONE:L.M_CONE + 2] = bias_torque_direction(vehicle, mode)
     return LawData(P, info, packed.code, packed.value, modes, pa.arc, pa.guess)
 
 
@@ -223,6 +227,40 @@ def tangential_input(law, eta, W):
 
 
 @kernel
+def coning_reference(law, md, x, grads, ref, offsets):
+    """coning.coning_reference for one state: the chains ρ (3, 5) into ref (15,), row-major."""
+    P = law.params
+    for j in range(15):
+        ref[j] = 0.0
+    r = x[5]
+    fade = min(1.0, (abs(r) / P[L.CONE_SPIN]) ** 8)
+    if fade == 0.0:
+        return
+    delta = P[L.CONE_BIAS] * fade
+    t0, t1 = delta * md[L.M_CONE], delta * md[L.M_CONE + 1]
+    kr = P[L.KR]
+    a12, a21 = (P[L.IZ] - P[L.IY]) * r, (P[L.IX] - P[L.IZ]) * r
+    det = kr * kr - a12 * a21
+    p_bar = (kr * t0 - a12 * t1) / det
+    q_bar = (kr * t1 - a21 * t0) / det
+    cx, cy = p_bar / r, q_bar / r
+    scale = -x[12] / (P[L.MASS] * (r * r + p_bar * p_bar + q_bar * q_bar))
+    c1, s1 = math.cos(x[0]), math.sin(x[0])
+    c2, s2 = math.cos(x[1]), math.sin(x[1])
+    c3, s3 = math.cos(x[2]), math.sin(x[2])
+    e1 = (c2 * c3, c2 * s3, -s2)  # R e1, R e2 (body x, y in the world)
+    e2 = (s1 * s2 * c3 - c1 * s3, s1 * s2 * s3 + c1 * c3, s1 * c2)
+    for k in range(5):
+        for i in range(3):
+            offsets[k, i] = scale * (e1[i] * cx + e2[i] * cy)
+        cx, cy = -cy, cx
+        scale *= r
+    for a in range(3):
+        for k in range(5):
+            ref[5 * a + k] = grads[a, 0] * offsets[k, 0] + grads[a, 1] * offsets[k, 1] + grads[a, 2] * offsets[k, 2]
+
+
+@kernel
 def wrap_angle(a):
     """Angle wrapped into [−π, π) (nominal_law.wrap_angle; numba's float % is numpy.mod)."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
@@ -311,10 +349,25 @@ def law_state(law, mode, raw, lam_guess, rec, status_out, W):
     # Auxiliary inputs v (transversal, tangential, yaw) and the right-hand side v − drift.
     rhs = W[L.W_RHS]
     kt = P[L.K_TRANS:L.K_TRANS + 4]
-    for j in range(2):
-        xi = rec[L.R_XI + 4 * j:L.R_XI + 4 * j + 4]
-        rhs[j] = -(xi[0] * kt[0] + xi[1] * kt[1] + xi[2] * kt[2] + xi[3] * kt[3])
-    rhs[2] = tangential_input(law, rec[L.R_ETA:L.R_ETA + 4], W)
+    ref = rec[L.R_REF:L.R_REF + 15]
+    if not nominal and P[L.CONE_BIAS] > 0.0:  # the coning orbit as the chains' reference (ThreeRotorLaw.auxiliary)
+        coning_reference(law, md, x, grads, ref, W[L.W_CONE_OFFSETS:L.W_CONE_OFFSETS + 5])
+        for j in range(2):
+            acc = ref[5 * j + 4]
+            for k in range(4):
+                acc -= (rec[L.R_XI + 4 * j + k] - ref[5 * j + k]) * kt[k]
+            rhs[j] = acc
+        eta_ref = W[L.W_ETA_REF]
+        for k in range(4):
+            eta_ref[k] = rec[L.R_ETA + k] - ref[10 + k]
+        rhs[2] = ref[14] + tangential_input(law, eta_ref[:4], W)
+    else:
+        for j in range(15):
+            ref[j] = 0.0
+        for j in range(2):
+            xi = rec[L.R_XI + 4 * j:L.R_XI + 4 * j + 4]
+            rhs[j] = -(xi[0] * kt[0] + xi[1] * kt[1] + xi[2] * kt[2] + xi[3] * kt[3])
+        rhs[2] = tangential_input(law, rec[L.R_ETA:L.R_ETA + 4], W)
     if nominal:
         rhs[3] = -P[L.K_YAW] * wrap_angle(x[2] - P[L.YAW_REF]) - P[L.K_YAW + 1] * psi_dot
     for j in range(m_rows):

@@ -23,7 +23,8 @@ AXIS = 26  # 3: reference axis of a derived normal frame
 ARC_OFFSET = 29
 GL_NODES = 30  # 8: Gauss–Legendre rule on [−1, 1]
 GL_WEIGHTS = 38  # 8
-PARAMS_SIZE = 46
+CONE_BIAS, CONE_SPIN = 46, 47  # ConingSettings: bias (N, 0 = the seed's law), full_spin (rad/s)
+PARAMS_SIZE = 48
 
 # --- int info I of a law (LawData.info) -----------------------------------------------------------
 SIGMA_START, SIGMA_STOP = 0, 1  # node range of the σ(λ) tape
@@ -44,7 +45,8 @@ M_B = 3  # 9: torque per unit input, 3×3 row-major, zero-padded columns
 M_K = 12  # number of torque inputs (3 nominal, 2 three-rotor)
 M_TFI = 13  # 16: rotor thrusts from (τf, w), 4×4 row-major, zero-padded
 M_MU2 = 29  # 3: μ2 = n·ω of a three-rotor law
-MODE_SIZE = 32
+M_CONE = 32  # 2: body torque (τp, τq) per N of coning bias (coning.bias_torque_direction)
+MODE_SIZE = 34
 
 # --- per-state record R (N, RECORD_SIZE): Linearization and LawOutput fields ----------------------
 R_XI = 0  # 8: ξ (2, 4)
@@ -58,7 +60,8 @@ R_DET, R_LAM, R_TUBE, R_DIST = 38, 39, 40, 41
 R_INPUTS = 42  # 4
 R_WRENCH = 46  # 4
 R_THRUSTS = 50  # 4
-RECORD_SIZE = 54
+R_REF = 54  # 15: coning reference chains (3, 5) of α1, α2, π (zeros without a bias)
+RECORD_SIZE = 69
 # status record (N, 2) int64
 ST_STATUS, ST_LINEARIZED = 0, 1  # after the solve (control) / before it (linearize)
 
@@ -74,7 +77,10 @@ COMMAND_SIZE = 21
 # --- scratch W (rows, SCRATCH_WIDTH), one per thread ---------------------------------------------
 SCRATCH_WIDTH = 16  # ≥ 14 (an extended state fits a row); jets use the first MAX_COEFFS columns
 # tape.py: temporaries of the composite opcodes (tan, tanh, atan, small integer powers, x**y)
-T_J = 0  # 2 rows (rows 2..9 are free)
+T_J = 0  # 2 rows
+# law_kernel.py coning reference: η − ρ_π and the orbit offsets δy⁽ᵏ⁾ (rows 2..9 are otherwise free)
+W_ETA_REF = 2
+W_CONE_OFFSETS = 3  # 5 rows (3 columns)
 # path_kernel.py
 W_INPUTS = 10  # 3: tape variables
 W_TABLE = 13  # 3: σ⁽ʲ⁾(λ0), row = coordinate, column = j
