@@ -283,10 +283,10 @@ def test_params_file_is_a_directory(tmp_path):
 def test_params_file_node_sections(tmp_path):
     """/** first, then the named node's own section overrides it."""
     f = tmp_path / "nodes.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    vehicle: {mass: 4.0}\n    a: 1\n"
-                 "plant:\n  ros__parameters:\n    vehicle: {mass: 5.0}\n")
-    assert load_params_file(f, node_name="plant") == {"vehicle.mass": 5.0, "a": 1}
-    assert load_params_file(f, node_name="controller") == {"vehicle.mass": 4.0, "a": 1}
+    f.write_text("/**:\n  ros__parameters:\n    vehicle: {mass: 4.0}\n    sim: {duration: 1}\n"
+                 "plant_simulator:\n  ros__parameters:\n    vehicle: {mass: 5.0}\n")
+    assert load_params_file(f, node_name="plant_simulator") == {"vehicle.mass": 5.0, "sim.duration": 1}
+    assert load_params_file(f, node_name="path_follower") == {"vehicle.mass": 4.0, "sim.duration": 1}
 
 
 # --- rotors, noise, plant ------------------------------------------------------------------------------

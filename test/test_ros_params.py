@@ -151,11 +151,10 @@ def test_inconsistent_recovery_time_is_rejected(ros, tmp_path):
         FaultManagerNode(cli_args=["--ros-args", "--params-file", params])
 
 
-def test_unknown_keys_are_warned_about(ros, tmp_path, capfd):
+def test_unknown_keys_are_refused(ros, tmp_path):
     params = rs.write_params(tmp_path, {"vehicle.mas": 4.0})
-    node = FaultManagerNode(cli_args=["--ros-args", "--params-file", params])
-    node.destroy_node()
-    assert "'vehicle.mas' is not an ftquad parameter" in capfd.readouterr().err
+    with pytest.raises(RosParameterError, match=r"unknown parameter vehicle\.mas \(did you mean vehicle\.mass\?\)"):
+        FaultManagerNode(cli_args=["--ros-args", "--params-file", params])
 
 
 def test_runtime_changes_are_validated_with_reasons(ros, tmp_path):

@@ -6,22 +6,22 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-import yaml
-
 __all__ = ["parse_overrides", "fail"]
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``["sim.duration=10", "path.type=circle"]`` → {"sim.duration": 10, "path.type": "circle"} (YAML values)."""
+    """``["sim.duration=1e6", "path.type=circle"]`` → ``{"sim.duration": 1000000.0, "path.type": "circle"}``.
+
+    Each value is read as ROS reads ``-p KEY:=VALUE`` (:func:`ftquad_control.scenario.parse_override`:
+    ``1e6`` is a double, ``[1, 2]`` an integer list); keys must be scenario parameters. Raises
+    ScenarioError (a ValueError) naming the item.
+    """
+    from .scenario import parse_override
+
     out: dict[str, Any] = {}
     for item in items or ():
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. --set sim.duration=10")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise ValueError(f"--set {item!r}: the value is not valid YAML") from None
+        key, value = parse_override(item)
+        out[key] = value
     return out
 
 

@@ -12,7 +12,8 @@ plus :class:`RosSettings` for the keys that only the ROS nodes read (lockstep, p
 * An integer where a double is expected (``mass: 4``) is accepted as that double; any other type
   mismatch, an out-of-range value or an inconsistent set is a :class:`RosParameterError` naming
   the parameter and the accepted range: nodes log it and exit with status 2.
-* Keys in the params file that no node knows are warned about (typos).
+* Keys in the params file that no ftquad node knows are errors (typos), with the closest known
+  key suggested; a value of the wrong type is an error naming the accepted type.
 * At runtime, a change is validated the same way and rejected with
   ``SetParametersResult(successful=False, reason=...)``; keys a node reads only at startup are
   rejected with a reason saying so.
@@ -40,6 +41,13 @@ __all__ = [
     "declare_parameters",
     "validate",
     "ANNOUNCE_MODES",
+    "CONTROL_NODES",
+    "BAG_NODES",
+    "FTQUAD_NODES",
+    "node_parameter_names",
+    "is_parameter_of",
+    "unknown_parameter",
+    "parameter_type_problem",
 ]
 
 ANNOUNCE_MODES = ("injected", "diagnosed")
@@ -203,6 +211,112 @@ PARAMS: tuple[ParamSpec, ...] = (
 )
 
 PARAM_BY_KEY: dict[str, ParamSpec] = {p.key: p for p in PARAMS}
+
+#: The nodes that declare :data:`PARAMS` (every scenario key).
+CONTROL_NODES = ("plant_simulator", "fault_manager", "path_follower")
+#: The bag tools (``ftquad_sim``): their parameters are the fields of RecorderConfig / PlayerConfig.
+BAG_NODES = ("bag_recorder", "bag_player")
+#: Every ftquad node a params file can configure, by node name (fully qualified: ``/`` + name).
+FTQUAD_NODES = CONTROL_NODES + BAG_NODES
+#: Parameters rclpy itself declares on (or accepts for) every node.
+ROS_BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+ROS_BUILTIN_PREFIXES = ("qos_overrides.",)
+
+_KIND_WORDS = {_D: "a double", _I: "an integer", _B: "a bool (true or false)", _S: "a string",
+               _DA: "a list of doubles", _SA: "a list of strings"}
+
+
+def node_parameter_names(node: str) -> frozenset[str]:
+    """The parameters ftquad node ``node`` (one of :data:`FTQUAD_NODES`) declares, rclpy's own included.
+
+    The single source: :data:`PARAMS` for the control nodes, the config dataclasses of the bag tools
+    (imported only when asked, since they import rclpy).
+    """
+    if node in CONTROL_NODES:
+        return frozenset(PARAM_BY_KEY) | ROS_BUILTIN_PARAMETERS
+    if node in BAG_NODES:
+        import dataclasses
+
+        try:
+            if node == "bag_recorder":
+                from ftquad_sim.bag_recorder_node import RecorderConfig as config
+            else:
+                from ftquad_sim.bag_player_node import PlayerConfig as config
+        except ImportError:  # no rclpy: the bag tools cannot run here, nothing to check against
+            return ROS_BUILTIN_PARAMETERS
+        return frozenset(f.name for f in dataclasses.fields(config)) | ROS_BUILTIN_PARAMETERS
+    raise KeyError(f"not an ftquad node: {node!r}")
+
+
+def is_parameter_of(key: str, node: str) -> bool:
+    """Whether ``node`` accepts parameter ``key``."""
+    return key in node_parameter_names(node) or key.startswith(ROS_BUILTIN_PREFIXES)
+
+
+def unknown_parameter(key: str, nodes: Iterable[str]) -> str | None:
+    """None if one of ``nodes`` accepts ``key``; else the message, with the closest known key.
+
+    ``unknown parameter controller.perod (did you mean controller.period?)``
+    """
+    import difflib
+
+    nodes = tuple(nodes)
+    if any(is_parameter_of(key, n) for n in nodes):
+        return None
+    shown = key if len(key) <= 100 else key[:100] + "..."
+    elsewhere = [n for n in FTQUAD_NODES if n not in nodes and is_parameter_of(key, n)]
+    if elsewhere:
+        return (f"unknown parameter {shown} for {', '.join(nodes)} (a parameter of {' and '.join(elsewhere)}: "
+                f"put it in a {elsewhere[0]}: section)")
+    names = sorted(set().union(*(node_parameter_names(n) for n in nodes))) if nodes else []
+    # difflib is quadratic in the lengths: no suggestion for a key far longer than any known one.
+    close = difflib.get_close_matches(key, names, n=1, cutoff=0.6) if len(key) <= 200 else []
+    if close:
+        return f"unknown parameter {shown} (did you mean {close[0]}?)"
+    return f"unknown parameter {shown} (not a parameter of {', '.join(nodes) or 'any ftquad node'})"
+
+
+def parameter_type_problem(key: str, value: Any) -> str | None:
+    """None if ``value`` (as ROS parsed it) has the type ``key``'s descriptor accepts, else the message.
+
+    An integer is accepted for a double (and an integer list for a double list), as the nodes accept
+    it (``mass: 4``). Unknown keys and None (not set) are not checked here.
+    """
+    from ftquad_sim.params_yaml import format_value, ros_type_name
+
+    spec = PARAM_BY_KEY.get(key)
+    if spec is None or value is None:
+        return None
+    number = (int, float)
+    if isinstance(value, (list, tuple)):
+        items = list(value)
+        ok = {
+            _DA: all(isinstance(v, number) and not isinstance(v, bool) for v in items),
+            _SA: all(isinstance(v, str) for v in items),
+        }.get(spec.kind, False)
+    else:
+        ok = {
+            _D: isinstance(value, number) and not isinstance(value, bool),
+            _I: isinstance(value, int) and not isinstance(value, bool),
+            _B: isinstance(value, bool),
+            _S: isinstance(value, str),
+        }.get(spec.kind, False)
+    if ok:
+        return None
+    try:
+        given = format_value(list(value) if isinstance(value, tuple) else value)
+    except ValueError:
+        given = repr(value)
+    if len(given) > 80:
+        given = given[:80] + "..."
+    hint = ""
+    if spec.kind == _I and isinstance(value, float) and math.isfinite(value) and value == int(value):
+        hint = f" (write {int(value)})"
+    elif isinstance(value, str) and spec.kind in (_D, _I, _B):
+        hint = " (a quoted value is a string: remove the quotes)"
+    accepted = f" ({spec.constraints})" if spec.constraints else ""
+    return f"{key}: expected {_KIND_WORDS[spec.kind]}{accepted}, got the {ros_type_name(value)} {given}{hint}"
+
 
 
 @dataclass(frozen=True)
@@ -429,17 +543,24 @@ class NodeParameters:
 def declare_parameters(node) -> dict[str, Any]:
     """Declare every key of :data:`PARAMS` on ``node``; return the flat dict of the set ones.
 
-    Warns about params-file keys no ftquad node knows. Raises RosParameterError for a value of
-    the wrong type or out of the descriptor's range.
+    Raises RosParameterError for a key no ftquad node knows (with the closest known key), a value
+    of the wrong type, or one out of the descriptor's range.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.parameter import Parameter
 
     overrides = getattr(node, "_parameter_overrides", {})
-    unknown = sorted(k for k in overrides if k not in PARAM_BY_KEY and k not in ("use_sim_time",)
-                     and not k.startswith(("qos_overrides.", "start_type_description_service")))
-    for key in unknown:
-        node.get_logger().warning(f"parameter {key!r} is not an ftquad parameter (typo?); ignored")
+    # The node cannot tell which section of a params file a key came from, and /** sections may
+    # carry the bag tools' keys: a key is refused when no ftquad node has it (the file readers of
+    # the command-line tools check each section against the nodes it names, see scenario.py).
+    for key in sorted(overrides):
+        problem = unknown_parameter(key, FTQUAD_NODES)
+        if problem is not None:
+            raise RosParameterError(problem)
+    for key in sorted(k for k in overrides if k in PARAM_BY_KEY):
+        problem = parameter_type_problem(key, _value(overrides[key]))
+        if problem is not None:
+            raise RosParameterError(problem)
     flat: dict[str, Any] = {}
     for spec in PARAMS:
         if spec.key in overrides:

@@ -1,12 +1,16 @@
 """Scenarios: the ROS 2 params files in ``config/`` read without ROS.
 
-A params file is standard ROS 2 YAML (``<node or /**>: {ros__parameters: {...}}``). Nested keys are
-flattened with dots exactly as ROS does (``vehicle: {mass: 4.4}`` is parameter ``vehicle.mass``), so
-the same file configures every node (``--ros-args --params-file``) and the headless runner.
+A params file is standard ROS 2 YAML (``<node or /**>: {ros__parameters: {...}}``), read here with
+the rules of ROS 2 Jazzy's own parser (:mod:`ftquad_sim.params_yaml`: ``3e-1`` is a double, ``y`` a
+bool, ``010`` the integer 8, nested keys joined with dots), so the same file means the same thing to
+every node (``--ros-args --params-file``), ``ftquad_run``, ``ftquad_headless``, ``ftquad_sweep`` and
+``ftquad_analyze``. Unknown keys and values of the wrong type are refused with the closest known key
+(:func:`check_params`); ``--set KEY=VALUE`` is read as ``-p KEY:=VALUE`` is (:func:`parse_override`).
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -14,7 +18,14 @@ from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
-import yaml
+from ftquad_sim.params_yaml import (
+    ParamsFile,
+    ParamsYamlError,
+    dump_params,
+    format_value,
+    parse_value_text,
+    read_params_file,
+)
 from ftquad_sim.plant import NoiseParams
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
@@ -26,7 +37,8 @@ from .speed_profile import SpeedProfile, SpeedProfileError
 from .transverse_feedback import SingularityLimits
 
 __all__ = ["ScenarioError", "Scenario", "FaultSpec", "check_rotor_limits", "load_params_file", "flatten_params",
-           "CONFIG_DIR"]
+           "CONFIG_DIR", "read_params", "check_params", "node_view", "check_overrides", "parse_override",
+           "effective_params_text"]
 
 def _config_dir() -> FilePath:
     """The repository's config/ (source or editable install), else the installed share/ftquad_control/config."""
@@ -65,39 +77,148 @@ def flatten_params(tree: Mapping, prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def load_params_file(path: str | FilePath, node_name: str | None = None) -> dict[str, Any]:
-    """Parameters of a ROS 2 params file, flattened; ``/**`` sections first, then ``node_name``'s.
+def read_params(path: str | FilePath) -> ParamsFile:
+    """Parse a params file exactly as ROS 2 Jazzy does (:mod:`ftquad_sim.params_yaml`), without checks.
 
-    Raises ScenarioError for a missing file, malformed YAML, or a file without ``ros__parameters``.
+    Raises ScenarioError naming the file for a missing or unreadable file, malformed YAML, what
+    ROS refuses (aliases, mixed-type arrays, ...) and the size limits.
     """
     path = FilePath(path)
     try:
-        text = path.read_text()
+        parsed = read_params_file(path)
     except FileNotFoundError:
         raise ScenarioError(f"params file {str(path)!r} does not exist") from None
     except OSError as exc:
-        raise ScenarioError(f"params file {str(path)!r} cannot be read: {exc.strerror}") from None
+        raise ScenarioError(f"params file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    except ParamsYamlError as exc:
+        where = f"params file {str(path)!r}" + ("" if exc.line is None else f", line {exc.line}")
+        raise ScenarioError(f"{where}: {exc.problem}") from None
+    if not parsed.sections:
+        raise ScenarioError(f"params file {str(path)!r}: no node section with ros__parameters "
+                            "(expected /**: ros__parameters: ...)")
+    return parsed
+
+
+def check_params(parsed: ParamsFile) -> None:
+    """Refuse sections that configure no ftquad node, unknown keys and values of the wrong type.
+
+    A named section (``path_follower:``) is checked against that node's parameters, a wildcard one
+    (``/**``) against those of every ftquad node it reaches. Raises ScenarioError naming the file,
+    the line and the key, with the closest known key for a typo.
+    """
+    from .ros_params import CONTROL_NODES, FTQUAD_NODES, parameter_type_problem, unknown_parameter
+
+    where = f"params file {parsed.source!r}"
+    for section in parsed.sections:
+        nodes = [n for n in FTQUAD_NODES if section.applies_to("/" + n)]
+        if not nodes:
+            close = difflib.get_close_matches(section.name.strip("/"), FTQUAD_NODES, n=1)
+            hint = f"did you mean {close[0]}?" if close else f"ftquad nodes: {', '.join(FTQUAD_NODES)}, or /**"
+            raise ScenarioError(f"{where}, line {section.line}: section {section.name!r} configures no ftquad node "
+                                f"({hint})")
+        for key, value in section.params.items():
+            problem = unknown_parameter(key, nodes)
+            if problem is None and any(n in CONTROL_NODES for n in nodes):
+                problem = parameter_type_problem(key, value)
+            if problem is not None:
+                raise ScenarioError(f"{where}, line {section.lines[key]}: {problem}")
+
+
+def node_view(parsed: ParamsFile, node_name: str | None = None) -> dict[str, Any]:
+    """The flat parameters node ``node_name`` gets from ``parsed`` (not-set ones left out).
+
+    ``node_name=None``: the scenario, i.e. what the three control nodes get, which must be the same
+    for all three (one scenario is flown); otherwise ScenarioError names the first differing key.
+    """
+    from .ros_params import CONTROL_NODES
+
+    if node_name is not None:
+        view = parsed.for_node("/" + node_name.strip("/"))
+    else:
+        views = {n: parsed.for_node("/" + n) for n in CONTROL_NODES}
+        view = views[CONTROL_NODES[0]]
+        for other in CONTROL_NODES[1:]:
+            if views[other] != view:
+                keys = sorted(set(view) | set(views[other]))
+                key = next(k for k in keys if view.get(k, _MISSING) is not views[other].get(k, _MISSING)
+                           and view.get(k, _MISSING) != views[other].get(k, _MISSING))
+                raise ScenarioError(
+                    f"params file {parsed.source!r}: {key} is {_shown(view.get(key, _MISSING))} for "
+                    f"{CONTROL_NODES[0]} but {_shown(views[other].get(key, _MISSING))} for {other}; the nodes fly "
+                    "one scenario: set it once, under /**")
+    return {k: v for k, v in view.items() if v is not None}
+
+
+_MISSING = object()
+
+
+def _shown(value: Any) -> str:
+    return "not set" if value is _MISSING or value is None else format_value(value)
+
+
+def load_params_file(path: str | FilePath, node_name: str | None = None) -> dict[str, Any]:
+    """The flat parameters of a ROS 2 params file, read as ``--params-file`` reads them, checked.
+
+    ``node_name``: what that node gets (its matching sections, wildcards included, later ones
+    winning); None: the scenario the three control nodes share. Raises ScenarioError for anything
+    :func:`read_params` or :func:`check_params` refuses.
+    """
+    parsed = read_params(path)
+    check_params(parsed)
+    return node_view(parsed, node_name)
+
+
+def check_overrides(overrides: Mapping[str, Any], what: str = "--set") -> None:
+    """Refuse override keys that are not scenario parameters (``--set``, ``Scenario.from_file``)."""
+    from .ros_params import CONTROL_NODES, parameter_type_problem, unknown_parameter
+
+    for key, value in overrides.items():
+        problem = unknown_parameter(key, CONTROL_NODES) or parameter_type_problem(key, value)
+        if problem is not None:
+            raise ScenarioError(f"{what}: {problem}")
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``"sim.duration=1e6"`` → ``("sim.duration", 1000000.0)``: the value read as ``-p name:=value`` is.
+
+    Raises ScenarioError for a malformed item, an unknown key (with the closest known one), a
+    value ROS would refuse or one of the wrong type.
+    """
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError(f"--set {_short(item)}: expected KEY=VALUE, e.g. --set sim.duration=10")
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", exc)
-        raise ScenarioError(f"params file {str(path)!r}: malformed YAML{where}: {problem}") from None
-    if not isinstance(data, Mapping):
-        raise ScenarioError(f"params file {str(path)!r}: expected a mapping of node names to ros__parameters")
-    params: dict[str, Any] = {}
-    sections = [k for k in data if k in ("/**", "**")] + [k for k in data if node_name and k.strip("/") == node_name]
-    if not sections:
-        sections = list(data)
-    for key in sections:
-        body = data[key]
-        if not isinstance(body, Mapping) or "ros__parameters" not in body:
-            raise ScenarioError(f"params file {str(path)!r}: section {key!r} has no 'ros__parameters' mapping")
-        if not isinstance(body["ros__parameters"], Mapping):
-            raise ScenarioError(f"params file {str(path)!r}: {key}.ros__parameters must be a mapping")
-        params.update(flatten_params(body["ros__parameters"]))
-    return params
+        value = parse_value_text(text)
+    except ParamsYamlError as exc:
+        raise ScenarioError(f"--set {_short(key)}: {exc}") from None
+    check_overrides({key: value})
+    return key, value
+
+
+def _short(text: str, limit: int = 100) -> str:
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
+
+
+def effective_params_text(path: str | FilePath, overrides: Mapping[str, Any]) -> str:
+    """The params file ``path`` with ``overrides`` applied for every node, as text ROS reads identically.
+
+    Each section is kept (in order, with flat keys); an overridden key is removed from every
+    section and set once in the first ``/**`` section (added at the end if there is none), so it
+    holds for every node whatever the section order. Values are written so that ROS's parser
+    gives back the same types and values (:func:`ftquad_sim.params_yaml.format_value`).
+    """
+    parsed = read_params(path)
+    check_params(parsed)
+    check_overrides(overrides)
+    sections = [(sec.name, {k: v for k, v in sec.params.items() if k not in overrides}) for sec in parsed.sections]
+    names = [name for name, _ in sections]
+    if "/**" not in names:
+        sections.append(("/**", {}))
+        names.append("/**")
+    sections[names.index("/**")][1].update(overrides)
+    header = f"{FilePath(path).name} as run, with overrides: {', '.join(overrides) or 'none'}"
+    return dump_params(sections, header=header)
 
 
 def _number(params: Mapping, key: str, default: float, lo: float = -math.inf, hi: float = math.inf,
@@ -278,5 +399,6 @@ class Scenario:
     def from_file(cls, path: str | FilePath, overrides: Mapping | None = None) -> Scenario:
         params = load_params_file(path)
         if overrides:
+            check_overrides(overrides, what="override")
             params.update(overrides)
         return cls.from_params(params, name=FilePath(path).stem)

@@ -43,7 +43,6 @@ from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
-import yaml
 from ftquad_sim.bag_writer import BagWriterError
 
 from .cli_common import fail, parse_overrides
@@ -52,7 +51,7 @@ from .metrics import format_metrics_table, run_metrics
 from .output_paths import OutputError, check_file, check_folder, write_text
 from .ros_params import RosParameterError, validate
 from .run_report import expected_hover_yaw_rate
-from .scenario import CONFIG_DIR, ScenarioError, load_params_file
+from .scenario import CONFIG_DIR, ScenarioError, effective_params_text, load_params_file
 
 __all__ = ["main", "run_scenario", "RosRun", "ProcessControl", "NODE_MODULES", "RECORDER_MODULE",
            "EQUALITY_TOLERANCE"]
@@ -196,22 +195,12 @@ def _make_collector():
 
 # --- helpers ----------------------------------------------------------------------------------
 
-def _set_nested(tree: dict, key: str, value) -> None:
-    parts = key.split(".")
-    for part in parts[:-1]:
-        tree = tree.setdefault(part, {})
-    tree[parts[-1]] = value
-
-
 def effective_params_file(params_file: str, overrides: dict, directory: str) -> str:
-    """A params file with the overrides applied under ``/**`` (or the original file if none)."""
+    """A params file with the overrides applied for every node, written so ROS reads the same values
+    (``3e-1`` stays a double: see :func:`ftquad_control.scenario.effective_params_text`)."""
     forced = {"sim.autostart": False}
-    data = yaml.safe_load(FilePath(params_file).read_text()) or {}
-    section = data.setdefault("/**", {}).setdefault("ros__parameters", {})
-    for key, value in {**overrides, **forced}.items():
-        _set_nested(section, key, value)
     out = FilePath(directory) / FilePath(params_file).name
-    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    out.write_text(effective_params_text(params_file, {**overrides, **forced}))
     return str(out)
 
 

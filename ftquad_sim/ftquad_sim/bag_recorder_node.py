@@ -45,7 +45,6 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-import yaml
 from ftquad_msgs_py.node_main import run_node
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
@@ -55,6 +54,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag_writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
+from .params_yaml import dump_params
 
 __all__ = ["BagRecorder", "RecorderConfig", "select_topic", "adapt_request_qos", "import_message_type", "main"]
 
@@ -235,17 +235,10 @@ class BagRecorder(Node):
         own = {f.name for f in dataclasses.fields(RecorderConfig)} | {"use_sim_time"}
         foreign = {name: _plain(p.value) for name, p in overrides.items() if name not in own}
         if foreign:
-            tree: dict[str, Any] = {}
-            for name, value in sorted(foreign.items()):
-                node = tree
-                *parents, leaf = name.split(".")
-                for part in parents:
-                    node = node.setdefault(part, {})
-                    if not isinstance(node, dict):
-                        break
-                else:
-                    node[leaf] = value
-            text = yaml.safe_dump({"/**": {"ros__parameters": tree}}, sort_keys=False)
+            # Written with ROS's scalar rules (params_yaml), so a string "y" or "3e-1" stays a string
+            # and a double a double when the file is read back (ftquad_analyze, --params-file).
+            text = dump_params([("/**", dict(sorted(foreign.items())))],
+                               header="parameters the recorder was given that are not its own")
             self.bag.add_attachment("ros_parameters.yaml", text.encode(), "application/yaml")
         for path in self.config.params_files:
             with open(path, "rb") as f:
