@@ -122,7 +122,7 @@ class ThreeRotorLaw:
         With a coning reference ρ (N, 3, 5) the chains are driven to it: v^ξ_j = ρ_j⁽⁴⁾ − Σ k_i (ξ_j,i − ρ_j⁽ⁱ⁾)
         and v^η = ρ_π⁽⁴⁾ + (the speed chain of η − ρ_π).
         """
-        if lin.reference is None:
+        if lin.reference is None or not np.any(lin.reference):  # the seed's law, bit for bit
             return np.concatenate(
                 [transversal_input(lin.xi, self.gains), tangential_input(lin.eta, self.speed, self.gains)[:, None]],
                 axis=1,
