@@ -23,7 +23,14 @@ import numpy as np
 import sympy
 from scipy.optimize import minimize_scalar
 
-from .expressions import ExpressionError, compile_expression, compile_vector, parse_expression
+from .expressions import (
+    ExpressionError,
+    compile_expression,
+    compile_vector,
+    derivative_table,
+    parse_expression,
+    tree_size,
+)
 from .jets import Jet, _cauchy, sqrt
 
 __all__ = ["PathError", "Path", "PathEvaluation", "path_from_params", "PATH_TYPES"]
@@ -42,6 +49,28 @@ def _looks_constant(fn: Callable, lambda_range: tuple[float, float], samples: in
     if not np.all(np.isfinite(values)):
         return False
     return bool(np.ptp(values) <= 1e-12 * max(1.0, float(np.max(np.abs(values)))))
+
+#: Largest |σ′|² (sympy tree nodes) handed to sympy.simplify; beyond, constancy is settled numerically.
+SIMPLIFY_MAX_NODES = 120
+
+
+def _numeric_constant(expr: sympy.Expr, lam: sympy.Symbol, lambda_range: tuple[float, float]) -> sympy.Expr:
+    """``expr`` as a constant if it evaluates to one value (to 30 digits) at five points of the
+    range with 50-digit arithmetic, else ``expr`` unchanged. Bounded: five evaluations of an
+    expression whose size derivative_table bounded."""
+    lo, hi = lambda_range
+    points = [lo + (hi - lo) * f for f in (0.0917, 0.2843, 0.5, 0.7311, 0.9613)]
+    try:
+        values = [sympy.N(expr.subs(lam, sympy.Float(p, 50)), 50) for p in points]
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        return expr
+    if not all(v.is_real and v.is_finite for v in values):
+        return expr
+    scale = max(abs(v) for v in values)
+    if all(abs(v - values[0]) <= sympy.Float("1e-30") * max(scale, 1) for v in values):
+        return sympy.Float(values[0], 50)
+    return expr
+
 
 class PathError(ValueError):
     """Invalid path parameters; the message names the parameter and what is accepted."""
@@ -108,24 +137,30 @@ class Path:
             self.lambda_range = (lo, hi)
         lam = sympy.Symbol(LAMBDA, real=True)
         self.sigma_expr = [sympy.sympify(e) for e in sigma]
-        d1 = [sympy.diff(e, lam) for e in self.sigma_expr]
-        d2 = [sympy.diff(e, lam) for e in d1]
+        # σ⁽ʲ⁾ for j = 0..MAX_ORDER+1: the Taylor coefficients of σ and σ′ at λ*, from which the
+        # closest-point jet is composed (one call per evaluation instead of one per order). Each
+        # order can multiply an expression's size: derivative_table refuses a σ whose table would
+        # exceed its budget before sympy is asked for it.
+        try:
+            table = derivative_table(self.sigma_expr, lam, MAX_ORDER + 1, "path.sigma")
+        except ExpressionError as exc:
+            raise PathError(str(exc)) from None
+        d1, d2 = table[1], table[2]
         self._sigma = compile_vector(self.sigma_expr, [LAMBDA])
         self._dsigma = compile_vector(d1, [LAMBDA])
         self._ddsigma = compile_vector(d2, [LAMBDA])
         self._sigma_all = compile_vector(self.sigma_expr + d1 + d2, [LAMBDA])
-        # σ⁽ʲ⁾ for j = 0..MAX_ORDER+1: the Taylor coefficients of σ and σ′ at λ*, from which the
-        # closest-point jet is composed (one call per evaluation instead of one per order).
-        table = [self.sigma_expr, d1, d2]
-        while len(table) < MAX_ORDER + 2:
-            table.append([sympy.diff(e, lam) for e in table[-1]])
         self._table_len = len(table)
         self._sigma_table = compile_vector([e for row in table for e in row], [LAMBDA])
         speed_sq = sum(e**2 for e in d1)
-        # sympy.simplify can take minutes on a long user expression: it is only asked to prove
-        # |σ′|² constant when samples along the range say it is.
+        # sympy.simplify can take minutes on a long user expression (7 s for 430 nodes of
+        # trigonometric identities): it is only asked to prove |σ′|² constant when samples along the
+        # range say it is, and only for a small expression; a larger one is settled numerically.
         if _looks_constant(compile_expression(speed_sq, [LAMBDA]), self.lambda_range):
-            speed_sq = sympy.simplify(speed_sq)
+            if tree_size(speed_sq) <= SIMPLIFY_MAX_NODES:
+                speed_sq = sympy.simplify(speed_sq)
+            if speed_sq.free_symbols:
+                speed_sq = _numeric_constant(speed_sq, lam, self.lambda_range)
         self.unit_scale: float | None = None  # |σ′| when it is constant
         if not speed_sq.free_symbols:
             value = float(speed_sq)
@@ -141,7 +176,12 @@ class Path:
                 raise PathError(f"path.s: need exactly 2 expressions, got {len(s)}")
             self._s = [compile_expression(e, POSITION) for e in self.s_expr]
             ys = [sympy.Symbol(n, real=True) for n in POSITION]
-            self._ds = compile_vector([sympy.diff(e, v) for e in self.s_expr for v in ys], POSITION)
+            try:
+                grads = [derivative_table([e], v, 1, f"path.s[{i}]")[1][0]
+                         for i, e in enumerate(self.s_expr) for v in ys]
+            except ExpressionError as exc:
+                raise PathError(str(exc)) from None
+            self._ds = compile_vector(grads, POSITION)
             self._check_s_on_curve()
         else:
             axis = np.asarray(reference_axis, dtype=float)

@@ -313,8 +313,10 @@ def parameter_type_problem(key: str, value: Any) -> str | None:
     if spec.kind == _I and isinstance(value, float) and math.isfinite(value) and value == int(value):
         hint = f" (write {int(value)})"
     elif isinstance(value, str) and spec.kind in (_D, _I, _B):
-        hint = " (a quoted value is a string: remove the quotes)"
-    accepted = f" ({spec.constraints})" if spec.constraints else ""
+        hint = (" (ROS reads it as a string: it is quoted, or not a number ROS reads, e.g. beyond the double "
+                "range ±1.8e308)")
+    constraints = spec.constraints
+    accepted = "" if not constraints else f" in {constraints}" if constraints[0] in "([" else f" ({constraints})"
     return f"{key}: expected {_KIND_WORDS[spec.kind]}{accepted}, got the {ros_type_name(value)} {given}{hint}"
 
 

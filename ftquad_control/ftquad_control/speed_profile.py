@@ -8,7 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 import sympy
 
-from .expressions import ExpressionError, compile_expression, parse_expression
+from .expressions import ExpressionError, compile_expression, derivative_table, parse_expression
 
 __all__ = ["SpeedProfile", "SpeedProfileError"]
 
@@ -31,9 +31,7 @@ class SpeedProfile:
         expr = sympy.sympify(expression)
         self.expr = expr
         self.constant: float | None = float(expr) if not expr.free_symbols else None
-        derivs = [expr]
-        for _ in range(3):
-            derivs.append(sympy.diff(derivs[-1], arc))
+        derivs = [row[0] for row in derivative_table([expr], arc, 3, "speed.expression")]
         self._fns = [compile_expression(e, [ARC]) for e in derivs]
 
     def derivatives(self, arc_length: np.ndarray) -> np.ndarray:
@@ -52,8 +50,7 @@ class SpeedProfile:
             return cls(float(value))
         if kind == "expression":
             try:
-                expr = parse_expression(params.get("speed.expression"), [ARC], "speed.expression")
+                return cls(parse_expression(params.get("speed.expression"), [ARC], "speed.expression"))
             except ExpressionError as exc:
                 raise SpeedProfileError(str(exc)) from None
-            return cls(expr)
         raise SpeedProfileError(f"speed.profile: unknown profile {kind!r}; accepted: constant, expression")
