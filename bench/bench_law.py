@@ -75,6 +75,33 @@ def main() -> None:
         t_ref, _ = best_time(lambda xs=xs, guess=guess: law.control(xs, guess), repeats=3, min_time=0.3)
         print(f"  {n:6d} {n / t_fast:14.4g} {n / t_ref:14.4g} {t_ref / t_fast:8.1f}×")
         figure(f"batched three-rotor law, N = {n}", n / t_fast, "states/s", reproduce=command("bench_law.py"))
+    coning_cost()
+
+
+def coning_cost() -> None:
+    """The feasible law (coning reference) against the seed's law at spinning states of paper_limited.yaml."""
+    limited = Scenario.from_file(CONFIG_DIR / "paper_limited.yaml")
+    result = simulate(limited, duration=30.0)
+    k = np.linspace(len(result.time) // 2, len(result.time) - 1, 64).astype(int)
+    x = np.zeros((64, 14))
+    x[:, :12] = result.state[k, 0]
+    x[:, 12] = result.wrench[k, 0, 0]
+    lam = result.lam[k, 0]
+    v, sp, g, lim = limited.vehicle, limited.speed, limited.gains, limited.limits
+    seed = CompiledLaw(ThreeRotorLaw(v, limited.path, sp, g, 2, lim))
+    feasible = CompiledLaw(ThreeRotorLaw(v, limited.path, sp, g, 2, lim, coning=limited.coning))
+    times = {"seed": [], "coning": []}
+    for i in range(5):  # interleaved, best of each
+        for name, law in (("seed", seed), ("coning", feasible)):
+            state, guess = x[i:i + 1], lam[i:i + 1]
+            t, _ = best_time(lambda law=law, state=state, guess=guess: law.control(state, guess))
+            times[name].append(t)
+    t_seed, t_coning = min(times["seed"]), min(times["coning"])
+    print("\nFeasible three-rotor law (coning reference, bias 0.5 N) vs the seed's law, compiled, one state, "
+          "spinning states of paper_limited.yaml:")
+    print(f"  seed {t_seed * 1e6:.2f} µs, coning {t_coning * 1e6:.2f} µs per call: {t_coning / t_seed:.3f}×")
+    figure("coning law cost relative to the seed's law", t_coning / t_seed, "×", "≤ 2×", t_coning / t_seed <= 2.0,
+           command("bench_law.py"))
 
 
 if __name__ == "__main__":
