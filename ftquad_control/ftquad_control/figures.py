@@ -38,6 +38,8 @@ class FigureData:
         path_points: (M, 3) samples of the desired curve, m.
         fault_time, switch_time: s or None.
         expected_yaw_rate: d m g / k_r, rad/s, or None.
+        thrust_limits: (thrust_min, thrust_max) of the rotors, N, drawn on the thrust plot (None or
+            ±inf: unbounded).
         title: scenario name.
     """
 
@@ -53,6 +55,7 @@ class FigureData:
     fault_time: float | None = None
     switch_time: float | None = None
     expected_yaw_rate: float | None = None
+    thrust_limits: tuple[float, float] | None = None
     title: str = ""
 
 
@@ -133,9 +136,12 @@ def rotor_thrusts(data: FigureData, out_dir: FilePath) -> FilePath:
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for i in range(4):
         ax.plot(data.time, data.rotor_thrust[:, i], label=f"M{i + 1}")
+    for limit in data.thrust_limits or ():
+        if np.isfinite(limit):
+            ax.axhline(limit, color="k", linestyle="--", linewidth=0.8)
     _events(ax, data)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("rotor thrust (N)")
+    ax.set_ylabel("rotor thrust (N)" + (" (dashed: limits)" if data.thrust_limits else ""))
     ax.set_title(f"Rotor thrusts {data.title}")
     ax.legend(ncol=4)
     ax.grid(alpha=0.3)

@@ -15,6 +15,7 @@ METRIC_KEYS = (
     "duration_s",
     "transversal_error_final_m",
     "transversal_error_max_last_third_m",
+    "transversal_error_max_after_fault_m",
     "speed_mean_last_third_mps",
     "speed_error_rms_last_third_mps",
     "yaw_rate_max_abs_radps",
@@ -57,6 +58,9 @@ def run_metrics(
 ) -> dict[str, Any]:
     """Metrics of one vehicle's run from its histories (all (T,) or (T, 4) arrays).
 
+    ``transversal_error_max_after_fault_m`` is the largest transversal error from the fault time on
+    (the post-failure excursion; None without a fault).
+
     "Last third" is the final third of the run's duration; speed error is against the desired
     speed at the same samples. ``detection_latency_s`` is the time from the fault to the switch of
     law (s; what the controller experienced, whatever announced the fault);
@@ -72,11 +76,16 @@ def run_metrics(
     if not np.any(last):
         last = np.ones_like(time, dtype=bool)
     speed_err = speed[last] - desired_speed[last]
+    after_fault = None
+    if fault_rotor and fault_time is not None and np.isfinite(fault_time):
+        since = time >= fault_time - 1e-9 * (1.0 + abs(fault_time))
+        after_fault = float(np.max(distance[since])) if np.any(since) else None
     return {
         "exit_status": exit_status,
         "duration_s": t_end,
         "transversal_error_final_m": float(distance[-1]),
         "transversal_error_max_last_third_m": float(np.max(distance[last])),
+        "transversal_error_max_after_fault_m": after_fault,
         "speed_mean_last_third_mps": float(np.mean(speed[last])),
         "speed_error_rms_last_third_mps": float(np.sqrt(np.mean(speed_err**2))),
         "yaw_rate_max_abs_radps": float(np.max(np.abs(yaw_rate))),

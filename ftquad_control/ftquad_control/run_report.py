@@ -76,6 +76,7 @@ def result_figures(result: RunResult, out_dir: str | FilePath, vehicle: int = 0)
         fault_time=float(result.fault_time[i]),
         switch_time=float(result.switch_time[i]),
         expected_yaw_rate=expected_hover_yaw_rate(sc),
+        thrust_limits=(sc.rotors.thrust_min, sc.rotors.thrust_max) if sc.rotors.bounded else None,
         title=f"({sc.name})",
     )
     return write_figures(data, out_dir)
