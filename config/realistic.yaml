@@ -1,5 +1,9 @@
 # Realistic actuators: the mid-flight fault of midflight_fault.yaml with rotor thrust limited to
-# [0, f_max] and first-order motor lag. The laws do not model either: this shows what is lost.
+# [0, f_max] and first-order motor lag, flown by the coning law with the motor-lag lead. With the
+# fault announced 50 ms after it happens (fault.detection_delay below) the vehicle is still lost;
+# announced by the residual diagnoser (--set diagnoser.announce=diagnosed, 14 ms) it recovers.
+# The seed's law (coning_bias: 0, lag_compensation: false) is lost either way. See
+# docs/feasible_control.md.
 #
 # A standard ROS 2 params file: every ftquad node takes it with
 #   --ros-args --params-file config/paper.yaml
@@ -61,6 +65,9 @@
       tangential_poles: [-1.5, -2.0, -2.5]
       yaw_poles: [-2.0, -3.0]
       yaw_reference: 0.0
+      coning_bias: 0.5            # N: the coning law (0: the seed's law exactly), docs/feasible_control.md
+      coning_spin: 4.0            # rad/s: full bias above this spin rate
+      lag_compensation: true      # lead the rotor commands by rotors.time_constant
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s

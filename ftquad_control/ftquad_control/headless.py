@@ -133,6 +133,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         fault_tolerant=scenario.law == "fault_tolerant",
         engine=scenario_engine(scenario, engine),
         coning=scenario.coning,
+        lag_compensation=scenario.lag_compensation,
     )
 
 

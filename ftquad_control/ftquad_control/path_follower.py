@@ -75,6 +75,9 @@ class PathFollower:
         fault_tolerant: if False the nominal law stays in charge after an announced fault
             (the baseline the seed improves on).
         coning: the coning reference of the three-rotor laws (None: the seed's law exactly).
+        lag_compensation: command f + (τ_m/T)(f − f_prev) instead of f, with τ_m the rotors' motor
+            time constant: the lead that cancels a first-order lag for commands smooth over T (then
+            clipped to the limits like any command). False: the laws' thrusts as they are.
         engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
             reference code); default compiled when numba imports. Both give the same commands.
     """
@@ -93,6 +96,7 @@ class PathFollower:
         fault_tolerant: bool = True,
         engine: str | None = None,
         coning: ConingSettings | None = None,
+        lag_compensation: bool = False,
     ):
         self.vehicle = vehicle
         self.path = path
@@ -100,6 +104,8 @@ class PathFollower:
         self.period = float(control_period)
         self.fault_tolerant = fault_tolerant
         self.coning = coning or ConingSettings()
+        self.lead = rotors.time_constant / self.period if lag_compensation else 0.0
+        self.thrust_prev = np.full((size, 4), np.nan)  # the lead's previous period thrusts, N (NaN: none)
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
         for rotor in (1, 2, 3, 4):
             self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits, self.coning)
@@ -180,6 +186,10 @@ class PathFollower:
             lins[int(mode)] = (idx, lin)
         # Never command beyond the rotor limits, never command a non-finite thrust.
         thrusts = np.nan_to_num(thrusts, nan=0.0, posinf=0.0, neginf=0.0)
+        if self.lead > 0.0:
+            previous = self.thrust_prev
+            self.thrust_prev = thrusts.copy()
+            thrusts = np.where(np.isfinite(previous), thrusts + self.lead * (thrusts - previous), thrusts)
         thrusts, saturated = saturate(thrusts, self.rotors)
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
         yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)

@@ -175,6 +175,8 @@ PARAMS: tuple[ParamSpec, ...] = (
        "reference of the three-rotor law), N (default 0: the seed's law exactly).", 0.0, 10.0, "in [0, 10]"),
     _p("controller.coning_spin", _D, None, "|r| above which the full coning bias is used, rad/s (default 4).", 0.1,
        100.0, "in [0.1, 100]"),
+    _p("controller.lag_compensation", _B, None, "Lead the rotor commands by the motor lag rotors.time_constant "
+       "(default false)."),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -311,6 +311,7 @@ class Scenario:
     initial_thrust: float
     fault: FaultSpec
     coning: ConingSettings = field(default_factory=ConingSettings)
+    lag_compensation: bool = False
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -373,6 +374,9 @@ class Scenario:
             )
         except ParameterError as exc:
             raise ScenarioError(str(exc)) from None
+        lag_compensation = params.get("controller.lag_compensation", False)
+        if not isinstance(lag_compensation, bool):
+            raise ScenarioError(f"controller.lag_compensation: expected true or false, got {lag_compensation!r}")
         return cls(
             vehicle=vehicle,
             rotors=rotors,
@@ -382,6 +386,7 @@ class Scenario:
             gains=gains,
             limits=limits,
             coning=coning,
+            lag_compensation=lag_compensation,
             initial_state=x0,
             initial_thrust=thrust_ratio * vehicle.hover_thrust,
             fault=fault,

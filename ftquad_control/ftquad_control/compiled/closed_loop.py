@@ -63,7 +63,7 @@ class LoopState(NamedTuple):
     rotor_thrust: np.ndarray  # (N, 4) thrust the rotors produce before health
     health: np.ndarray  # (N, 4)
     saturated_steps: np.ndarray  # (N, 4) int64, plant-side clipping counts
-    follower: np.ndarray  # (N, 4) τf, τ̇f, mode, λ (layout F_*)
+    follower: np.ndarray  # (N, FSTATE_SIZE) τf, τ̇f, mode, λ, previous thrusts (layout F_*)
     fault: np.ndarray  # (N, 4) rotor, time, health, detection delay
     flags: np.ndarray  # (N, 5) int64: injected, announced, alive, end code, end step
     switch_time: np.ndarray  # (N,)
@@ -190,6 +190,13 @@ def _announce(ld, st, fstate, flags, i, rotor, t):
     flags[ANNOUNCED] = 1
 
 
+def motor_lead(scenario) -> float:
+    """τ_m / T of the follower's motor-lag lead (PathFollower.lead), 0 without lag compensation."""
+    if not scenario.lag_compensation:
+        return 0.0
+    return float(scenario.rotors.time_constant / scenario.control_period)
+
+
 def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> LoopData:
     """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
     a DiagnoserParams, default the defaults) detects instead of the injected fault."""
@@ -199,6 +206,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         period=float(scenario.control_period),
         thrust_min=float(scenario.rotors.thrust_min),
         thrust_max=float(scenario.rotors.thrust_max),
+        lead=motor_lead(scenario),
     )
     return LoopData(
         follower=follower,
@@ -235,9 +243,10 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     """
     size = x0.shape[0]
     ld = loop_data(scenario, steps, diagnosed, diagnoser)
-    follower = np.zeros((size, 4))
+    follower = np.zeros((size, L.FSTATE_SIZE))
     follower[:, L.F_THRUST] = scenario.initial_thrust
     follower[:, L.F_LAM] = np.nan
+    follower[:, L.F_PREV:L.F_PREV + 4] = np.nan
     fault = np.stack([fault_rotor, fault_time, fault_health, fault_delay], axis=1).astype(float)
     flags = np.zeros((size, 5), dtype=np.int64)
     flags[:, ALIVE] = 1

@@ -67,6 +67,8 @@ ST_STATUS, ST_LINEARIZED = 0, 1  # after the solve (control) / before it (linear
 
 # --- follower state (N, 4) and command record (N, COMMAND_SIZE) -----------------------------------
 F_THRUST, F_RATE, F_MODE, F_LAM = 0, 1, 2, 3
+F_PREV = 4  # 4: the previous period's rotor thrusts before the lag lead (NaN: none yet)
+FSTATE_SIZE = 8
 C_ROTORS = 0  # 4: commanded rotor thrusts
 C_WRENCH = 4  # 4
 C_INPUTS = 8  # 4
@@ -111,5 +113,5 @@ W_RHS, W_U, W_SPEED, W_SPEED_IN = 86, 87, 88, 89
 W_XE = 90  # (14 columns) extended state handed to the law
 W_MEASURED = 91  # (12 columns)
 W_COMMAND = 92  # (4 columns)
-W_FSTATE = 93  # (4 columns) one vehicle's follower state (F_*)
+W_FSTATE = 93  # (FSTATE_SIZE columns) one vehicle's follower state (F_*)
 W_TAPE = 94  # tape work rows start here (one per tape node)

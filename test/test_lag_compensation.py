@@ -1,0 +1,68 @@
+"""The motor-lag lead of the path follower (controller.lag_compensation), against the plant's lag model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from ftquad_control.headless import build_follower, simulate
+from ftquad_control.scenario import CONFIG_DIR, Scenario
+from ftquad_sim.plant import Plant
+from ftquad_sim.rotors import RotorParams
+from ftquad_sim.vehicle import VehicleParams
+
+
+def test_the_lead_cancels_the_plants_first_order_lag_for_a_smooth_command():
+    """Command f + (τ/T)(f − f_prev) into the plant's lag (RK4 of ḟ = (c − f)/τ): the applied thrust follows
+    a 9.5 rad/s sinusoid (the spin's modulation) to a few per cent of its amplitude; without the lead it lags 16°."""
+    tau, T, omega = 0.03, 0.002, 9.5
+    vehicle = VehicleParams()
+    errors = {}
+    for lead in (0.0, tau / T):
+        plant = Plant(vehicle, RotorParams(time_constant=tau), np.zeros(12), initial_thrusts=np.full(4, 11.0))
+        previous = None
+        worst = 0.0
+        for k in range(3000):
+            t = k * T
+            desired = 11.0 + 2.0 * math.sin(omega * t)
+            command = desired if previous is None else desired + lead * (desired - previous)
+            previous = desired
+            plant.step(np.full(4, command), 0.001)
+            plant.step(np.full(4, command), 0.001)
+            if t > 1.0:  # after the lag's transient; compare with the desired value mid-period
+                worst = max(worst, abs(plant.rotor_thrust[0, 0] - (11.0 + 2.0 * math.sin(omega * (t + T)))))
+        errors[lead] = worst
+    assert errors[0.0] > 0.5  # 2 N · 2 sin(8°) ≈ 0.55 N without the lead
+    assert errors[tau / T] < 0.1 * errors[0.0]
+
+
+def test_without_lag_compensation_the_follower_is_unchanged():
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"controller.lag_compensation": False})
+    assert build_follower(sc).lead == 0.0
+    on = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"controller.lag_compensation": True})
+    assert build_follower(on).lead == pytest.approx(on.rotors.time_constant / on.control_period)
+
+
+def test_the_engines_agree_with_lag_compensation_in_closed_loop():
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml",
+                            {"controller.coning_bias": 0.5, "controller.lag_compensation": True, "fault.time": 0.2,
+                             "fault.detection_delay": 0.014, "sim.duration": 0.8})
+    a, b = simulate(sc, engine="numpy"), simulate(sc, engine="compiled")
+    assert np.max(np.abs(a.state[:, :, 6:9] - b.state[:, :, 6:9])) < 1e-9
+    assert np.max(np.abs(a.rotor_command - b.rotor_command)) < 1e-7
+    assert np.all(a.rotor_command >= 0.0) and np.all(a.rotor_command <= 30.0)
+
+
+def test_realistic_with_the_diagnoser_in_the_loop_recovers_and_with_a_50_ms_delay_it_does_not():
+    """The coning law + lag lead on realistic.yaml (30 ms lag, [0, 30] N): announced by the residual diagnoser
+    (14 ms) it recovers; announced 50 ms after the fault (the injected delay) it diverges (docs/feasible_control.md)."""
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"diagnoser.announce": "diagnosed"})
+    run = simulate(sc)
+    assert run.end[0].label == "completed"
+    after = run.time >= sc.fault.time
+    assert run.distance[after, 0].max() <= 0.5
+    assert run.distance[-1, 0] <= 1e-3
+    assert np.all(run.rotor_command >= 0.0) and np.all(run.rotor_command <= 30.0)
+    late = simulate(Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"fault.detection_delay": 0.05}))
+    assert late.end[0].label == "diverged"
