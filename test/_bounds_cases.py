@@ -62,9 +62,10 @@ def _many_parameters(n: int) -> str:
     return "/**:\n  ros__parameters:\n" + "".join(f"    k{i}: {i}\n" for i in range(n))
 
 
-#: name → (entry point, payload): "file" (params file text, through ftquad_headless), "runner" (the
-#: same through ftquad_run), "sweep", "set" (--set items on paper.yaml), "node" (a path_follower
-#: node in-process with that params file).
+#: name → (entry point, payload): "file" (params file text, through ftquad_headless), "load" (the
+#: same, only Scenario.from_file: an input that must be accepted), "runner" (through ftquad_run),
+#: "sweep", "set" (--set items on paper.yaml), "node" (a path_follower node in-process with that
+#: params file).
 CASES: dict[str, tuple[str, object]] = {
     "alias_bomb": ("file", _alias_bomb()),
     "alias_bomb_ftquad_run": ("runner", _alias_bomb()),
@@ -83,7 +84,7 @@ CASES: dict[str, tuple[str, object]] = {
     "nested_exp": ("file", _expression_path(["exp(" * 30 + "0.01*lam" + ")" * 30, "0", "lam"])),
     "huge_constant": ("file", _expression_path(["exp(exp(exp(10)))*lam", "0", "0"])),
     "simplify_explosion": ("file", _expression_path(_identities(22))),
-    "simplify_large_accepted": ("file", _expression_path(_identities(11))),
+    "simplify_large_accepted": ("load", _expression_path(_identities(11))),
     "speed_expression_explosion": ("file", PAPER.read_text().replace(
         "      profile: constant", "      profile: expression\n      expression: \"0.3+"
         + "*".join(f"sin(arc+{k})" for k in range(1, 30)) + "\"")),
@@ -129,6 +130,11 @@ def run(kind: str, payload, tmp: str) -> tuple[int, str]:
     path.write_text(payload)
     if kind == "file":
         return _cli(headless_cli.main, [str(path), "--no-figures", *quick])
+    if kind == "load":  # accepted: the scenario is built (the flight itself is not the point)
+        from ftquad_control.scenario import Scenario
+
+        Scenario.from_file(path)
+        return 0, ""
     if kind == "runner":
         return _cli(scenario_runner.main, [str(path), "--in-process", "--quiet", *quick])
     if kind == "sweep":

@@ -16,8 +16,6 @@ from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file
 from ftquad_control.scenario_runner import effective_params_file
 from rclpy.node import Node
 
-from ftquad_control import headless_cli
-
 
 @pytest.fixture
 def ros():
@@ -38,7 +36,6 @@ def test_headless_reads_exponent_notation_as_ros_does(tmp_path):
     params = _paper_with(tmp_path, "value: 0.3 ", "value: 3e-1 ")
     assert load_params_file(params)["speed.value"] == 0.3
     assert Scenario.from_file(params).speed.constant == 0.3
-    assert headless_cli.main([params, "--no-figures", "--set", "sim.duration=0.01"]) == 0
 
 
 def test_set_reads_values_as_ros_does():

@@ -302,9 +302,11 @@ class PathFollowerNode(Node):
             problem = "the run ended without a reason"
         elif record.tick < 0:
             problem = f"tick {record.tick} < 0"
-        elif stamp < last and self.paced and record.state == "running" and last - stamp <= MAX_STAMP_JUMP_NS:
-            # Paced: the plant's periodic status and the states it sends next travel on different
-            # topics, and a follower that keeps up may get the next state first. Nothing to act on.
+        elif stamp < last and record.state == "running" and last - stamp <= MAX_STAMP_JUMP_NS:
+            # The plant's periodic status and the states it sends next travel on different topics,
+            # and the follower may take the next state first (paced, or in lockstep when both wait
+            # in one executor spin: the odometry callback runs first). A stale "running" is nothing
+            # to act on and no anomaly: dropped without a warning (issue 10: healthy runs warned).
             return
         elif stamp < last:  # the plant's tick is never behind a state it sent
             problem = f"stamped {stamp * 1e-9:.6g} s, before the last state answered ({last * 1e-9:.6g} s)"

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy
-from scipy.optimize import minimize_scalar
 
 from .expressions import (
     ExpressionError,
@@ -39,6 +38,32 @@ LAMBDA = "lam"
 MAX_ORDER = 4  # highest time derivative the laws need (relative degree 4)
 POSITION = ("y1", "y2", "y3")
 
+
+
+def _golden_minimum(fn: Callable[[float], float], a: float, b: float, xatol: float = 1e-12) -> tuple[float, float]:
+    """(x, fn(x)) at a minimum of ``fn`` on [a, b] by golden-section search, to ``xatol``.
+
+    Used to refine where |σ′|² is smallest between grid points (a regularity check); written here
+    rather than taken from scipy.optimize, whose import alone costs every node process ~0.5 s.
+    """
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = fn(c), fn(d)
+    best = min((fc, c), (fd, d))
+    while b - a > xatol:
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - ratio * (b - a)
+            fc = fn(c)
+            best = min(best, (fc, c))
+        else:
+            a, c, fc = c, d, fd
+            d = a + ratio * (b - a)
+            fd = fn(d)
+            best = min(best, (fd, d))
+        if c >= d:  # the interval is below float resolution
+            break
+    return best[1], best[0]
 
 
 def _looks_constant(fn: Callable, lambda_range: tuple[float, float], samples: int = 33) -> bool:
@@ -224,14 +249,10 @@ class Path:
         # Refine the smallest grid values: σ′ may vanish between grid points.
         step = grid[1] - grid[0]
         for i in np.argsort(speed_sq)[:8]:
-            res = minimize_scalar(
-                lambda v: float(self._speed_sq(np.array(v))),
-                bounds=(max(lo, grid[i] - step), min(hi, grid[i] + step)),
-                method="bounded",
-                options={"xatol": 1e-12},
-            )
-            speed_sq = np.append(speed_sq, res.fun)
-            grid = np.append(grid, res.x)
+            x, fx = _golden_minimum(lambda v: float(self._speed_sq(np.array(v))),
+                                    max(lo, grid[i] - step), min(hi, grid[i] + step))
+            speed_sq = np.append(speed_sq, fx)
+            grid = np.append(grid, x)
         if np.min(speed_sq) <= 1e-12:
             where = grid[int(np.argmin(speed_sq))]
             raise PathError(f"path.sigma: σ′(λ) = 0 at λ ≈ {where:.4g}: the curve is not regular")
