@@ -2,7 +2,9 @@
 
 Each row is one Monte Carlo sweep (``ftquad_sweep``'s engine, same seed so both laws fly the same
 draws): failed rotor, fault time 5–15 s, initial offset ±0.5 m, initial attitude ±0.2 rad, health
-0–0.3 on ``config/realistic.yaml`` (thrust in [0, 30] N), with and without its 30 ms motor lag.
+0–0.3 on ``config/realistic.yaml`` (thrust in [0, 30] N, 30 ms motor lag), the fault announced 50 ms after it
+happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + lead"
+the coning law (δ = 0.5 N) with the motor-lag lead.
 "Recovered" = completed and ≤ 5 mm from the path at the end; "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
@@ -22,16 +24,18 @@ from ftquad_control.scenario import CONFIG_DIR, Scenario
 from ftquad_control.sweep_cli import parse_variation, run_sweep
 
 DRAWS = ("fault.time=5:15", "initial.position=±0.5", "initial.attitude=±0.2", "fault.health=0:0.3")
+NOISE = {"noise.position": 0.005, "noise.velocity": 0.005, "noise.attitude": 0.001, "noise.body_rate": 0.002}
 CASES = (
-    ("realistic (30 ms lag), M1–M4", {}, "1,2,3,4"),
-    ("no lag, M1–M4", {"rotors.time_constant": 0.0}, "1,2,3,4"),
-    ("no lag, M2/M4", {"rotors.time_constant": 0.0}, "2,4"),
-    ("no lag, M2/M4, f_max 25 N", {"rotors.time_constant": 0.0, "rotors.thrust_max": 25.0}, "2,4"),
-    ("no lag, M2/M4, diagnosed + noise", {"rotors.time_constant": 0.0, "diagnoser.announce": "diagnosed",
-                                          "noise.position": 0.005, "noise.velocity": 0.005,
-                                          "noise.attitude": 0.001, "noise.body_rate": 0.002}, "2,4"),
+    ("realistic, announced 50 ms late", {}, "1,2,3,4"),
+    ("realistic, diagnosed", {"diagnoser.announce": "diagnosed"}, "1,2,3,4"),
+    ("realistic, diagnosed, M2/M4", {"diagnoser.announce": "diagnosed"}, "2,4"),
+    ("realistic, diagnosed + noise", {"diagnoser.announce": "diagnosed", **NOISE}, "1,2,3,4"),
+    ("realistic, diagnosed, f_max 25 N", {"diagnoser.announce": "diagnosed", "rotors.thrust_max": 25.0}, "1,2,3,4"),
+    ("no lag, announced 50 ms late", {"rotors.time_constant": 0.0}, "1,2,3,4"),
 )
-LAWS = (("seed (clipped)", 0.0), ("coning 0.5 N", 0.5))
+SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False}
+FEASIBLE = {"controller.coning_bias": 0.5, "controller.lag_compensation": True}
+LAWS = (("seed (clipped)", SEED), ("coning + lead", FEASIBLE))
 
 
 def outcome(report: dict) -> tuple[float, float, float, bool]:
@@ -53,18 +57,18 @@ def main() -> None:
     print(f"  {'case':36s} {'law':15s} {'recovered':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits")
     for name, overrides, rotors in CASES:
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
-        for law, bias in LAWS:
-            report = run_sweep(params, args.vehicles, variations, seed=0,
-                               overrides={**overrides, "controller.coning_bias": bias}, batch=64)
+        for law, settings in LAWS:
+            report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
+                               batch=64)
             recovered, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
             print(f"  {name:36s} {law:15s} {recovered:9.1%} {median:10.3g}m {p95:8.3g}m  {within}", flush=True)
-            if bias:
+            if settings is FEASIBLE:
                 figure(f"recovered, {name}", 100 * recovered, "%", reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
-    for file, overrides in (("realistic.yaml", {"controller.coning_bias": 0.5}),
-                            ("realistic.yaml", {"controller.coning_bias": 0.5, "rotors.time_constant": 0.0}),
-                            ("paper_limited.yaml", {}), ("paper_limited.yaml", {"controller.coning_bias": 0.0})):
+    for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
+                            ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
+                            ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED)):
         sc = Scenario.from_file(CONFIG_DIR / file, overrides)
         m = result_metrics(simulate(sc))
         print(f"  {file:20s} {str(overrides):62s} {m['exit_status']:9s} final {m['transversal_error_final_m']:.3g} m, "
