@@ -7,9 +7,9 @@
 3. ``ftquad_run config/diagnosed_fault.yaml``: nominal flight, M2 fails at 10 s, the diagnoser
    detects and isolates it from odometry and rotor commands, the controller switches.
 4. Baseline (headless): the same failure with the nominal law kept in charge.
-5. Real rotors (headless): ``config/paper_limited.yaml`` (thrust in [0, 30] N) with the coning law,
-   which converges, and ``config/realistic.yaml`` with it, which still diverges (30 ms motor lag;
-   docs/feasible_control.md); rotor thrust plots with the limits drawn.
+5. Real rotors (headless): ``config/paper_limited.yaml`` (thrust in [0, 30] N) and
+   ``config/realistic.yaml`` (30 ms motor lag) with the residual diagnoser announcing the failure,
+   both flown by the coning law (docs/feasible_control.md); rotor thrust plots with the limits drawn.
 
 ``--headless`` runs the scenarios without ROS instead (seconds instead of minutes).
 """
@@ -60,11 +60,12 @@ def main(argv: list[str] | None = None) -> int:
           "--set", "sim.duration=13", "--set", "scenario.name=baseline_nominal_only",
           "--out", "runs/baseline_nominal_only", "--json", "runs/baseline_nominal_only/metrics.json"])
     print("\nReal rotors: the coning law on the paper's scenario with thrust in [0, 30] N, then the mid-flight")
-    print("fault with 30 ms motor lag (expected to diverge: the open part of issue 9).")
+    print("fault with 30 ms motor lag, announced by the residual diagnoser.")
     codes.append(_run(["ftquad_control.headless_cli", str(CONFIG_DIR / "paper_limited.yaml"), "--out",
                        "runs/paper_limited", "--json", "runs/paper_limited/metrics.json", *short]))
-    _run(["ftquad_control.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--set", "controller.coning_bias=0.5",
-          "--out", "runs/realistic", "--json", "runs/realistic/metrics.json", *short])
+    codes.append(_run(["ftquad_control.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--set",
+                       "diagnoser.announce=diagnosed", "--out", "runs/realistic", "--json",
+                       "runs/realistic/metrics.json", *short]))
     failed = sum(1 for c in codes if c != 0)
     if failed:
         print(f"\n{failed} step(s) failed", file=sys.stderr)
