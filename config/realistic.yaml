@@ -68,6 +68,7 @@
       coning_bias: 0.5            # N: the coning law (0: the seed's law exactly), docs/feasible_control.md
       coning_spin: 4.0            # rad/s: full bias above this spin rate
       lag_compensation: true      # lead the rotor commands by rotors.time_constant
+      lag_lead_bandwidth: 100.0   # rad/s: low-pass of the lead (its gain on measurement noise)
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s

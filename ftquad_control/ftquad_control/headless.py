@@ -134,6 +134,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         engine=scenario_engine(scenario, engine),
         coning=scenario.coning,
         lag_compensation=scenario.lag_compensation,
+        lag_bandwidth=scenario.lag_lead_bandwidth,
     )
 
 

@@ -75,9 +75,11 @@ class PathFollower:
         fault_tolerant: if False the nominal law stays in charge after an announced fault
             (the baseline the seed improves on).
         coning: the coning reference of the three-rotor laws (None: the seed's law exactly).
-        lag_compensation: command f + (τ_m/T)(f − f_prev) instead of f, with τ_m the rotors' motor
-            time constant: the lead that cancels a first-order lag for commands smooth over T (then
-            clipped to the limits like any command). False: the laws' thrusts as they are.
+        lag_compensation: command f + (τ_m/T)·Δ̄ instead of f, with τ_m the rotors' motor time constant
+            and Δ̄ the thrust step per period f − f_prev low-passed at ``lag_bandwidth``: the lead that
+            cancels a first-order lag for commands smooth over T (then clipped to the limits like any
+            command). False: the laws' thrusts as they are.
+        lag_bandwidth: ω_f of that low-pass, rad/s (it bounds the lead's gain on measurement noise).
         engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
             reference code); default compiled when numba imports. Both give the same commands.
     """
@@ -97,6 +99,7 @@ class PathFollower:
         engine: str | None = None,
         coning: ConingSettings | None = None,
         lag_compensation: bool = False,
+        lag_bandwidth: float = 100.0,
     ):
         self.vehicle = vehicle
         self.path = path
@@ -105,7 +108,9 @@ class PathFollower:
         self.fault_tolerant = fault_tolerant
         self.coning = coning or ConingSettings()
         self.lead = rotors.time_constant / self.period if lag_compensation else 0.0
+        self.lead_alpha = float(-np.expm1(-lag_bandwidth * self.period))
         self.thrust_prev = np.full((size, 4), np.nan)  # the lead's previous period thrusts, N (NaN: none)
+        self.thrust_step = np.zeros((size, 4))  # its low-passed step per period, N
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
         for rotor in (1, 2, 3, 4):
             self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits, self.coning)
@@ -189,7 +194,10 @@ class PathFollower:
         if self.lead > 0.0:
             previous = self.thrust_prev
             self.thrust_prev = thrusts.copy()
-            thrusts = np.where(np.isfinite(previous), thrusts + self.lead * (thrusts - previous), thrusts)
+            known = np.isfinite(previous)
+            step = self.thrust_step + self.lead_alpha * ((thrusts - previous) - self.thrust_step)
+            self.thrust_step = np.where(known, step, self.thrust_step)
+            thrusts = np.where(known, thrusts + self.lead * self.thrust_step, thrusts)
         thrusts, saturated = saturate(thrusts, self.rotors)
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
         yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)

@@ -177,6 +177,8 @@ PARAMS: tuple[ParamSpec, ...] = (
        100.0, "in [0.1, 100]"),
     _p("controller.lag_compensation", _B, None, "Lead the rotor commands by the motor lag rotors.time_constant "
        "(default false)."),
+    _p("controller.lag_lead_bandwidth", _D, None, "Low-pass of the lag lead's thrust step, rad/s (default 100).",
+       0.0, 1e4, "in (0, 10000]"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -312,6 +312,7 @@ class Scenario:
     fault: FaultSpec
     coning: ConingSettings = field(default_factory=ConingSettings)
     lag_compensation: bool = False
+    lag_lead_bandwidth: float = 100.0
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -377,6 +378,7 @@ class Scenario:
         lag_compensation = params.get("controller.lag_compensation", False)
         if not isinstance(lag_compensation, bool):
             raise ScenarioError(f"controller.lag_compensation: expected true or false, got {lag_compensation!r}")
+        lag_lead_bandwidth = _number(params, "controller.lag_lead_bandwidth", 100.0, 0.0, 1e4, lo_open=True)
         return cls(
             vehicle=vehicle,
             rotors=rotors,
@@ -387,6 +389,7 @@ class Scenario:
             limits=limits,
             coning=coning,
             lag_compensation=lag_compensation,
+            lag_lead_bandwidth=lag_lead_bandwidth,
             initial_state=x0,
             initial_thrust=thrust_ratio * vehicle.hover_thrust,
             fault=fault,

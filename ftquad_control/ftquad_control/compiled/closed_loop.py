@@ -197,6 +197,11 @@ def motor_lead(scenario) -> float:
     return float(scenario.rotors.time_constant / scenario.control_period)
 
 
+def lead_alpha(scenario) -> float:
+    """1 − exp(−ω_f T) of the lead's low-pass (PathFollower.lead_alpha)."""
+    return float(-np.expm1(-scenario.lag_lead_bandwidth * scenario.control_period))
+
+
 def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> LoopData:
     """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
     a DiagnoserParams, default the defaults) detects instead of the injected fault."""
@@ -207,6 +212,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         thrust_min=float(scenario.rotors.thrust_min),
         thrust_max=float(scenario.rotors.thrust_max),
         lead=motor_lead(scenario),
+        lead_alpha=lead_alpha(scenario),
     )
     return LoopData(
         follower=follower,
@@ -247,6 +253,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     follower[:, L.F_THRUST] = scenario.initial_thrust
     follower[:, L.F_LAM] = np.nan
     follower[:, L.F_PREV:L.F_PREV + 4] = np.nan
+    follower[:, L.F_STEP:L.F_STEP + 4] = 0.0
     fault = np.stack([fault_rotor, fault_time, fault_health, fault_delay], axis=1).astype(float)
     flags = np.zeros((size, 5), dtype=np.int64)
     flags[:, ALIVE] = 1

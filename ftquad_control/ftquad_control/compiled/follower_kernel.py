@@ -26,6 +26,7 @@ class FollowerData(NamedTuple):
     thrust_min: float  # rotor limits, N (±inf when unbounded)
     thrust_max: float
     lead: float  # τ_m / T of the motor-lag lead (0: none), PathFollower.lead
+    lead_alpha: float  # 1 − exp(−ω_f T) of the lead's low-pass, PathFollower.lead_alpha
 
 
 @kernel
@@ -64,11 +65,13 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
         # Never command beyond the rotor limits, never a non-finite thrust.
         if not math.isfinite(acc):
             acc = 0.0
-        if fd.lead > 0.0:  # lead f + (τ_m/T)(f − f_prev) against the first-order motor lag
+        if fd.lead > 0.0:  # lead f + (τ_m/T)·(low-passed f − f_prev) against the first-order motor lag
             prev = fstate[L.F_PREV + a]
             fstate[L.F_PREV + a] = acc
             if math.isfinite(prev):
-                acc = acc + fd.lead * (acc - prev)
+                step = fstate[L.F_STEP + a] + fd.lead_alpha * ((acc - prev) - fstate[L.F_STEP + a])
+                fstate[L.F_STEP + a] = step
+                acc = acc + fd.lead * step
         clipped = min(max(acc, fd.thrust_min), fd.thrust_max)
         cmd[L.C_SATURATED + a] = 1.0 if clipped != acc else 0.0
         cmd[L.C_ROTORS + a] = clipped
@@ -86,25 +89,28 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
 
 
 @kernel
-def follower_step(params, info, code, value, modes, arc, guess, period, thrust_min, thrust_max, lead, measured,
-                  thrust, thrust_rate, mode, lam, prev, rec, status, cmd, W):
+def follower_step(params, info, code, value, modes, arc, guess, period, thrust_min, thrust_max, lead, lead_alpha,
+                  measured, thrust, thrust_rate, mode, lam, prev, step, rec, status, cmd, W):
     """PathFollower.step for N vehicles: measured (N, 12); the follower's state arrays thrust,
-    thrust_rate, lam (N,) float, mode (N,) int and prev (N, 4) (the lag lead's previous thrusts) are
-    advanced in place; records (N, ·) out.
+    thrust_rate, lam (N,) float, mode (N,) int, prev and step (N, 4) (the lag lead's previous thrusts
+    and low-passed step) are advanced in place; records (N, ·) out.
 
     Flat arguments (not a FollowerData tuple) and the caller's scratch W, as law_batch.
     """
-    fd = FollowerData(LawData(params, info, code, value, modes, arc, guess), period, thrust_min, thrust_max, lead)
+    fd = FollowerData(LawData(params, info, code, value, modes, arc, guess), period, thrust_min, thrust_max, lead,
+                      lead_alpha)
     fstate = W[L.W_FSTATE]
     for i in range(measured.shape[0]):
         fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_MODE], fstate[L.F_LAM] = (
             thrust[i], thrust_rate[i], mode[i], lam[i])
         for a in range(4):
             fstate[L.F_PREV + a] = prev[i, a]
+            fstate[L.F_STEP + a] = step[i, a]
         follower_step_one(fd, measured[i], fstate, rec[i], status[i], cmd[i], W)
         thrust[i], thrust_rate[i], lam[i] = fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_LAM]
         for a in range(4):
             prev[i, a] = fstate[L.F_PREV + a]
+            step[i, a] = fstate[L.F_STEP + a]
 
 
 @kernel

@@ -68,7 +68,8 @@ ST_STATUS, ST_LINEARIZED = 0, 1  # after the solve (control) / before it (linear
 # --- follower state (N, 4) and command record (N, COMMAND_SIZE) -----------------------------------
 F_THRUST, F_RATE, F_MODE, F_LAM = 0, 1, 2, 3
 F_PREV = 4  # 4: the previous period's rotor thrusts before the lag lead (NaN: none yet)
-FSTATE_SIZE = 8
+F_STEP = 8  # 4: the lead's low-passed thrust step per period, N
+FSTATE_SIZE = 12
 C_ROTORS = 0  # 4: commanded rotor thrusts
 C_WRENCH = 4  # 4
 C_INPUTS = 8  # 4
