@@ -38,13 +38,14 @@ FEASIBLE = {"controller.coning_bias": 0.5, "controller.lag_compensation": True}
 LAWS = (("seed (clipped)", SEED), ("coning + lead", FEASIBLE))
 
 
-def outcome(report: dict) -> tuple[float, float, float, bool]:
-    """(recovered fraction, median and p95 excursion (m), every command within the limits)."""
+def outcome(report: dict) -> tuple[float, float, float, float, bool]:
+    """(recovered and completed fractions, median and p95 excursion (m), every command within the limits)."""
     rows = report["per_vehicle"]
+    completed = np.mean([r["exit_status"] == "completed" for r in rows])
     recovered = np.mean([r["exit_status"] == "completed" and r["transversal_error_final_m"] <= 5e-3 for r in rows])
     excursion = np.array([r["transversal_error_max_after_fault_m"] for r in rows], dtype=float)
     limits = all(min(r["rotor_thrust_min_N"]) >= 0.0 and max(r["rotor_thrust_max_N"]) <= 30.0 for r in rows)
-    return float(recovered), float(np.median(excursion)), float(np.quantile(excursion, 0.95)), limits
+    return float(recovered), float(completed), float(np.median(excursion)), float(np.quantile(excursion, 0.95)), limits
 
 
 def main() -> None:
@@ -54,15 +55,17 @@ def main() -> None:
     header("Issue 9: the seed's law (clipped) vs the coning law, real rotors")
     params = str(CONFIG_DIR / "realistic.yaml")
     print(f"\n{args.vehicles} vehicles per row; draws {', '.join(DRAWS)}; seed 0\n")
-    print(f"  {'case':36s} {'law':15s} {'recovered':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits")
+    columns = f"{'recovered':>9s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
+    print(f"  {'case':36s} {'law':15s} {columns}")
     for name, overrides, rotors in CASES:
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
         for law, settings in LAWS:
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
                                batch=64)
-            recovered, median, p95, limits = outcome(report)
+            recovered, completed, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
-            print(f"  {name:36s} {law:15s} {recovered:9.1%} {median:10.3g}m {p95:8.3g}m  {within}", flush=True)
+            print(f"  {name:36s} {law:15s} {recovered:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}",
+                  flush=True)
             if settings is FEASIBLE:
                 figure(f"recovered, {name}", 100 * recovered, "%", reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
