@@ -78,3 +78,28 @@ def test_with_sensor_noise_the_low_passed_lead_still_recovers_realistic():
     assert run.distance[-1, 0] <= 0.02
     assert not run.false_alarm[0] and run.detected_rotor[0] == 2
     assert np.all(run.rotor_command >= 0.0) and np.all(run.rotor_command <= 30.0)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+FINITE = st.floats(-1e3, 1e3, allow_nan=False)
+ODD = st.one_of(FINITE, st.sampled_from([0.0, math.pi / 2, -math.pi / 2, 1e6, -1e6, math.inf, -math.inf, math.nan]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(states=st.lists(st.lists(ODD, min_size=12, max_size=12), min_size=3, max_size=3),
+       mode=st.integers(0, 4), engine=st.sampled_from(["numpy", "compiled"]))
+def test_the_feasible_follower_never_commands_outside_the_limits(states, mode, engine):
+    """Coning law + lag lead, rotors [0, 30] N: three consecutive steps from arbitrary (even non-finite) states,
+    every rotor command finite and within the limits, the failed rotor at 0 N."""
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml")
+    follower = build_follower(sc, engine=engine)
+    follower.announce_fault(mode)
+    for values in states:
+        cmd = follower.step(np.array(values, dtype=float)[None])
+        thrusts = cmd.rotor_thrusts[0]
+        assert np.all(np.isfinite(thrusts))
+        assert np.all(thrusts >= 0.0) and np.all(thrusts <= 30.0)
+        if mode:
+            assert thrusts[mode - 1] == 0.0

@@ -200,7 +200,8 @@ class PathFollower:
             thrusts = np.where(known, thrusts + self.lead * self.thrust_step, thrusts)
         thrusts, saturated = saturate(thrusts, self.rotors)
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
-        yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
+        with np.errstate(invalid="ignore", divide="ignore"):  # non-finite states: the status says so
+            yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
         return FollowerCommand(
             rotor_thrusts=thrusts,
             wrench=wrench,
