@@ -24,16 +24,19 @@ def ros():
     rclpy.try_shutdown()
 
 
-def _paper_with(tmp_path, old: str, new: str) -> str:
+def _paper_with(tmp_path, *edits: tuple[str, str]) -> str:
+    """config/paper.yaml with each (old, new) text replacement made."""
     text = (CONFIG_DIR / "paper.yaml").read_text()
-    assert old in text
+    for old, new in edits:
+        assert old in text
+        text = text.replace(old, new)
     path = tmp_path / "paper_variant.yaml"
-    path.write_text(text.replace(old, new))
+    path.write_text(text)
     return str(path)
 
 
 def test_headless_reads_exponent_notation_as_ros_does(tmp_path):
-    params = _paper_with(tmp_path, "value: 0.3 ", "value: 3e-1 ")
+    params = _paper_with(tmp_path, ("value: 0.3 ", "value: 3e-1 "))
     assert load_params_file(params)["speed.value"] == 0.3
     assert Scenario.from_file(params).speed.constant == 0.3
 
@@ -47,15 +50,18 @@ def test_set_reads_values_as_ros_does():
 
 
 def test_ftquad_run_hands_the_nodes_the_same_values(ros, tmp_path):
-    """The runner's effective params file (what every node and the bag get) keeps 3e-1 a double."""
-    params = _paper_with(tmp_path, "value: 0.3 ", "value: 3e-1 ")
+    """The runner's effective params file (what every node and the bag get) keeps 3e-1 a double and
+    the string "y" a string (PyYAML wrote it back plain, which ROS reads as the bool true)."""
+    params = _paper_with(tmp_path, ("value: 0.3 ", "value: 3e-1 "), ("name: paper", 'name: "y"'))
     run_file = effective_params_file(params, {"sim.duration": 10.0}, str(tmp_path))
     node = Node("plant_simulator", cli_args=["--ros-args", "--params-file", run_file],
                 automatically_declare_parameters_from_overrides=True)
     try:
-        got = {k: node.get_parameter(k).value for k in ("speed.value", "sim.duration", "sim.autostart", "path.type")}
+        got = {k: node.get_parameter(k).value
+               for k in ("speed.value", "sim.duration", "sim.autostart", "path.type", "scenario.name")}
     finally:
         node.destroy_node()
+    assert got["scenario.name"] == "y"
     assert got["speed.value"] == 0.3 and isinstance(got["speed.value"], float)
     assert got["sim.duration"] == 10.0 and isinstance(got["sim.duration"], float)
     assert got["sim.autostart"] is False and got["path.type"] == "paper_curve"
