@@ -110,6 +110,14 @@ class RunResult:
     false_alarm: np.ndarray
     end: list[RunEnd]
     scenario: Scenario = field(repr=False)
+    end_step: np.ndarray | None = None  # (N,) index of each vehicle's last period (its end; None: the last row)
+
+    def vehicle_rows(self, vehicle: int) -> slice:
+        """The history rows of ``vehicle``: up to the period its run ended. Later rows hold its frozen state
+        while other vehicles of the batch fly on; they are not part of its run."""
+        if self.end_step is None:
+            return slice(0, self.time.shape[0])
+        return slice(0, int(self.end_step[vehicle]) + 1)
 
 
 def scenario_engine(scenario: Scenario, engine: str | None = None) -> str:
@@ -226,6 +234,7 @@ def simulate(
         "saturated": np.zeros(shape + (4,), dtype=bool),
     }
     end = [RunEnd.COMPLETED] * size
+    end_step = np.full(size, -1, dtype=np.int64)
     alive = np.ones(size, dtype=bool)
     time = np.arange(steps + 1) * T
     last = steps
@@ -274,6 +283,7 @@ def simulate(
         tumbling = finite & (np.max(np.abs(plant.state[:, 3:6]), axis=1) > scenario.max_body_rate)
         for i in np.flatnonzero(alive & (~finite | diverged | tumbling)):
             end[i] = RunEnd.NON_FINITE if not finite[i] else RunEnd.DIVERGED if diverged[i] else RunEnd.TUMBLING
+            end_step[i] = k
         alive &= finite & ~diverged & ~tumbling
         if not np.any(alive) or k == steps:
             last = k
@@ -283,6 +293,9 @@ def simulate(
             plant.step(command, scenario.plant_step)
             plant.state[~alive] = hist["state"][k][~alive]  # freeze ended vehicles
     sl = slice(0, last + 1)
+    end_step = np.where(end_step < 0, last, end_step)
+    # A vehicle's switch after the period it ended at is not part of its run.
+    switch_time = np.where(switch_time <= (end_step + 0.5) * T, switch_time, np.nan)
     return RunResult(
         time=time[sl],
         **{key: value[sl] for key, value in hist.items()},
@@ -295,6 +308,7 @@ def simulate(
         false_alarm=false_alarm,
         end=end,
         scenario=scenario,
+        end_step=end_step,
     )
 
 
@@ -337,7 +351,8 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
     faulty = f_rotor > 0
     if not np.all((f_health[faulty] >= 0) & (f_health[faulty] <= 1)):
         raise ParameterError(f"health: each rotor's health must be in [0, 1], got {f_health[faulty].tolist()}")
-    history, switch_time, end_codes, detection = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay, steps,
+    history, switch_time, end_codes, detection, end_step = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay,
+                                                                    steps,
                                                           diagnosed=diagnosed, diagnoser=dparams)
     time = np.arange(steps + 1) * scenario.control_period
     return RunResult(
@@ -352,4 +367,5 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
         false_alarm=detection["false_alarm"],
         end=[RunEnd[END_CODES[int(c)]] for c in end_codes],
         scenario=scenario,
+        end_step=end_step,
     )

@@ -24,14 +24,15 @@ def expected_hover_yaw_rate(scenario) -> float:
 def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
     """The metrics of one vehicle of a headless run."""
     i = vehicle
-    desired = result.scenario.speed.derivatives(result.arc_length[:, i])[0]
+    rows = result.vehicle_rows(i)  # its own run, whatever the other vehicles of the batch did
+    desired = result.scenario.speed.derivatives(result.arc_length[rows, i])[0]
     return run_metrics(
-        time=result.time,
-        distance=result.distance[:, i],
-        speed=result.speed[:, i],
-        yaw_rate=result.yaw_rate[:, i],
-        rotor_thrust=result.rotor_thrust[:, i],
-        saturated=result.saturated[:, i],
+        time=result.time[rows],
+        distance=result.distance[rows, i],
+        speed=result.speed[rows, i],
+        yaw_rate=result.yaw_rate[rows, i],
+        rotor_thrust=result.rotor_thrust[rows, i],
+        saturated=result.saturated[rows, i],
         desired_speed=desired,
         exit_status=result.end[i].label,
         fault_rotor=int(result.fault_rotor[i]),

@@ -241,7 +241,8 @@ def _cores() -> int:
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
              threads: int | None = None, diagnosed: bool = False, diagnoser=None):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
-    detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool).
+    detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool,
+    end_step (N,): each vehicle's last period).
 
     Arguments are validated by the caller (headless.simulate): x0 (N, 12), fault arrays (N,).
     threads: worker threads (default: one per available core, at most one per vehicle).
@@ -313,4 +314,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         "detection_time": st.detection[:, DET_TIME].copy(),
         "false_alarm": st.detection[:, DET_FALSE_ALARM] != 0.0,
     }
-    return history, switch_time, flags[:, END_CODE].copy(), detection
+    # A vehicle's switch after the period it ended at is not part of its run either.
+    end_step = np.minimum(flags[:, END_STEP], last)
+    switch_time = np.where(st.switch_time <= (end_step + 0.5) * scenario.control_period, switch_time, np.nan)
+    return history, switch_time, flags[:, END_CODE].copy(), detection, end_step
