@@ -19,6 +19,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         # config is a committed relative symlink to the repository's top-level config/.
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     # rclpy and the message packages come from the ros-* wheels (requirements.txt) or from a
     # ROS 2 Jazzy install; they are deliberately not listed here, and neither are the sibling
