@@ -15,6 +15,7 @@ import faulthandler
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 
@@ -111,7 +112,9 @@ def run_node(name: str, factory: Callable[[], object],
         if rclpy.ok() and not stop.requested:
             raise
     finally:
-        _arm_shutdown_watchdog()
+        failing = sys.exc_info()[0] not in (None, KeyboardInterrupt, ExternalShutdownException)
+        status = 1 if failing else code
+        _arm_shutdown_watchdog(status)
         if executor is not None:
             try:
                 executor.shutdown()
@@ -120,9 +123,9 @@ def run_node(name: str, factory: Callable[[], object],
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        faulthandler.cancel_dump_traceback_later()
+        _disarm_shutdown_watchdog()
         # The interpreter's own exit destroys what is left of DDS: watched the same way.
-        atexit.register(_arm_shutdown_watchdog)
+        atexit.register(_arm_shutdown_watchdog, status)
     return code
 
 
@@ -144,11 +147,36 @@ class _StopRequest:
             raise KeyboardInterrupt
 
 
-def _arm_shutdown_watchdog() -> None:
-    """Tearing down DDS can, rarely, block forever, and a node asked to stop must stop: if the
-    process is still alive ``SHUTDOWN_GRACE`` s from now, faulthandler's watchdog (a C thread that
-    needs no GIL) prints every thread's stack to stderr and exits with status 1."""
+_watchdog: threading.Timer | None = None
+
+
+def _arm_shutdown_watchdog(status: int = 1) -> None:
+    """Tearing down DDS can, rarely, block (seen under load after a peer process was SIGKILLed),
+    and a node asked to stop must stop. If the process is still alive ``SHUTDOWN_GRACE`` s from now,
+    a timer thread prints every thread's stack to stderr and exits with ``status``: the node's own
+    result, because a teardown stuck after a completed run does not make the run a failure.
+    faulthandler's watchdog (a C thread that needs no GIL) backs it up ``SHUTDOWN_GRACE`` s later
+    with status 1, for a teardown that holds the GIL."""
+    global _watchdog
+    _disarm_shutdown_watchdog()
+    _watchdog = threading.Timer(SHUTDOWN_GRACE, _exit_stuck, args=(status,))
+    _watchdog.daemon = True
+    _watchdog.start()
     try:
-        faulthandler.dump_traceback_later(SHUTDOWN_GRACE, exit=True, file=sys.__stderr__)
+        faulthandler.dump_traceback_later(2 * SHUTDOWN_GRACE, exit=True, file=sys.__stderr__)
     except (AttributeError, OSError, ValueError):
         pass
+
+
+def _disarm_shutdown_watchdog() -> None:
+    global _watchdog
+    if _watchdog is not None:
+        _watchdog.cancel()
+        _watchdog = None
+    faulthandler.cancel_dump_traceback_later()
+
+
+def _exit_stuck(status: int) -> None:
+    print(f"teardown blocked for {SHUTDOWN_GRACE:g} s; exiting with status {status}", file=sys.__stderr__, flush=True)
+    faulthandler.dump_traceback(file=sys.__stderr__, all_threads=True)
+    os._exit(status)
