@@ -103,3 +103,16 @@ def test_the_feasible_follower_never_commands_outside_the_limits(states, mode, e
         assert np.all(thrusts >= 0.0) and np.all(thrusts <= 30.0)
         if mode:
             assert thrusts[mode - 1] == 0.0
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_the_failed_rotor_gets_0_n_with_the_lead_even_with_unbounded_rotors(engine):
+    """The switch drops the failed rotor's thrust to 0: the lead must not turn that step into a negative command."""
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"rotors.limited": False})
+    follower = build_follower(sc, engine=engine)
+    x = sc.initial_state.copy()
+    follower.step(x[None])
+    follower.announce_fault(2)
+    for _ in range(3):
+        cmd = follower.step(x[None])
+        assert cmd.rotor_thrusts[0, 1] == 0.0

@@ -218,12 +218,15 @@ def coning_reference(x: np.ndarray, gradients: np.ndarray, vehicle: VehicleParam
         return ref
     r = x[:, 5]
     fade = np.minimum(1.0, (np.abs(r) / settings.full_spin) ** 8)
-    active = fade > 0.0
+    ix, iy, iz, k_r = vehicle.inertia_x, vehicle.inertia_y, vehicle.inertia_z, vehicle.rotational_drag
+    # det > 0 always when I_z is the largest inertia; otherwise the balance can be singular at
+    # some spin, and there the reference is left out rather than made unbounded.
+    full_det = k_r * k_r - (iz - iy) * (ix - iz) * r * r
+    active = (fade > 0.0) & (full_det > 1e-6 * k_r * k_r)
     if not np.any(active):
         return ref
     xa, ra = x[active], r[active]
     torque = settings.bias * fade[active, None] * bias_torque_direction(vehicle, failed_rotor)  # (n, 2)
-    ix, iy, iz, k_r = vehicle.inertia_x, vehicle.inertia_y, vehicle.inertia_z, vehicle.rotational_drag
     a12, a21 = (iz - iy) * ra, (ix - iz) * ra
     det = k_r * k_r - a12 * a21
     p_bar = (k_r * torque[:, 0] - a12 * torque[:, 1]) / det

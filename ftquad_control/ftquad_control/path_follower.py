@@ -192,8 +192,10 @@ class PathFollower:
         # Never command beyond the rotor limits, never command a non-finite thrust.
         thrusts = np.nan_to_num(thrusts, nan=0.0, posinf=0.0, neginf=0.0)
         if self.lead > 0.0:
-            previous = self.thrust_prev
-            self.thrust_prev = thrusts.copy()
+            failed = np.arange(4)[None, :] == (self.mode[:, None] - 1)  # the failed rotor: 0 N, no lead
+            previous = np.where(failed, np.nan, self.thrust_prev)
+            self.thrust_prev = np.where(failed, np.nan, thrusts)
+            self.thrust_step = np.where(failed, 0.0, self.thrust_step)
             known = np.isfinite(previous)
             step = self.thrust_step + self.lead_alpha * ((thrusts - previous) - self.thrust_step)
             self.thrust_step = np.where(known, step, self.thrust_step)

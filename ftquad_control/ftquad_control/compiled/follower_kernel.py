@@ -65,7 +65,10 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
         # Never command beyond the rotor limits, never a non-finite thrust.
         if not math.isfinite(acc):
             acc = 0.0
-        if fd.lead > 0.0:  # lead f + (τ_m/T)·(low-passed f − f_prev) against the first-order motor lag
+        if fd.lead > 0.0 and a == mode - 1:  # the failed rotor: 0 N, no lead
+            fstate[L.F_PREV + a] = np.nan
+            fstate[L.F_STEP + a] = 0.0
+        elif fd.lead > 0.0:  # lead f + (τ_m/T)·(low-passed f − f_prev) against the first-order motor lag
             prev = fstate[L.F_PREV + a]
             fstate[L.F_PREV + a] = acc
             if math.isfinite(prev):

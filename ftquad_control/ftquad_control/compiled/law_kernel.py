@@ -241,6 +241,8 @@ def coning_reference(law, md, x, grads, ref, offsets):
     kr = P[L.KR]
     a12, a21 = (P[L.IZ] - P[L.IY]) * r, (P[L.IX] - P[L.IZ]) * r
     det = kr * kr - a12 * a21
+    if not det > 1e-6 * kr * kr:  # a singular balance (I_z not the largest inertia): no reference
+        return
     p_bar = (kr * t0 - a12 * t1) / det
     q_bar = (kr * t1 - a21 * t0) / det
     cx, cy = p_bar / r, q_bar / r
