@@ -128,10 +128,10 @@ def _make_collector():
             self.sim_status: SimStatusRecord | None = None
             self.bad: list[str] = []
             self.latest_stamp = -1  # newest ground-truth stamp, ns
+            self.latest_command_stamp = -1  # newest rotor command stamp, ns
             handlers = {
                 "ground_truth": self._on_truth,
-                "rotor_cmd": lambda m: self.commands.__setitem__(cv.ns_from_time(m.header.stamp),
-                                                                 cv.rotors_from_message(m)),
+                "rotor_cmd": self._on_command,
                 "rotor_thrust": lambda m: self.thrusts.__setitem__(cv.ns_from_time(m.header.stamp),
                                                                    cv.rotors_from_message(m)),
                 "wrench_cmd": lambda m: self.wrenches.__setitem__(cv.ns_from_time(m.header.stamp),
@@ -160,6 +160,11 @@ def _make_collector():
             ref = None if previous is None else float(previous[2])
             self.truth[stamp] = cv.state_from_odometry(msg, ref)
             self.latest_stamp = max(self.latest_stamp, stamp)
+
+        def _on_command(self, msg):
+            stamp = cv.ns_from_time(msg.header.stamp)
+            self.commands[stamp] = cv.rotors_from_message(msg)
+            self.latest_command_stamp = max(self.latest_command_stamp, stamp)
 
         def _on_status(self, msg):
             record = cv.record_from_message(msg, ControllerStatusRecord)
@@ -255,6 +260,10 @@ class ProcessControl:
 
     Attributes:
         sim_time: the newest ground-truth stamp received, s (-1e-9 before the first).
+        command_time: the newest rotor-command stamp received, s (-1e-9 before the first). A drill
+            that kills the controller when ``command_time == sim_time`` cannot lose a command the
+            plant took but the runner and the recorder had not yet received (a SIGKILLed writer's
+            undelivered samples die with it).
         events: what was done, in order ("t = 0.4 s: SIGKILL path_follower (pid 123)", ...).
     """
 
@@ -267,6 +276,7 @@ class ProcessControl:
         self._restart_at: dict[str, float] = {}
         self._excused_until: dict[str, float] = {}
         self.sim_time = -1e-9
+        self.command_time = -1e-9
         self.events: list[str] = []
 
     def process(self, name: str) -> subprocess.Popen:
@@ -449,6 +459,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             executor.spin_once(timeout_sec=0.05)
             if control is not None:
                 control.sim_time = collector.latest_stamp * 1e-9
+                control.command_time = collector.latest_command_stamp * 1e-9
                 supervisor(control)
                 control.poll()
             st = collector.sim_status
