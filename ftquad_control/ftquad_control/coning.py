@@ -228,7 +228,7 @@ def coning_reference(x: np.ndarray, gradients: np.ndarray, vehicle: VehicleParam
     xa, ra = x[active], r[active]
     torque = settings.bias * fade[active, None] * bias_torque_direction(vehicle, failed_rotor)  # (n, 2)
     a12, a21 = (iz - iy) * ra, (ix - iz) * ra
-    det = k_r * k_r - a12 * a21
+    det = full_det[active]
     p_bar = (k_r * torque[:, 0] - a12 * torque[:, 1]) / det
     q_bar = (k_r * torque[:, 1] - a21 * torque[:, 0]) / det
     cx, cy = p_bar / ra, q_bar / ra

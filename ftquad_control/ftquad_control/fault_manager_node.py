@@ -55,6 +55,7 @@ from ftquad_msgs_py import (
     FaultStatusRecord,
     RotorHealthRecord,
     SimStatusRecord,
+    handle_newest,
     run_node,
     take_pending,
 )
@@ -213,13 +214,9 @@ class FaultManagerNode(Node):
         if self.lockstep:
             self._receive_odom(msg)
             return
-        # Paced: the newest state waiting is the one to process; newest first, so a refused one
-        # falls back on the state before it.
-        batch = [msg, *take_pending(self._odom_sub)]
-        for i in range(len(batch) - 1, -1, -1):
-            if self._receive_odom(batch[i]):
-                self.skipped_states += i
-                return
+        # Paced: the newest state waiting is the one to process (a refused one falls back on the
+        # state before it).
+        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom)
 
     def _receive_odom(self, msg) -> bool:
         """Handle one odometry message; True if it was taken (processed or answered from the cache)."""

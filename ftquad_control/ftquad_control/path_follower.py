@@ -25,9 +25,15 @@ from .speed_profile import SpeedProfile
 from .three_rotor_law import ThreeRotorLaw
 from .transverse_feedback import Linearization, SingularityLimits
 
-__all__ = ["PathFollower", "FollowerCommand", "NOMINAL"]
+__all__ = ["PathFollower", "FollowerCommand", "NOMINAL", "lag_lead"]
 
 NOMINAL = 0  # mode value for the four-rotor law; modes 1..4 are "rotor i failed"
+
+
+def lag_lead(time_constant: float, period: float, enabled: bool, bandwidth: float) -> tuple[float, float]:
+    """(τ_m/T, 1 − exp(−ω_f T)): the motor-lag lead's gain (0 when disabled) and its low-pass factor,
+    for the motor time constant τ_m (s), the control period T (s) and the low-pass ω_f (rad/s)."""
+    return (time_constant / period if enabled else 0.0), float(-np.expm1(-bandwidth * period))
 
 
 @dataclass
@@ -107,8 +113,7 @@ class PathFollower:
         self.period = float(control_period)
         self.fault_tolerant = fault_tolerant
         self.coning = coning or ConingSettings()
-        self.lead = rotors.time_constant / self.period if lag_compensation else 0.0
-        self.lead_alpha = float(-np.expm1(-lag_bandwidth * self.period))
+        self.lead, self.lead_alpha = lag_lead(rotors.time_constant, self.period, lag_compensation, lag_bandwidth)
         self.thrust_prev = np.full((size, 4), np.nan)  # the lead's previous period thrusts, N (NaN: none)
         self.thrust_step = np.zeros((size, 4))  # its low-passed step per period, N
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}

@@ -54,6 +54,7 @@ from ftquad_msgs_py import (
     DiagnosisRecord,
     FaultStatusRecord,
     SimStatusRecord,
+    handle_newest,
     run_node,
     take_pending,
 )
@@ -248,13 +249,9 @@ class PathFollowerNode(Node):
         if not self.paced:
             self._receive_odom(msg)
             return
-        # Paced: answer the newest state waiting; the older ones are stale work. Newest first, so
-        # a newest state that cannot be answered (refused) falls back on the one before it.
-        batch = [msg, *take_pending(self._odom_sub)]
-        for i in range(len(batch) - 1, -1, -1):
-            if self._receive_odom(batch[i]):
-                self.skipped_states += i
-                return
+        # Paced: answer the newest state waiting; the older ones are stale work (a newest state that
+        # cannot be answered falls back on the one before it).
+        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom)
 
     def _receive_odom(self, msg) -> bool:
         """Handle one odometry message; True if it was answered (stepped, or from the cache)."""

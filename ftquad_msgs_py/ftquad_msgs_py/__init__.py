@@ -5,7 +5,7 @@ records carried as diagnostic key-values, ``converters`` turns core arrays into 
 """
 
 from .node_main import make_executor, run_node
-from .queues import take_pending
+from .queues import handle_newest, take_pending
 from .records import (
     ControllerStatusRecord,
     DiagnosisRecord,
@@ -32,4 +32,5 @@ __all__ = [
     "make_executor",
     "run_node",
     "take_pending",
+    "handle_newest",
 ]

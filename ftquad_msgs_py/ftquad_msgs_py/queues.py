@@ -15,11 +15,12 @@ event whose message was taken here finds the queue empty and is skipped).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.exceptions import InvalidHandle
 
-__all__ = ["take_pending"]
+__all__ = ["take_pending", "handle_newest"]
 
 
 def take_pending(subscription: Any, limit: int = 10_000) -> list[Any]:
@@ -42,3 +43,16 @@ def take_pending(subscription: Any, limit: int = 10_000) -> list[Any]:
     except InvalidHandle:
         pass
     return taken
+
+
+def handle_newest(first: Any, subscription: Any, handle: Callable[[Any], bool]) -> int:
+    """Offer ``first`` and the messages waiting behind it to ``handle``, newest first, until one is
+    taken (``handle`` returns True): a refused newest message falls back on the one before it.
+
+    Returns how many older messages were skipped behind the one taken (0 if none was taken).
+    """
+    batch = [first, *take_pending(subscription)]
+    for i in range(len(batch) - 1, -1, -1):
+        if handle(batch[i]):
+            return i
+    return 0

@@ -23,6 +23,7 @@ import numpy as np
 from ftquad_sim.compiled_diagnosis import diagnoser_constants, diagnoser_update, new_diagnoser_state
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
+from ..path_follower import lag_lead
 from . import layout as L
 from ._numba import jit, kernel
 from .follower_kernel import FollowerData, follower_step_one
@@ -190,29 +191,19 @@ def _announce(ld, st, fstate, flags, i, rotor, t):
     flags[ANNOUNCED] = 1
 
 
-def motor_lead(scenario) -> float:
-    """τ_m / T of the follower's motor-lag lead (PathFollower.lead), 0 without lag compensation."""
-    if not scenario.lag_compensation:
-        return 0.0
-    return float(scenario.rotors.time_constant / scenario.control_period)
-
-
-def lead_alpha(scenario) -> float:
-    """1 − exp(−ω_f T) of the lead's low-pass (PathFollower.lead_alpha)."""
-    return float(-np.expm1(-scenario.lag_lead_bandwidth * scenario.control_period))
-
-
 def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> LoopData:
     """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
     a DiagnoserParams, default the defaults) detects instead of the injected fault."""
+    lead, alpha = lag_lead(scenario.rotors.time_constant, scenario.control_period, scenario.lag_compensation,
+                           scenario.lag_lead_bandwidth)
     follower = FollowerData(
         law=law_data(scenario.vehicle, scenario.path, scenario.speed, scenario.gains, scenario.limits,
                      scenario.coning),
         period=float(scenario.control_period),
         thrust_min=float(scenario.rotors.thrust_min),
         thrust_max=float(scenario.rotors.thrust_max),
-        lead=motor_lead(scenario),
-        lead_alpha=lead_alpha(scenario),
+        lead=lead,
+        lead_alpha=alpha,
     )
     return LoopData(
         follower=follower,
