@@ -49,7 +49,7 @@ $(INSTALLED): Makefile requirements.txt $(addsuffix /setup.py,$(PKGS))
 
 demo: $(INSTALLED)
 	@mkdir -p $(ROS_LOG_DIR)
-	$(PY) -m ftquad_control.demo
+	$(PY) -m ftquad_control.tools.demo
 
 # colcon too, so test_ros_colcon_layout.py builds the packages the way a ROS user does (it skips without it).
 test: $(INSTALLED) $(COLCON_INSTALLED)

@@ -16,7 +16,7 @@ PERIOD = 0.002
 def run_pipeline(duration: float, in_process: bool, record: str | None = None, executor: str | None = None,
                  attempts: int = 2) -> float:
     """Real-time factor of ``ftquad_run config/paper.yaml``; a failed run is retried once (and said so)."""
-    from ftquad_control.scenario_runner import run_scenario
+    from ftquad_control.tools.scenario_runner import run_scenario
 
     for attempt in range(attempts):
         run = run_scenario(str(ROOT / "config" / "paper.yaml"), {"sim.duration": duration}, in_process=in_process,
@@ -33,7 +33,7 @@ def profile_in_process(duration: float, executor: str | None = None, record: str
 
     ``focus``: a path fragment (e.g. "bag_recorder") whose callbacks are summed separately.
     """
-    from ftquad_control.scenario_runner import run_scenario
+    from ftquad_control.tools.scenario_runner import run_scenario
 
     prof = cProfile.Profile()
     start = time.perf_counter()

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from ftquad_sim.bag_loader import load_bag
-from ftquad_sim.bag_writer import BagWriter
+from ftquad_msgs_py.bag.loader import load_bag
+from ftquad_msgs_py.bag.writer import BagWriter
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
@@ -113,7 +113,7 @@ def bench_writer(path: Path, ticks: int, compression: str) -> tuple[float, int]:
 def bench_recorder_callback(messages: int = 20000) -> float:
     """µs per message spent in the recorder's callback (clock read + BagWriter.write), no DDS."""
     import rclpy
-    from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
+    from ftquad_msgs_py.bag.recorder_node import BagRecorder, RecorderConfig
 
     tmp = Path(tempfile.mkdtemp())
     context = rclpy.Context()
@@ -136,7 +136,7 @@ def bench_recorder_callback(messages: int = 20000) -> float:
 def bench_recorder_dds(messages: int = 5000) -> tuple[float, float]:
     """Messages/s through DDS into (a) a bare raw subscription, (b) the recorder, one executor."""
     import rclpy
-    from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
+    from ftquad_msgs_py.bag.recorder_node import BagRecorder, RecorderConfig
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile

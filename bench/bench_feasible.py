@@ -19,9 +19,9 @@ import argparse
 import numpy as np
 from _common import command, figure, header
 from ftquad_control.headless import simulate
-from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_control.sweep_cli import parse_variation, run_sweep
+from ftquad_control.tools.run_report import result_metrics
+from ftquad_control.tools.sweep_cli import parse_variation, run_sweep
 
 DRAWS = ("fault.time=5:15", "initial.position=±0.5", "initial.attitude=±0.2", "fault.health=0:0.3")
 NOISE = {"noise.position": 0.005, "noise.velocity": 0.005, "noise.attitude": 0.001, "noise.body_rate": 0.002}

@@ -14,11 +14,11 @@ from __future__ import annotations
 import numpy as np
 from _common import best_time, command, figure, header
 from ftquad_control.compiled.api import CompiledLaw
+from ftquad_control.geometry.paths import path_from_params
 from ftquad_control.headless import simulate
-from ftquad_control.nominal_law import NominalLaw
-from ftquad_control.paths import path_from_params
+from ftquad_control.laws.nominal_law import NominalLaw
+from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_control.three_rotor_law import ThreeRotorLaw
 
 TARGET_US = 25.0
 EXPRESSION = {

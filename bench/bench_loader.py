@@ -1,7 +1,7 @@
 """Figure 6: the bag loader: messages per second decoding a recorded MCAP bag into numpy arrays.
 
 Records ``ftquad_run config/paper.yaml --record`` (10 s of sim time, in-process) once, then times
-``ftquad_sim.bag_loader.load_bag`` on it (every topic, best of 3) next to decoding the same messages
+``ftquad_msgs_py.bag.loader.load_bag`` on it (every topic, best of 3) next to decoding the same messages
 one by one with ``mcap_ros2`` (the usual way to read a ROS 2 MCAP bag in Python), in the same run.
 
     .venv/bin/python bench/bench_loader.py [--duration 10] [--bag DIR]
@@ -15,12 +15,12 @@ import time
 from pathlib import Path
 
 from _common import ROOT, command, figure, header, ros_environment
-from ftquad_sim.bag_loader import load_bag
+from ftquad_msgs_py.bag.loader import load_bag
 
 
 def record(duration: float, directory: str) -> str:
     import rclpy
-    from ftquad_control.scenario_runner import run_scenario
+    from ftquad_control.tools.scenario_runner import run_scenario
 
     ros_environment()
     rclpy.init(args=[])

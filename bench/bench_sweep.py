@@ -25,7 +25,7 @@ from ftquad_control.compiled.follower_kernel import follower_step_one
 from ftquad_control.compiled.law_kernel import new_scratch
 from ftquad_control.headless import simulate
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_control.sweep_cli import format_report, parse_variation, run_sweep
+from ftquad_control.tools.sweep_cli import format_report, parse_variation, run_sweep
 from ftquad_sim.compiled_plant import new_plant_scratch, plant_step
 
 TARGET = 5000.0

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from ftquad_control.scenario import CONFIG_DIR
-from ftquad_control.scenario_runner import run_scenario
+from ftquad_control.tools.scenario_runner import run_scenario
 
 OVERRIDES = {"sim.duration": 0.2, "fault.time": 0.1, "fault.detection_delay": 0.01}
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>ftquad_control</name>
   <version>0.1.0</version>
-  <description>ftquad control: paths, the nominal and three-rotor path-following laws, the controller node, scenario runner, sweeps and analysis tools.</description>
+  <description>ftquad controller: path geometry, the nominal and three-rotor path-following laws, the path follower and its compiled kernels, the path_follower node, the launch file, scenario runner, sweeps and analysis tools.</description>
   <maintainer email="ftquad@example.com">ftquad developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,9 +15,7 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-sympy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

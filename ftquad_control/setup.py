@@ -25,7 +25,7 @@ setup(
     # ROS 2 Jazzy install; they are deliberately not listed here, and neither are the sibling
     # packages ftquad_sim and ftquad_msgs_py (pip would look for them on PyPI).
     install_requires=[
-        'numpy', 'scipy', 'sympy', 'pyyaml', 'matplotlib', 'mcap', 'mcap-ros2-support',
+        'numpy', 'sympy', 'matplotlib',
     ],
     extras_require={'test': ['pytest']},
     python_requires='>=3.10',
@@ -37,13 +37,11 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant_simulator = ftquad_control.plant_simulator_node:main',
-            'fault_manager = ftquad_control.fault_manager_node:main',
-            'path_follower = ftquad_control.path_follower_node:main',
-            'ftquad_headless = ftquad_control.headless_cli:main',
-            'ftquad_run = ftquad_control.scenario_runner:main',
-            'ftquad_sweep = ftquad_control.sweep_cli:main',
-            'ftquad_analyze = ftquad_control.analyze_cli:main',
+            'path_follower = ftquad_control.nodes.path_follower_node:main',
+            'ftquad_headless = ftquad_control.tools.headless_cli:main',
+            'ftquad_run = ftquad_control.tools.scenario_runner:main',
+            'ftquad_sweep = ftquad_control.tools.sweep_cli:main',
+            'ftquad_analyze = ftquad_control.tools.analyze_cli:main',
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""ament_python package ftquad_msgs_py: the ftquad topic contract.
+"""ament_python package ftquad_msgs_py: the ftquad contract (topics, parameters, params files, bags).
 
 Build for ``ros2 run`` with colcon (see docs/ros_users.md); ``pip install -e`` is enough for
 the in-process tests and tools.
@@ -18,13 +18,18 @@ setup(
     ],
     # rclpy and the message packages come from the ros-* wheels (requirements.txt) or from a
     # ROS 2 Jazzy install; they are deliberately not listed here.
-    install_requires=['numpy', 'pyyaml'],
+    install_requires=['numpy', 'pyyaml', 'mcap', 'mcap-ros2-support', 'zstandard', 'lz4'],
     extras_require={'test': ['pytest']},
     python_requires='>=3.10',
     zip_safe=True,
     maintainer='ftquad developers',
     maintainer_email='ftquad@example.com',
-    description='ftquad topic contract: topic names, message types, QoS profiles, frames, converters.',
+    description='ftquad contract: topics, QoS, frames, converters, parameter schema, params files, MCAP bags.',
     license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    entry_points={
+        'console_scripts': [
+            'bag_recorder = ftquad_msgs_py.bag.recorder_node:main',
+            'bag_player = ftquad_msgs_py.bag.player_node:main',
+        ],
+    },
 )

@@ -3,18 +3,16 @@
 <package format="3">
   <name>ftquad_sim</name>
   <version>0.1.0</version>
-  <description>ftquad plant: quadrotor rigid-body dynamics and rotors; plant simulator, fault manager and MCAP bag recorder/player nodes.</description>
+  <description>ftquad simulated world: quadrotor rigid-body dynamics, rotors, plant, fault injection and the residual diagnoser; the plant_simulator and fault_manager nodes.</description>
   <maintainer email="ftquad@example.com">ftquad developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>ftquad_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <!-- The bag tools also need the PyPI packages mcap and mcap-ros2-support. rosdep has no
-       reliable key for them, so they are listed only in setup.py install_requires and
-       requirements.txt: install them with pip (pip install mcap mcap-ros2-support). -->
+  <!-- Optional: numba (PyPI, pinned in requirements.txt) for the compiled plant and diagnoser
+       (sim.engine: compiled); without it the numpy engine runs. -->
 
   <test_depend>python3-pytest</test_depend>
 

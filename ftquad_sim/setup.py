@@ -1,4 +1,4 @@
-"""ament_python package ftquad_sim: plant dynamics, rotors, and the plant, fault and bag nodes.
+"""ament_python package ftquad_sim: the simulated world and the plant_simulator and fault_manager nodes.
 
 Build for ``ros2 run`` with colcon (see docs/ros_users.md); ``pip install -e`` is enough for
 the in-process tests and tools.
@@ -23,18 +23,18 @@ setup(
     # rclpy and the message packages come from the ros-* wheels (requirements.txt) or from a
     # ROS 2 Jazzy install; they are deliberately not listed here, and neither is the sibling
     # package ftquad_msgs_py (pip would look for it on PyPI).
-    install_requires=['numpy', 'scipy', 'pyyaml', 'mcap', 'mcap-ros2-support'],
+    install_requires=['numpy'],
     extras_require={'test': ['pytest']},
     python_requires='>=3.10',
     zip_safe=True,
     maintainer='ftquad developers',
     maintainer_email='ftquad@example.com',
-    description='ftquad plant: quadrotor dynamics and rotors; plant, fault manager and MCAP bag nodes.',
+    description='ftquad simulated world: dynamics, rotors, plant, faults, diagnoser; plant and fault manager nodes.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'bag_recorder = ftquad_sim.bag_recorder_node:main',
-            'bag_player = ftquad_sim.bag_player_node:main',
+            'plant_simulator = ftquad_sim.nodes.plant_simulator_node:main',
+            'fault_manager = ftquad_sim.nodes.fault_manager_node:main',
         ],
     },
 )

@@ -121,7 +121,7 @@ def path_message() -> Path:
 
 def deserialized(topic: str, datas: list[bytes]) -> list:
     """Messages of a fake-run topic from CDR bytes."""
-    from ftquad_sim.bag_recorder_node import import_message_type
+    from ftquad_msgs_py.bag.recorder_node import import_message_type
     from rclpy.serialization import deserialize_message
 
     cls = import_message_type(FAKE_TOPICS[topic][0])
@@ -139,7 +139,7 @@ class FakeRun:
         from ftquad_msgs_py.topics import CLOCK_QOS, LATCHED_QOS, STREAM_QOS
 
         qos = {"clock": CLOCK_QOS, "stream": STREAM_QOS, "latched": LATCHED_QOS}
-        from ftquad_sim.bag_recorder_node import import_message_type
+        from ftquad_msgs_py.bag.recorder_node import import_message_type
 
         self.node = node
         self.publishers = {name: node.create_publisher(import_message_type(t), name, qos[kind])

@@ -28,7 +28,7 @@ PAPER = ROOT / "config" / "paper.yaml"
 KILL_AFTER = 20.0  # s of wall time
 KILL_ABOVE_MB = 1500.0
 
-from ftquad_control import headless_cli, scenario_runner, sweep_cli  # noqa: E402
+from ftquad_control.tools import headless_cli, scenario_runner, sweep_cli  # noqa: E402
 
 
 def _expression_path(sigma: list[str]) -> str:
@@ -106,8 +106,8 @@ def _cli(main: Callable[[list[str]], int], argv: list[str]) -> tuple[int, str]:
 
 def _node(params: str) -> tuple[int, str]:
     import rclpy
-    from ftquad_control.path_follower_node import PathFollowerNode
-    from ftquad_control.ros_params import RosParameterError
+    from ftquad_control.nodes.path_follower_node import PathFollowerNode
+    from ftquad_msgs_py.param_schema import RosParameterError
 
     rclpy.init(args=[])
     try:

@@ -2,7 +2,7 @@
 rclpy executor) for the ROS node tests.
 
 The reference curves below are written from the path *definitions* (the seed's Section VII curve
-and the docstring of ``ftquad_control.paths.path_from_params``), never read back from a ``Path``
+and the docstring of ``ftquad_control.geometry.paths.path_from_params``), never read back from a ``Path``
 object, so tests can compare the project's paths against them.
 """
 
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import sympy as sp
-from ftquad_control.paths import path_from_params
+from ftquad_control.geometry.paths import path_from_params
 from ftquad_sim.vehicle import VehicleParams
 from scipy.optimize import brentq, minimize_scalar
 

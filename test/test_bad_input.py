@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from ftquad_control.expressions import ExpressionError, parse_expression
-from ftquad_control.gains import Gains
-from ftquad_control.paths import PathError, path_from_params
+from ftquad_control.geometry.expressions import ExpressionError, parse_expression
+from ftquad_control.geometry.paths import PathError, path_from_params
+from ftquad_control.geometry.speed_profile import SpeedProfileError
+from ftquad_control.laws.gains import Gains
 from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError, load_params_file
-from ftquad_control.speed_profile import SpeedProfileError
 from ftquad_sim.plant import NoiseParams, Plant
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams

@@ -17,8 +17,8 @@ from _bag_support import (
     sim_status,
     tick_messages,
 )
-from ftquad_control.analyze_cli import analyze_bag, main
-from ftquad_sim.bag_writer import BagWriter
+from ftquad_control.tools.analyze_cli import analyze_bag, main
+from ftquad_msgs_py.bag.writer import BagWriter
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 TICKS = 300

@@ -7,14 +7,14 @@ import re
 
 import pytest
 import yaml
-from ftquad_sim.bag_writer import dump_yaml, parse_qos_profiles, qos_profile_to_dict, serialize_qos_profiles
-from ftquad_sim.message_definitions import (
+from ftquad_msgs_py.bag.message_definitions import (
     DELIMITER,
     MessageDefinitionError,
     find_interface_file,
     message_definition,
     type_description_hash,
 )
+from ftquad_msgs_py.bag.writer import dump_yaml, parse_qos_profiles, qos_profile_to_dict, serialize_qos_profiles
 from mcap_ros2._dynamic import generate_dynamic
 
 CONTRACT_TYPES = [

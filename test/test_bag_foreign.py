@@ -39,11 +39,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _bag_support import stamp
-from ftquad_control.analyze_cli import analyze_bag, main
-from ftquad_sim.bag_loader import BagError, load_bag
-from ftquad_sim.bag_reader import BagReader
-from ftquad_sim.bag_writer import BagWriter
-from ftquad_sim.message_definitions import full_message_definition
+from ftquad_control.tools.analyze_cli import analyze_bag, main
+from ftquad_msgs_py.bag.loader import BagError, load_bag
+from ftquad_msgs_py.bag.message_definitions import full_message_definition
+from ftquad_msgs_py.bag.reader import BagReader
+from ftquad_msgs_py.bag.writer import BagWriter
 from geometry_msgs.msg import Pose
 from mcap.writer import Writer
 from rclpy.serialization import serialize_message
@@ -332,7 +332,7 @@ def test_analyze_cli_fails_in_one_line_on_foreign_bags(tmp_path, capsys):
     env = dict(os.environ, ROS_LOG_DIR=str(Path(os.environ.get("ROS_LOG_DIR", "runs/ros_logs")).resolve()))
     # as a subprocess (stderr as a user sees it, logging included); the rest in-process, to keep this quick
     subprocesses = [sq, tmp_path / "old.bag", foxglove, chatter]
-    procs = {bag: subprocess.Popen([sys.executable, "-m", "ftquad_control.analyze_cli", str(bag), "--no-figures"],
+    procs = {bag: subprocess.Popen([sys.executable, "-m", "ftquad_control.tools.analyze_cli", str(bag), "--no-figures"],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
              for bag in subprocesses}
     results = {bag: (*proc.communicate(timeout=60), proc.returncode) for bag, proc in procs.items()}

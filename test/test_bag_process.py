@@ -1,4 +1,4 @@
-"""The recorder as a separate process (``python -m ftquad_sim.bag_recorder_node``): SIGINT
+"""The recorder as a separate process (``python -m ftquad_msgs_py.bag.recorder_node``): SIGINT
 finalizes the bag; SIGKILL leaves every chunk flushed before the kill readable."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import yaml
 from _bag_support import TICK_NS, FakeRun, deserialized, ros_context
-from ftquad_sim.bag_loader import load_bag
-from ftquad_sim.bag_reader import BagReader
+from ftquad_msgs_py.bag.loader import load_bag
+from ftquad_msgs_py.bag.reader import BagReader
 from mcap.reader import make_reader
 from rclpy.node import Node
 
@@ -26,7 +26,7 @@ TOPICS = ["/clock", "/ftquad/odom", "/ftquad/rotor_thrust", "/ftquad/wrench_cmd"
 
 
 def start_recorder(out: Path, *extra: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "ftquad_sim.bag_recorder_node", "--ros-args",
+    cmd = [sys.executable, "-m", "ftquad_msgs_py.bag.recorder_node", "--ros-args",
            "-p", f"output:={out}", "-p", "discovery_period:=0.05", "-p", "flush_period:=0.1",
            "-p", "chunk_size:=4096", *extra]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())

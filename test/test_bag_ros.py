@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 from _bag_support import FAKE_TOPICS, TICK_NS, FakeRun, deserialized, ros_context, spin_until, tick_messages
-from ftquad_sim.bag_loader import load_bag
-from ftquad_sim.bag_player_node import BagPlayer, PlayerConfig
-from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig, import_message_type
+from ftquad_msgs_py.bag.loader import load_bag
+from ftquad_msgs_py.bag.player_node import BagPlayer, PlayerConfig
+from ftquad_msgs_py.bag.recorder_node import BagRecorder, RecorderConfig, import_message_type
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -55,7 +55,7 @@ def test_recorded_counts_bytes_and_sim_log_times(recorded):
     meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert {e["topic_metadata"]["name"]: e["message_count"] for e in meta["topics_with_message_count"]} == \
         {t: len(v) for t, v in sent.items()}
-    from ftquad_sim.bag_reader import BagReader
+    from ftquad_msgs_py.bag.reader import BagReader
 
     raw = BagReader(out).raw_by_topic()
     for topic, messages in sent.items():
@@ -109,7 +109,7 @@ def play(bag, listen, **config):
 
 
 def stored(bag) -> dict[str, list[bytes]]:
-    from ftquad_sim.bag_reader import BagReader
+    from ftquad_msgs_py.bag.reader import BagReader
 
     raw = BagReader(bag).raw_by_topic()
     return {t: raw[t]["data"] for t in raw}
@@ -168,7 +168,7 @@ def test_replay_start_offset_topic_filter_and_loop(recorded):
 
 
 def test_replay_synthesizes_clock_for_a_bag_without_one(recorded, tmp_path):
-    from ftquad_sim.bag_writer import BagWriter
+    from ftquad_msgs_py.bag.writer import BagWriter
 
     out, _ = recorded
     bag = tmp_path / "noclock"

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import yaml
 from _bag_support import FAKE_TOPICS, TICK_NS, path_message, serialized, tick_messages
-from ftquad_sim.bag_loader import BagError, decode_cdr_messages, load_bag
-from ftquad_sim.bag_reader import BagReader
-from ftquad_sim.bag_recorder_node import import_message_type
-from ftquad_sim.bag_writer import BagWriter, BagWriterError, parse_qos_profiles
+from ftquad_msgs_py.bag.loader import BagError, decode_cdr_messages, load_bag
+from ftquad_msgs_py.bag.reader import BagReader
+from ftquad_msgs_py.bag.recorder_node import import_message_type
+from ftquad_msgs_py.bag.writer import BagWriter, BagWriterError, parse_qos_profiles
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
@@ -177,8 +177,8 @@ def test_loader_arrays_equal_what_was_written(fake_bag):
                                        "diagnostic_msgs/msg/DiagnosticArray", "nav_msgs/msg/Path"])
 def test_vectorized_decoding_equals_rclpy_for_varying_layouts(type_name):
     """Messages whose strings and sequences change length (several layouts in one topic)."""
-    from ftquad_sim.bag_loader import decode_diagnostic_arrays
-    from ftquad_sim.message_definitions import message_definition
+    from ftquad_msgs_py.bag.loader import decode_diagnostic_arrays
+    from ftquad_msgs_py.bag.message_definitions import message_definition
 
     rng = np.random.default_rng(3)
     cls = import_message_type(type_name)
@@ -361,7 +361,7 @@ def test_writer_rejects_bad_options_and_existing_output(tmp_path):
 @pytest.mark.ros
 def test_player_cli_reports_a_missing_bag_without_traceback(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "ftquad_sim.bag_player_node", "--ros-args", "-p", f"bag:={tmp_path}/none"],
+        [sys.executable, "-m", "ftquad_msgs_py.bag.player_node", "--ros-args", "-p", f"bag:={tmp_path}/none"],
         capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "error: no bag at" in proc.stderr and "Traceback" not in proc.stderr

@@ -13,12 +13,12 @@ import math
 import numpy as np
 import pytest
 from ftquad_control.compiled import EngineError, numba_available, resolve_engine
-from ftquad_control.gains import Gains
-from ftquad_control.nominal_law import NominalLaw
-from ftquad_control.paths import path_from_params
+from ftquad_control.geometry.paths import path_from_params
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.nominal_law import NominalLaw
+from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
 from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError
-from ftquad_control.speed_profile import SpeedProfile
-from ftquad_control.three_rotor_law import ThreeRotorLaw
 from ftquad_sim.plant import Plant
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import VehicleParams
@@ -164,8 +164,8 @@ def test_tape_elementary_functions_match_jets():
 
     from ftquad_control.compiled import layout as L
     from ftquad_control.compiled.tape import build_tape, eval_tape, pack_tapes
-    from ftquad_control.expressions import compile_vector, parse_expression
-    from ftquad_control.jets import Jet
+    from ftquad_control.geometry.expressions import compile_vector, parse_expression
+    from ftquad_control.geometry.jets import Jet
 
     texts = ["sin(y1)*cos(y1)", "tan(y1)", "exp(y2)", "log(y3)", "sqrt(y3)", "atan(y1)", "sinh(y2)", "cosh(y2)",
              "tanh(y1)", "y3**1.5", "y3**-2", "y1**3 + y2**4", "y3**y2", "2**y1", "y1/y3 - 3*y2/(1 + y3)",
@@ -215,7 +215,7 @@ def test_compiled_plant_matches_plant():
 
 
 def test_follower_matches_reference_through_a_switch(paths):
-    from ftquad_control.path_follower import PathFollower
+    from ftquad_control.follower.path_follower import PathFollower
 
     rotors = RotorParams(thrust_min=0.0, thrust_max=16.0)
     kwargs = dict(vehicle=VEHICLE, path=paths["paper_curve"], speed=SpeedProfile(0.3), gains=Gains(), rotors=rotors,

@@ -13,11 +13,11 @@ import math
 
 import numpy as np
 import pytest
-from ftquad_control.coning import OPPOSITE_ROTOR, coning_attitude, coning_equilibrium
-from ftquad_control.gains import Gains
-from ftquad_control.paths import path_from_params
-from ftquad_control.speed_profile import SpeedProfile
-from ftquad_control.three_rotor_law import ThreeRotorLaw
+from ftquad_control.geometry.paths import path_from_params
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.coning import OPPOSITE_ROTOR, coning_attitude, coning_equilibrium
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
 from ftquad_sim.plant import Plant
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
@@ -131,8 +131,8 @@ def test_an_unknown_rotor_is_refused():
 # --- the coning reference of the feasible three-rotor law -------------------------------------------
 
 from ftquad_control.compiled.api import CompiledLaw  # noqa: E402
-from ftquad_control.coning import ConingSettings, coning_reference  # noqa: E402
 from ftquad_control.headless import simulate  # noqa: E402
+from ftquad_control.laws.coning import ConingSettings, coning_reference  # noqa: E402
 from ftquad_control.scenario import CONFIG_DIR, Scenario  # noqa: E402
 
 PAPER_PATH = path_from_params({"path.type": "paper_curve"})

@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 import pytest
-from ftquad_control.gains import Gains
-from ftquad_control.path_follower import PathFollower
-from ftquad_control.paths import path_from_params
+from ftquad_control.follower.path_follower import PathFollower
+from ftquad_control.geometry.paths import path_from_params
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.transverse_feedback import LawStatus
 from ftquad_control.scenario import Scenario, ScenarioError
-from ftquad_control.speed_profile import SpeedProfile
-from ftquad_control.transverse_feedback import LawStatus
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
 from hypothesis import HealthCheck, given, settings

@@ -25,13 +25,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import rclpy
-from ftquad_control.figures import FigureData, write_figures
 from ftquad_control.headless import simulate
-from ftquad_control.output_paths import OutputError, check_file, check_folder, make_folder, write_text
-from ftquad_control.run_report import result_figures
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_sim.bag_recorder_node import BagRecorder, RecorderConfig
-from ftquad_sim.bag_writer import BagWriter, BagWriterError
+from ftquad_control.tools.figures import FigureData, write_figures
+from ftquad_control.tools.output_paths import OutputError, check_file, check_folder, make_folder, write_text
+from ftquad_control.tools.run_report import result_figures
+from ftquad_msgs_py.bag.recorder_node import BagRecorder, RecorderConfig
+from ftquad_msgs_py.bag.writer import BagWriter, BagWriterError
 from test_bag_analyze import write_run
 
 PROC = Path("/proc/ftquad_out")
@@ -51,26 +51,27 @@ def places(tmp_path_factory) -> dict[str, Path]:
 def _cases(p: dict[str, Path]) -> dict[str, tuple[list[str], Path, str]]:
     """id -> (arguments after ``python -m``, the path the error must name, a word of the reason)."""
     afile, adir, bag = p["afile"], p["adir"], p["bag"]
-    recorder = ["ftquad_sim.bag_recorder_node", "--ros-args", "-p"]
-    run = ["ftquad_control.scenario_runner", PARAMS, "--in-process", "--quiet", "--set", "sim.duration=0.01"]
-    sweep = ["ftquad_control.sweep_cli", PARAMS, "--vehicles", "2", "--duration", "0.01", "--engine", "numpy"]
+    recorder = ["ftquad_msgs_py.bag.recorder_node", "--ros-args", "-p"]
+    run = ["ftquad_control.tools.scenario_runner", PARAMS, "--in-process", "--quiet", "--set", "sim.duration=0.01"]
+    sweep = ["ftquad_control.tools.sweep_cli", PARAMS, "--vehicles", "2", "--duration", "0.01", "--engine", "numpy"]
     return {
         "recorder, parent is a file": ([*recorder, f"output:={afile}/bag"], afile / "bag", "is a file"),
         "recorder, under /proc": ([*recorder, f"output:={PROC}"], PROC, "No such file"),
         "recorder, output is a file": ([*recorder, f"output:={afile}"], afile, "exists"),
         "recorder, output is a file, overwrite": ([*recorder, f"output:={afile}", "-p", "overwrite:=true"], afile,
                                                   "not a directory"),
-        "headless --out is a file": (["ftquad_control.headless_cli", PARAMS, *QUICK, "--out", str(afile)], afile,
+        "headless --out is a file": (["ftquad_control.tools.headless_cli", PARAMS, *QUICK, "--out", str(afile)], afile,
                                      "is a file"),
-        "headless --json, parent is a file": (["ftquad_control.headless_cli", PARAMS, *QUICK, "--no-figures",
+        "headless --json, parent is a file": (["ftquad_control.tools.headless_cli", PARAMS, *QUICK, "--no-figures",
                                                "--json", f"{afile}/m.json"], afile / "m.json", "is a file"),
-        "headless --json under /proc": (["ftquad_control.headless_cli", PARAMS, *QUICK, "--no-figures",
+        "headless --json under /proc": (["ftquad_control.tools.headless_cli", PARAMS, *QUICK, "--no-figures",
                                          "--json", f"{PROC}.json"], Path(f"{PROC}.json"), "No such file"),
-        "analyze --out under /proc": (["ftquad_control.analyze_cli", str(bag), "--out", str(PROC)], PROC,
+        "analyze --out under /proc": (["ftquad_control.tools.analyze_cli", str(bag), "--out", str(PROC)], PROC,
                                       "No such file"),
-        "analyze --out, parent is a file": (["ftquad_control.analyze_cli", str(bag), "--out", f"{afile}/figs"],
+        "analyze --out, parent is a file": (["ftquad_control.tools.analyze_cli", str(bag), "--out", f"{afile}/figs"],
                                             afile / "figs", "is a file"),
-        "analyze --json is a folder": (["ftquad_control.analyze_cli", str(bag), "--no-figures", "--json", str(adir)],
+        "analyze --json is a folder": (["ftquad_control.tools.analyze_cli", str(bag), "--no-figures", "--json",
+                                        str(adir)],
                                        adir, "is a folder"),
         "sweep --json, parent is a file": ([*sweep, "--json", f"{afile}/r.json"], afile / "r.json", "is a file"),
         "sweep --json under /proc": ([*sweep, "--json", f"{PROC}.json"], Path(f"{PROC}.json"), "No such file"),

@@ -19,14 +19,13 @@ import _ros_support as rs
 import numpy as np
 import pytest
 from _ros_support import add, all_throttled, spy
-from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.headless import build_follower
-from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
-from ftquad_control.plant_simulator_node import PlantSimulatorNode
-from ftquad_control.ros_params import validate
-from ftquad_control.scenario import load_params_file
+from ftquad_control.nodes.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
+from ftquad_control.scenario import load_params_file, validate
 from ftquad_msgs_py.records import FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.topics import ROTOR_NAMES, TOPICS
+from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 from ftquad_sim.plant import Plant
 
 from ftquad_msgs_py import converters as cv

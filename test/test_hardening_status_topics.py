@@ -22,12 +22,11 @@ import dataclasses
 import _ros_support as rs
 from _ros_support import add
 from diagnostic_msgs.msg import DiagnosticArray, KeyValue
-from ftquad_control.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
-from ftquad_control.plant_simulator_node import PlantSimulatorNode
-from ftquad_control.ros_params import validate
-from ftquad_control.scenario import load_params_file
+from ftquad_control.nodes.path_follower_node import MAX_STAMP_JUMP_NS, PathFollowerNode
+from ftquad_control.scenario import load_params_file, validate
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, SimStatusRecord
 from ftquad_msgs_py.topics import TOPICS
+from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 from std_srvs.srv import Trigger
 
 from ftquad_msgs_py import converters as cv

@@ -15,10 +15,10 @@ import _ros_support as rs
 import numpy as np
 import pytest
 from ftquad_control.headless import diagnoser_params, simulate
-from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_control.scenario_runner import EQUALITY_TOLERANCE, run_scenario
-from ftquad_control.sweep_cli import parse_variation, run_sweep
+from ftquad_control.tools.run_report import result_metrics
+from ftquad_control.tools.scenario_runner import EQUALITY_TOLERANCE, run_scenario
+from ftquad_control.tools.sweep_cli import parse_variation, run_sweep
 from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser
 from ftquad_sim.diagnosis import DiagnoserParams, ResidualDiagnoser
 from ftquad_sim.plant import NoiseParams, Plant
@@ -192,7 +192,7 @@ def test_sweep_reports_detections_and_false_alarms(capsys):
     assert d["latency_s"]["count"] == expected and 0 < d["latency_s"]["min"] <= d["latency_s"]["max"] < bound + T
     assert report["distribution"]["diagnoser_latency_s"]["count"] == expected
     assert "switch_time_s" in report["distribution"] and "detected_rotor" not in report["distribution"]
-    from ftquad_control.sweep_cli import format_report
+    from ftquad_control.tools.sweep_cli import format_report
 
     assert f"{expected} of 6 faults detected" in format_report(report)
 

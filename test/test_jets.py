@@ -14,9 +14,8 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
-from ftquad_control.jets import Jet
-
-from ftquad_control import jets
+from ftquad_control.geometry import jets
+from ftquad_control.geometry.jets import Jet
 
 T = sp.Symbol("t", real=True)
 ORDER = 4

@@ -38,10 +38,10 @@ from conftest import (
     random_states_near,
     ref_path,
 )
-from ftquad_control.gains import Gains
-from ftquad_control.nominal_law import NominalLaw
-from ftquad_control.speed_profile import SpeedProfile
-from ftquad_control.three_rotor_law import ThreeRotorLaw
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.nominal_law import NominalLaw
+from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
 from ftquad_sim.vehicle import VehicleParams
 
 X = sp.symbols("phi theta psi p q r x y z vx vy vz tf tfd", real=True)

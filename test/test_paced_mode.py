@@ -21,11 +21,11 @@ import _ros_support as rs
 import numpy as np
 import pytest
 import rclpy
-from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.headless import build_follower, simulate
-from ftquad_control.path_follower_node import PathFollowerNode
-from ftquad_control.plant_simulator_node import PlantSimulatorNode
+from ftquad_control.nodes.path_follower_node import PathFollowerNode
 from ftquad_control.scenario import CONFIG_DIR, Scenario
+from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 from rclpy.executors import SingleThreadedExecutor
 
 from ftquad_msgs_py import SimStatusRecord

@@ -11,9 +11,9 @@ from __future__ import annotations
 import _ros_support as rs
 import pytest
 import rclpy
-from ftquad_control.cli_common import parse_overrides
 from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file
-from ftquad_control.scenario_runner import effective_params_file
+from ftquad_control.tools.cli_common import parse_overrides
+from ftquad_control.tools.scenario_runner import effective_params_file
 from rclpy.node import Node
 
 

@@ -14,14 +14,13 @@ import sys
 import _ros_support as rs
 import pytest
 import rclpy
-from ftquad_control.analyze_cli import _scenario_from_bag
-from ftquad_control.cli_common import parse_overrides
-from ftquad_control.path_follower_node import PathFollowerNode
-from ftquad_control.ros_params import RosParameterError
+from ftquad_control.nodes.path_follower_node import PathFollowerNode
 from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError, load_params_file
-from ftquad_sim.bag_writer import BagWriter
-
-from ftquad_control import headless_cli, scenario_runner, sweep_cli
+from ftquad_control.tools import headless_cli, scenario_runner, sweep_cli
+from ftquad_control.tools.analyze_cli import _scenario_from_bag
+from ftquad_control.tools.cli_common import parse_overrides
+from ftquad_msgs_py.bag.writer import BagWriter
+from ftquad_msgs_py.param_schema import RosParameterError
 
 PAPER = CONFIG_DIR / "paper.yaml"
 TYPO = "unknown parameter controller.perod (did you mean controller.period?)"
@@ -68,8 +67,8 @@ def test_node_exits_2_with_the_same_message(tmp_path):
     params = with_section(tmp_path, "path_follower:\n  ros__parameters:\n    controller:\n      perod: 0.001\n")
     with pytest.raises(ScenarioError, match=r"controller\.perod \(did you mean controller\.period\?\)"):
         load_params_file(params)
-    proc = subprocess.run([sys.executable, "-m", "ftquad_control.path_follower_node", "--ros-args", "--params-file",
-                           params], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-m", "ftquad_control.nodes.path_follower_node", "--ros-args",
+                           "--params-file", params], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     assert f"path_follower: invalid parameters: {TYPO}" in proc.stderr
     assert "Traceback" not in proc.stderr
@@ -133,8 +132,8 @@ def test_analyzer_reads_the_stored_file_with_the_same_rules(tmp_path):
 
 
 def test_known_keys_of_the_recorder_are_what_it_declares(ros, tmp_path):
-    from ftquad_control.ros_params import node_parameter_names
-    from ftquad_sim.bag_recorder_node import BagRecorder
+    from ftquad_msgs_py.bag.recorder_node import BagRecorder
+    from ftquad_msgs_py.param_schema import node_parameter_names
     from rclpy.parameter import Parameter
 
     node = BagRecorder(parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])

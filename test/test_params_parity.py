@@ -1,7 +1,7 @@
 """One params file, one meaning: ftquad's reader gives exactly what ROS 2 Jazzy's parser gives.
 
 Each table is fed both to a real rclpy node (``--ros-args --params-file`` / ``-p``, the values read
-back through the node's parameter services) and to :mod:`ftquad_sim.params_yaml`, and the types
+back through the node's parameter services) and to :mod:`ftquad_msgs_py.params_yaml`, and the types
 and values must be equal. The entry points themselves are tested in test_params_entry_points.py.
 """
 
@@ -12,7 +12,7 @@ import math
 import _ros_support as rs
 import pytest
 import rclpy
-from ftquad_sim.params_yaml import (
+from ftquad_msgs_py.params_yaml import (
     ParamsYamlError,
     dump_params,
     format_value,

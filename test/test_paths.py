@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import sympy as sp
 from conftest import LAM, RefPath, Y, project_path, ref_path
-from ftquad_control.jets import Jet
-from ftquad_control.paths import path_from_params
+from ftquad_control.geometry.jets import Jet
+from ftquad_control.geometry.paths import path_from_params
 from scipy.integrate import quad
 
 T = sp.Symbol("t", real=True)

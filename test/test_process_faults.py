@@ -1,6 +1,6 @@
 """Process faults in a multi-process run: a controller killed and started again, a plant killed.
 
-The runner's ``supervisor`` hook (``ftquad_control.scenario_runner.ProcessControl``) signals the
+The runner's ``supervisor`` hook (``ftquad_control.tools.scenario_runner.ProcessControl``) signals the
 node processes at a chosen sim time, as an operator's ``kill`` would.
 """
 
@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 from ftquad_control.headless import simulate
-from ftquad_control.ros_params import validate
-from ftquad_control.scenario import CONFIG_DIR, load_params_file
-from ftquad_control.scenario_runner import run_scenario
-from ftquad_sim.bag_loader import load_bag
+from ftquad_control.scenario import CONFIG_DIR, load_params_file, validate
+from ftquad_control.tools.scenario_runner import run_scenario
+from ftquad_msgs_py.bag.loader import load_bag
 
 MIDFLIGHT = str(CONFIG_DIR / "midflight_fault.yaml")
 #: M2 fails at 0.1 s and is announced 10 ms later; the controller is killed well after the switch.

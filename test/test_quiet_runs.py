@@ -25,9 +25,9 @@ from pathlib import Path
 import _ros_support as rs
 import pytest
 import rclpy
-from ftquad_control.path_follower_node import PathFollowerNode
+from ftquad_control.nodes.path_follower_node import PathFollowerNode
 from ftquad_control.scenario import CONFIG_DIR, load_params_file
-from ftquad_control.scenario_runner import run_scenario
+from ftquad_control.tools.scenario_runner import run_scenario
 
 from ftquad_msgs_py import TOPICS, SimStatusRecord
 from ftquad_msgs_py import converters as cv

@@ -13,11 +13,10 @@ import numpy as np
 import pytest
 import yaml
 from ftquad_control.headless import simulate
-from ftquad_control.metrics import METRIC_KEYS
-from ftquad_control.ros_params import validate
-from ftquad_control.run_report import result_metrics
-from ftquad_control.scenario import CONFIG_DIR, load_params_file
-from ftquad_control.scenario_runner import EQUALITY_TOLERANCE, main, run_scenario
+from ftquad_control.scenario import CONFIG_DIR, load_params_file, validate
+from ftquad_control.tools.metrics import METRIC_KEYS
+from ftquad_control.tools.run_report import result_metrics
+from ftquad_control.tools.scenario_runner import EQUALITY_TOLERANCE, main, run_scenario
 from ftquad_msgs_py.topics import TOPICS
 
 #: Faults of the inject → diagnose → announce → switch tests: (rotor, remaining health).
@@ -144,7 +143,7 @@ def test_params_files_validate_for_the_runner():
         validate(load_params_file(CONFIG_DIR / name))
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ftquad_sim.bag_recorder_node") is None, reason="no MCAP recorder")
+@pytest.mark.skipif(importlib.util.find_spec("ftquad_msgs_py.bag.recorder_node") is None, reason="no MCAP recorder")
 def test_the_runner_records_every_tick_of_the_run(tmp_path):
     bag = tmp_path / "bag"
     run = run_scenario(str(CONFIG_DIR / "paper.yaml"), {"sim.duration": 0.1}, in_process=True, record=str(bag))

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("ftquad_msgs_py", "ftquad_sim", "ftquad_control")
 COLCON = Path(sys.executable).parent / "colcon"
 #: The node executables of this suite, started from the install.
-NODE_EXECUTABLES = (("ftquad_control", "plant_simulator"), ("ftquad_control", "fault_manager"),
+NODE_EXECUTABLES = (("ftquad_sim", "plant_simulator"), ("ftquad_sim", "fault_manager"),
                     ("ftquad_control", "path_follower"))
 
 pytestmark = pytest.mark.skipif(not COLCON.exists(), reason="colcon is not installed in this venv "

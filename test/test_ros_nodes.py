@@ -8,13 +8,10 @@ import _ros_support as rs
 import numpy as np
 import pytest
 from _ros_support import add
-from ftquad_control.fault_manager_node import FaultManagerNode
 from ftquad_control.headless import build_follower
-from ftquad_control.path_follower_node import PATH_SAMPLES, PathFollowerNode
-from ftquad_control.plant_simulator_node import PlantSimulatorNode
-from ftquad_control.ros_params import validate
-from ftquad_control.scenario import load_params_file
-from ftquad_control.transverse_feedback import LawStatus
+from ftquad_control.laws.transverse_feedback import LawStatus
+from ftquad_control.nodes.path_follower_node import PATH_SAMPLES, PathFollowerNode
+from ftquad_control.scenario import load_params_file, validate
 from ftquad_msgs_py.records import (
     ControllerStatusRecord,
     DiagnosisRecord,
@@ -23,6 +20,8 @@ from ftquad_msgs_py.records import (
     SimStatusRecord,
 )
 from ftquad_msgs_py.topics import BODY_FRAME, TOPICS, WORLD_FRAME
+from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 from ftquad_sim.plant import Plant
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger

@@ -9,11 +9,11 @@ from collections.abc import Mapping
 import _ros_support as rs
 import pytest
 import rclpy
-from ftquad_control.fault_manager_node import FaultManagerNode
-from ftquad_control.path_follower_node import PathFollowerNode
-from ftquad_control.plant_simulator_node import PlantSimulatorNode
-from ftquad_control.ros_params import PARAM_BY_KEY, PARAMS, RosParameterError, validate
-from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file
+from ftquad_control.nodes.path_follower_node import PathFollowerNode
+from ftquad_control.scenario import CONFIG_DIR, Scenario, load_params_file, validate
+from ftquad_msgs_py.param_schema import PARAM_BY_KEY, PARAMS, RosParameterError
+from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
@@ -123,11 +123,14 @@ def test_each_node_accepts_the_paper_params_file(ros, name):
 ], ids=lambda v: next(iter(v)) if isinstance(v, dict) else None)
 def test_bad_parameters_are_rejected_at_startup_with_the_reason(ros, tmp_path, override, message):
     params = rs.write_params(tmp_path, {"fault.time": 1.0, **override})
+    # Each node validates the values it reads: the path and speed keys are the follower's (the
+    # simulated world knows no path); every node still refuses unknown keys, wrong types and ranges.
+    node = PathFollowerNode if next(iter(override)).startswith(("path.", "speed.")) else PlantSimulatorNode
     if message is None:
-        PlantSimulatorNode(cli_args=["--ros-args", "--params-file", params]).destroy_node()
+        node(cli_args=["--ros-args", "--params-file", params]).destroy_node()
         return
     with pytest.raises(RosParameterError, match=message):
-        PlantSimulatorNode(cli_args=["--ros-args", "--params-file", params])
+        node(cli_args=["--ros-args", "--params-file", params])
 
 
 def test_command_line_overrides_are_validated_too(ros, tmp_path):
@@ -179,7 +182,7 @@ def test_runtime_changes_are_validated_with_reasons(ros, tmp_path):
 def test_a_node_with_bad_parameters_exits_with_status_2_naming_it(tmp_path):
     params = rs.write_params(tmp_path)
     proc = subprocess.run(
-        [sys.executable, "-m", "ftquad_control.plant_simulator_node", "--ros-args", "--params-file", params,
+        [sys.executable, "-m", "ftquad_sim.nodes.plant_simulator_node", "--ros-args", "--params-file", params,
          "-p", "sim.step:=0.5"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "plant_simulator: invalid parameters: sim.step" in proc.stderr

@@ -53,7 +53,7 @@ def test_unbounded_rotors_are_not_checked():
 
 def test_the_headless_cli_exits_2_with_one_line():
     proc = subprocess.run(
-        [sys.executable, "-m", "ftquad_control.headless_cli", str(CONFIG_DIR / "realistic.yaml"),
+        [sys.executable, "-m", "ftquad_control.tools.headless_cli", str(CONFIG_DIR / "realistic.yaml"),
          "--set", "rotors.thrust_max=20", "--no-figures"],
         capture_output=True, text=True, timeout=120,
     )

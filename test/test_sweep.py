@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 from ftquad_control.headless import simulate
-from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, Scenario
-from ftquad_control.sweep_cli import SweepError, main, parse_variation, run_sweep
+from ftquad_control.tools.run_report import result_metrics
+from ftquad_control.tools.sweep_cli import SweepError, main, parse_variation, run_sweep
 
 PARAMS = str(CONFIG_DIR / "midflight_fault.yaml")
 VARY = ["initial.position=±0.1", "fault.time=0.1:0.3", "fault.rotor=1,2", "initial.attitude=+-0.02"]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from ftquad_control.headless import simulate
-from ftquad_control.run_report import result_metrics
 from ftquad_control.scenario import CONFIG_DIR, Scenario
+from ftquad_control.tools.run_report import result_metrics
 
 SEED_LAW = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "sim.duration": 30.0}
 

@@ -34,8 +34,9 @@ from ftquad_sim.diagnosis import DiagnoserParams, ResidualDiagnoser
 from ftquad_sim.plant import Plant
 from ftquad_sim.vehicle import ParameterError
 
+from ftquad_control.follower.path_follower import NOMINAL, PathFollower
+
 from .compiled import EngineError, resolve_engine
-from .path_follower import NOMINAL, PathFollower
 from .scenario import Scenario
 
 __all__ = ["RunEnd", "RunResult", "simulate", "build_follower", "announce_mode", "diagnoser_params",

@@ -5,7 +5,7 @@
 
 Arguments:
     params_file: the scenario's ROS 2 params file (default: this package's config/paper.yaml).
-    record: bag directory for the MCAP recorder (ftquad_sim bag_recorder); empty (default): no bag.
+    record: bag directory for the MCAP recorder (ftquad_msgs_py bag_recorder); empty (default): no bag.
     exit_on_end: true (default): the plant exits when the run ends and launch shuts the others down
         (the launch's exit status is the plant's: 0 if the run completed); false: they keep running.
 
@@ -31,14 +31,14 @@ def generate_launch_description():
     record = LaunchConfiguration('record')
     exit_on_end = LaunchConfiguration('exit_on_end')
     common = [params_file, {'use_sim_time': True}]
-    plant = Node(package='ftquad_control', executable='plant_simulator', name='plant_simulator', output='screen',
+    plant = Node(package='ftquad_sim', executable='plant_simulator', name='plant_simulator', output='screen',
                  parameters=common + [{'sim.exit_on_end': PythonExpression(["'", exit_on_end, "' == 'true'"])}])
     nodes = [
-        Node(package='ftquad_control', executable='fault_manager', name='fault_manager', output='screen',
+        Node(package='ftquad_sim', executable='fault_manager', name='fault_manager', output='screen',
              parameters=common),
         Node(package='ftquad_control', executable='path_follower', name='path_follower', output='screen',
              parameters=common),
-        Node(package='ftquad_sim', executable='bag_recorder', name='bag_recorder', output='screen',
+        Node(package='ftquad_msgs_py', executable='bag_recorder', name='bag_recorder', output='screen',
              parameters=[{'use_sim_time': True, 'output': record}],
              condition=IfCondition(PythonExpression(["'", record, "' != ''"]))),
     ]

@@ -1,7 +1,10 @@
-"""ftquad topic contract: topic names, message types, QoS, frames, units and converters.
+"""ftquad's contract, shared by every node: topics, QoS, frames, converters, parameters, bags.
 
 ``topics`` names every topic (``TOPICS``, ``markdown_table()``), ``records`` holds the plain
 records carried as diagnostic key-values, ``converters`` turns core arrays into messages and back.
+``param_schema`` is every node parameter (keys, types, ranges, descriptors, runtime guard),
+``params_yaml`` and ``params_file`` read params files as ROS 2 Jazzy does, and ``bag`` writes,
+reads, loads, records and plays MCAP bags of these topics.
 """
 
 from .node_main import make_executor, run_node

@@ -12,36 +12,6 @@ Engines:
 
 from __future__ import annotations
 
-import functools
+from ftquad_sim.engine import ENGINES, EngineError, numba_available, resolve_engine
 
 __all__ = ["ENGINES", "EngineError", "numba_available", "resolve_engine"]
-
-ENGINES = ("compiled", "numpy")
-
-
-class EngineError(ValueError):
-    """An engine that is unknown or cannot run here; the message says why."""
-
-
-@functools.lru_cache(maxsize=1)
-def numba_available() -> bool:
-    """True when numba imports (the compiled engine can run)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-def resolve_engine(engine: str | None, field: str = "sim.engine") -> str:
-    """``"compiled"`` or ``"numpy"`` for a requested engine; None (or ``"auto"``) picks compiled when available.
-
-    Raises EngineError naming ``field`` for an unknown engine, or for ``"compiled"`` without numba.
-    """
-    if engine is None or engine == "auto":
-        return "compiled" if numba_available() else "numpy"
-    if engine not in ENGINES:
-        raise EngineError(f"{field}: unknown engine {engine!r}; accepted: {', '.join(ENGINES)}")
-    if engine == "compiled" and not numba_available():
-        raise EngineError(f"{field}: 'compiled' needs numba (pip install numba==0.68.1); use 'numpy'")
-    return engine

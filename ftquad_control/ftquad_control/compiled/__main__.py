@@ -17,9 +17,10 @@ def warm_up(say=print) -> float:
     import numpy as np
     from ftquad_sim.compiled_plant import CompiledPlant
 
+    from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
+
     from ..headless import build_follower, simulate
     from ..scenario import CONFIG_DIR, Scenario
-    from ..three_rotor_law import ThreeRotorLaw
     from .api import CompiledLaw
 
     total = time.perf_counter()

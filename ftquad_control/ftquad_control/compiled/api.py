@@ -1,9 +1,9 @@
 """Python face of the compiled engine: the laws and the follower behind the reference APIs.
 
-:class:`CompiledLaw` wraps a :class:`~ftquad_control.nominal_law.NominalLaw` or
-:class:`~ftquad_control.three_rotor_law.ThreeRotorLaw` and returns the same
-:class:`~ftquad_control.transverse_feedback.Linearization` / ``LawOutput``;
-:class:`CompiledFollowerCore` is what :class:`~ftquad_control.path_follower.PathFollower` runs when
+:class:`CompiledLaw` wraps a :class:`~ftquad_control.laws.nominal_law.NominalLaw` or
+:class:`~ftquad_control.laws.three_rotor_law.ThreeRotorLaw` and returns the same
+:class:`~ftquad_control.laws.transverse_feedback.Linearization` / ``LawOutput``;
+:class:`CompiledFollowerCore` is what :class:`~ftquad_control.follower.path_follower.PathFollower` runs when
 its engine is ``"compiled"``.
 """
 
@@ -13,7 +13,8 @@ import threading
 
 import numpy as np
 
-from ..transverse_feedback import LawOutput, Linearization
+from ftquad_control.laws.transverse_feedback import LawOutput, Linearization
+
 from . import layout as L
 from .follower_kernel import follower_step, law_batch
 from .law_kernel import law_data, scratch_rows
@@ -175,7 +176,7 @@ class CompiledFollowerCore:
     def step(self, follower, state: np.ndarray):
         """PathFollower.step on the kernel: the FollowerCommand of the follower's N vehicles; the
         follower's thrust, thrust_rate and lam arrays are advanced in place."""
-        from ..path_follower import FollowerCommand
+        from ftquad_control.follower.command import FollowerCommand
 
         measured = state
         if not (isinstance(state, np.ndarray) and state.dtype == np.float64 and state.flags.c_contiguous

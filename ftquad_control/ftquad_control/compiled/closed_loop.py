@@ -23,7 +23,8 @@ import numpy as np
 from ftquad_sim.compiled_diagnosis import diagnoser_constants, diagnoser_update, new_diagnoser_state
 from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
 
-from ..path_follower import lag_lead
+from ftquad_control.follower.command import lag_lead
+
 from . import layout as L
 from ._numba import jit, kernel
 from .follower_kernel import FollowerData, follower_step_one

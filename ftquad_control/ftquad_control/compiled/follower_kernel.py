@@ -1,4 +1,4 @@
-"""Compiled :meth:`ftquad_control.path_follower.PathFollower.step` for one vehicle.
+"""Compiled :meth:`ftquad_control.follower.path_follower.PathFollower.step` for one vehicle.
 
 Per vehicle: the law of its mode at the extended state (measured 12-state, τf, τ̇f), the
 period-average thrust τf + τ̇f T/2 + u_d T²/6 with the torques realized by the mode's mixing,

@@ -2,9 +2,9 @@
 
 :func:`law_state` is ``NominalLaw.control`` (mode 0) or ``ThreeRotorLaw.control`` (mode i = rotor i
 failed) for one state: the position derivatives to snap and the input matrix G
-(:mod:`~ftquad_control.position_derivatives`), the path outputs (:mod:`.path_kernel`), D, the
+(:mod:`~ftquad_control.laws.position_derivatives`), the path outputs (:mod:`.path_kernel`), D, the
 internal dynamics, the singularity status, the auxiliary controllers (with the speed-profile
-feedforward) and u = D⁻¹(−drift + v) (:mod:`~ftquad_control.transverse_feedback`). The laws of all
+feedforward) and u = D⁻¹(−drift + v) (:mod:`~ftquad_control.laws.transverse_feedback`). The laws of all
 five modes are rows of one table, so one kernel serves every mode.
 """
 
@@ -18,11 +18,12 @@ import sympy
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
-from ..coning import ConingSettings, bias_torque_direction
-from ..gains import Gains
-from ..paths import Path
-from ..speed_profile import SpeedProfile
-from ..transverse_feedback import LawStatus, SingularityLimits
+from ftquad_control.geometry.paths import Path
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.coning import ConingSettings, bias_torque_direction
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.transverse_feedback import LawStatus, SingularityLimits
+
 from . import layout as L
 from ._numba import jit, kernel
 from .path_kernel import evaluate, path_arrays

@@ -1,4 +1,4 @@
-"""Compiled :meth:`ftquad_control.paths.Path.evaluate` for one state.
+"""Compiled :meth:`ftquad_control.geometry.paths.Path.evaluate` for one state.
 
 Same steps and formulas as the reference: Newton projection with warm start (global grid search
 when the guess is NaN), the derivative table σ⁽ʲ⁾(λ*) for j ≤ 5, the Taylor coefficients of λ*(y(t))
@@ -16,7 +16,8 @@ import math
 import numpy as np
 import sympy
 
-from ..paths import LAMBDA, MAX_ORDER, POSITION, Path
+from ftquad_control.geometry.paths import LAMBDA, MAX_ORDER, POSITION, Path
+
 from . import layout as L
 from . import taylor
 from ._numba import kernel

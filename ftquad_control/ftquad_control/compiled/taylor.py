@@ -1,6 +1,6 @@
 """Taylor-mode arithmetic on fixed-size coefficient arrays, compiled.
 
-The same truncated series as :mod:`ftquad_control.jets`, for one state: a jet is a 1-D array ``c``
+The same truncated series as :mod:`ftquad_control.geometry.jets`, for one state: a jet is a 1-D array ``c``
 with ``c[k] = q⁽ᵏ⁾/k!`` for k < n (n = order + 1 ≤ :data:`MAX_COEFFS`). Every function writes its
 result into ``out`` (which must not alias an input) and allocates nothing.
 

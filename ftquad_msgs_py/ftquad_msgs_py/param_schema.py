@@ -1,10 +1,15 @@
-"""ROS 2 parameters of the ftquad nodes: the params-file keys, declared with descriptors.
+"""The parameter schema of the ftquad nodes: the params-file keys, declared with descriptors.
 
-Every node declares the same flat keys (``vehicle.mass``, ``controller.period``, ...) that
-``config/*.yaml`` holds and the headless runner reads, so one params file configures every node
-(``--ros-args --params-file config/paper.yaml``). Validation is the core's own
-(:meth:`ftquad_control.scenario.Scenario.from_params`, :class:`ftquad_sim.diagnosis.DiagnoserParams`)
-plus :class:`RosSettings` for the keys that only the ROS nodes read (lockstep, pacing, staleness).
+Every control node (plant simulator, fault manager, path follower) declares the same flat keys
+(``vehicle.mass``, ``controller.period``, ...) that ``config/*.yaml`` holds and the headless runner
+reads, so one params file configures every node (``--ros-args --params-file config/paper.yaml``).
+This module is the contract: which keys exist, their types, ranges, defaults and meaning
+(:data:`PARAMS`), how a node declares them and guards runtime changes (:class:`NodeParameters`),
+and :class:`RosSettings` for the keys that only the ROS nodes read (lockstep, pacing, staleness).
+What the values mean is validated by the package that reads them, through the ``validate``
+function a node hands to :class:`NodeParameters`: ``ftquad_sim.world.validate`` (the simulated
+world: vehicle, rotors, noise, initial state, fault, sim timing, diagnoser) for the plant and the
+fault manager, ``ftquad_control.scenario.validate`` (all of it, path and laws too) for the follower.
 
 * Scenario keys are declared *statically typed and without a default* unless the params file or
   ``-p`` sets them: the core's defaults apply (some depend on others, e.g. the path type), and
@@ -26,12 +31,6 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ftquad_sim.diagnosis import DiagnoserParams
-from ftquad_sim.vehicle import ParameterError
-
-from .compiled import EngineError, resolve_engine
-from .scenario import Scenario, ScenarioError
-
 __all__ = [
     "ParamSpec",
     "PARAMS",
@@ -39,7 +38,8 @@ __all__ = [
     "RosSettings",
     "NodeParameters",
     "declare_parameters",
-    "validate",
+    "Validated",
+    "Validator",
     "ANNOUNCE_MODES",
     "CONTROL_NODES",
     "BAG_NODES",
@@ -86,8 +86,8 @@ def _p(key, kind, default, description, lo=None, hi=None, constraints=""):
     return ParamSpec(key, kind, default, description, lo, hi, constraints)
 
 
-#: Every parameter an ftquad node accepts. Scenario keys (default None) follow
-#: ftquad_control.scenario; the others are read only by the ROS nodes.
+#: Every parameter an ftquad node accepts. Scenario keys (default None) are read by ftquad_sim.world
+#: and ftquad_control.scenario; the others only by the ROS nodes.
 PARAMS: tuple[ParamSpec, ...] = (
     _p("scenario.name", _S, None, "Scenario name used in reports (default: the params file's stem)."),
     # vehicle (ftquad_sim.vehicle.VehicleParams)
@@ -111,7 +111,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("noise.position", _D, None, "Std of measured position, m (default 0).", 0.0, None, "≥ 0"),
     _p("noise.velocity", _D, None, "Std of measured velocity, m/s (default 0).", 0.0, None, "≥ 0"),
     _p("noise.seed", _I, None, "Noise generator seed (default 0).", 0, 2**31 - 1, "≥ 0"),
-    # path (ftquad_control.paths.path_from_params)
+    # path (ftquad_control.geometry.paths.path_from_params)
     _p("path.type", _S, None, "paper_curve, line, circle, helix or expression (default paper_curve).",
        constraints="one of paper_curve, line, circle, helix, expression"),
     _p("path.lambda_min", _D, None, "Lowest path parameter λ searched (default −100)."),
@@ -129,7 +129,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("path.period", _D, None, "expression, closed: λ-period.", 0.0, None, "> 0"),
     _p("path.reference_axis", _DA, None, "expression: axis fixing the normal frame (default [0, 0, 1]).",
        constraints="3 numbers"),
-    # speed (ftquad_control.speed_profile)
+    # speed (ftquad_control.geometry.speed_profile)
     _p("speed.profile", _S, None, "constant or expression (default constant).", constraints="constant, expression"),
     _p("speed.value", _D, None, "constant profile: speed along the path, m/s (default 0.3)."),
     _p("speed.expression", _S, None, "expression profile: speed as a function of arc length s."),
@@ -218,7 +218,7 @@ PARAM_BY_KEY: dict[str, ParamSpec] = {p.key: p for p in PARAMS}
 
 #: The nodes that declare :data:`PARAMS` (every scenario key).
 CONTROL_NODES = ("plant_simulator", "fault_manager", "path_follower")
-#: The bag tools (``ftquad_sim``): their parameters are the fields of RecorderConfig / PlayerConfig.
+#: The bag tools (``ftquad_msgs_py.bag``): their parameters are the fields of RecorderConfig / PlayerConfig.
 BAG_NODES = ("bag_recorder", "bag_player")
 #: Every ftquad node a params file can configure, by node name (fully qualified: ``/`` + name).
 FTQUAD_NODES = CONTROL_NODES + BAG_NODES
@@ -243,9 +243,9 @@ def node_parameter_names(node: str) -> frozenset[str]:
 
         try:
             if node == "bag_recorder":
-                from ftquad_sim.bag_recorder_node import RecorderConfig as config
+                from .bag.recorder_node import RecorderConfig as config
             else:
-                from ftquad_sim.bag_player_node import PlayerConfig as config
+                from .bag.player_node import PlayerConfig as config
         except ImportError:  # no rclpy: the bag tools cannot run here, nothing to check against
             return ROS_BUILTIN_PARAMETERS
         return frozenset(f.name for f in dataclasses.fields(config)) | ROS_BUILTIN_PARAMETERS
@@ -286,7 +286,7 @@ def parameter_type_problem(key: str, value: Any) -> str | None:
     An integer is accepted for a double (and an integer list for a double list), as the nodes accept
     it (``mass: 4``). Unknown keys and None (not set) are not checked here.
     """
-    from ftquad_sim.params_yaml import format_value, ros_type_name
+    from .params_yaml import format_value, ros_type_name
 
     spec = PARAM_BY_KEY.get(key)
     if spec is None or value is None:
@@ -342,7 +342,9 @@ class RosSettings:
     stale_timeout: float = 0.5
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], scenario: Scenario) -> RosSettings:
+    def from_params(cls, params: Mapping[str, Any], scenario: Any) -> RosSettings:
+        """The settings of ``params``, checked against ``scenario`` (anything with ``fault.active``,
+        ``fault.time`` and ``control_period``: a validated world or scenario)."""
         def get(key):
             value = params.get(key)
             return PARAM_BY_KEY[key].default if value is None else value
@@ -394,25 +396,23 @@ class RosSettings:
 
 @dataclass
 class Validated:
-    """The result of validating a flat parameter set."""
+    """The result of validating a flat parameter set.
 
-    scenario: Scenario
-    diagnoser: DiagnoserParams
+    Attributes:
+        scenario: what the node flies (``ftquad_sim.world.World`` or ``ftquad_control.scenario.Scenario``).
+        diagnoser: ``ftquad_sim.diagnosis.DiagnoserParams``.
+        settings: the ROS-only keys.
+        params: the flat set that was validated (not-set keys left out).
+    """
+
+    scenario: Any
+    diagnoser: Any
     settings: RosSettings
     params: dict[str, Any]
 
 
-def validate(params: Mapping[str, Any], name: str = "scenario") -> Validated:
-    """Validate a flat parameter dict the way every node does; RosParameterError names the problem."""
-    flat = {k: v for k, v in params.items() if v is not None}
-    try:
-        scenario = Scenario.from_params(flat, name=name)
-        diagnoser = DiagnoserParams.from_params(flat)
-        resolve_engine(flat.get("sim.engine"))
-    except (ScenarioError, ParameterError, EngineError) as exc:
-        raise RosParameterError(str(exc)) from None
-    settings = RosSettings.from_params(flat, scenario)
-    return Validated(scenario, diagnoser, settings, flat)
+#: ``validate(params, name=...) -> Validated``; raises RosParameterError naming the parameter.
+Validator = Callable[..., Validated]
 
 
 def _descriptor(spec: ParamSpec):
@@ -476,6 +476,7 @@ class NodeParameters:
 
     Args:
         node: the rclpy node.
+        validate: the node's :data:`Validator` (what it reads, checked by the package that reads it).
         live_keys: keys the node applies while running; a change to any other key is rejected.
         on_change: called with (changed {key: value}, Validated) after an accepted change.
 
@@ -484,9 +485,10 @@ class NodeParameters:
     Raises RosParameterError at construction for invalid parameters.
     """
 
-    def __init__(self, node, live_keys: Iterable[str] = (),
+    def __init__(self, node, validate: Validator, live_keys: Iterable[str] = (),
                  on_change: Callable[[dict[str, Any], Validated], None] | None = None):
         self.node = node
+        self.validate = validate
         self.live_keys = frozenset(live_keys)
         self.on_change = on_change
         flat = declare_parameters(node)
@@ -496,7 +498,7 @@ class NodeParameters:
         self._pending: tuple[dict[str, Any], Validated] | None = None
 
     @property
-    def scenario(self) -> Scenario:
+    def scenario(self) -> Any:
         return self.validated.scenario
 
     @property
@@ -504,7 +506,7 @@ class NodeParameters:
         return self.validated.settings
 
     @property
-    def diagnoser(self) -> DiagnoserParams:
+    def diagnoser(self) -> Any:
         return self.validated.diagnoser
 
     def _on_set(self, parameters):
@@ -530,7 +532,7 @@ class NodeParameters:
             else:
                 candidate[key] = value
         try:
-            validated = validate(candidate, name=self.validated.scenario.name)
+            validated = self.validate(candidate, name=self.validated.scenario.name)
         except RosParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._pending = (changed, validated)
@@ -558,7 +560,7 @@ def declare_parameters(node) -> dict[str, Any]:
     overrides = getattr(node, "_parameter_overrides", {})
     # The node cannot tell which section of a params file a key came from, and /** sections may
     # carry the bag tools' keys: a key is refused when no ftquad node has it (the file readers of
-    # the command-line tools check each section against the nodes it names, see scenario.py).
+    # the command-line tools check each section against the nodes it names, see params_file.py).
     for key in sorted(overrides):
         problem = unknown_parameter(key, FTQUAD_NODES)
         if problem is not None:

@@ -7,10 +7,11 @@ from typing import Any
 
 import numpy as np
 
+from ftquad_control.geometry.paths import Path
+from ftquad_control.headless import RunResult
+
 from .figures import FigureData, write_figures
-from .headless import RunResult
 from .metrics import run_metrics
-from .paths import Path
 
 __all__ = ["result_metrics", "expected_hover_yaw_rate", "path_samples", "result_figures"]
 

@@ -10,10 +10,10 @@ started as a user would with ``ros2 run`` (``python -m <module> --ros-args --par
 nodes in one executor. The runner's own node subscribes to the topics it needs, starts the plant
 (``sim.autostart: false`` + the ``/plant_simulator/start`` service) once every publisher is
 matched — so no sample is lost — waits for ``/ftquad/sim_status`` to say the run ended, prints
-the metrics table of the headless runner (``ftquad_control.metrics``), writes the same keys as
+the metrics table of the headless runner (``ftquad_control.tools.metrics``), writes the same keys as
 ``ftquad_headless --json`` (plus ``ros_*`` keys) and exits 0 only if the run completed.
 
-``--record DIR`` also records the run to an MCAP bag with ``ftquad_sim.bag_recorder_node``
+``--record DIR`` also records the run to an MCAP bag with ``ftquad_msgs_py.bag.recorder_node``
 (started first; the plant starts once it is subscribed to every ftquad topic).
 ``--compare-headless`` runs ``ftquad_control.headless.simulate`` on the same scenario and reports
 the largest position difference and the headless diagnoser's detection time (and fails above 1e-9 m,
@@ -43,27 +43,28 @@ from pathlib import Path as FilePath
 from typing import Any
 
 import numpy as np
-from ftquad_sim.bag_writer import BagWriterError
+from ftquad_msgs_py.bag.writer import BagWriterError
+from ftquad_msgs_py.param_schema import RosParameterError
+
+from ftquad_control.headless import RunEnd, RunResult
+from ftquad_control.scenario import CONFIG_DIR, ScenarioError, effective_params_text, load_params_file, validate
 
 from .cli_common import fail, parse_overrides
-from .headless import RunEnd, RunResult
 from .metrics import format_metrics_table, run_metrics
 from .output_paths import OutputError, check_file, check_folder, write_text
-from .ros_params import RosParameterError, validate
 from .run_report import expected_hover_yaw_rate
-from .scenario import CONFIG_DIR, ScenarioError, effective_params_text, load_params_file
 
 __all__ = ["main", "run_scenario", "RosRun", "ProcessControl", "NODE_MODULES", "RECORDER_MODULE",
            "EQUALITY_TOLERANCE"]
 
 #: The three nodes: (node name, module run with ``python -m``).
 NODE_MODULES = (
-    ("plant_simulator", "ftquad_control.plant_simulator_node"),
-    ("fault_manager", "ftquad_control.fault_manager_node"),
-    ("path_follower", "ftquad_control.path_follower_node"),
+    ("plant_simulator", "ftquad_sim.nodes.plant_simulator_node"),
+    ("fault_manager", "ftquad_sim.nodes.fault_manager_node"),
+    ("path_follower", "ftquad_control.nodes.path_follower_node"),
 )
 #: The MCAP recorder started by ``--record`` (its ``output`` parameter is the bag directory).
-RECORDER_MODULE = "ftquad_sim.bag_recorder_node"
+RECORDER_MODULE = "ftquad_msgs_py.bag.recorder_node"
 RECORDER_NODE = "bag_recorder"
 #: Positions of a lockstep ROS run and the headless run agree to this, m.
 EQUALITY_TOLERANCE = 1e-9
@@ -382,13 +383,13 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     executor.add_node(collector)
     try:
         if in_process:
-            from ftquad_control.fault_manager_node import FaultManagerNode
-            from ftquad_control.plant_simulator_node import PlantSimulatorNode
+            from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+            from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 
-            from .path_follower_node import PathFollowerNode
+            from ftquad_control.nodes.path_follower_node import PathFollowerNode
 
             if record:
-                from ftquad_sim.bag_recorder_node import BagRecorder
+                from ftquad_msgs_py.bag.recorder_node import BagRecorder
                 from rclpy.parameter import Parameter
 
                 # The effective params file goes into the bag, so the bag says which scenario it records.
@@ -666,7 +667,7 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
 
 
 def _compare_headless(result: RunResult, scenario, validated, metrics: dict) -> list[str]:
-    from .headless import simulate
+    from ftquad_control.headless import simulate
 
     ref = simulate(scenario, duration=float(result.time[-1]))
     n = min(len(ref.time), len(result.time))

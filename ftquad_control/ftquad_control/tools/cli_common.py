@@ -16,7 +16,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     ``1e6`` is a double, ``[1, 2]`` an integer list); keys must be scenario parameters. Raises
     ScenarioError (a ValueError) naming the item.
     """
-    from .scenario import parse_override
+    from ftquad_control.scenario import parse_override
 
     out: dict[str, Any] = {}
     for item in items or ():

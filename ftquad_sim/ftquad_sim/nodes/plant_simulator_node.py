@@ -35,7 +35,7 @@ number, a negative error, a mode outside 0..4, or stamped for no tick sent: befo
 of the current tick, off the tick grid) is dropped with a throttled warning and never ends the
 run. A report of an older tick is honoured: a genuine one can arrive late.
 
-    ros2 run ftquad_control plant_simulator --ros-args --params-file config/paper.yaml
+    ros2 run ftquad_sim plant_simulator --ros-args --params-file config/paper.yaml
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ import sys
 import time
 
 import numpy as np
-from ftquad_sim.plant import Plant
+from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -52,9 +52,9 @@ from std_srvs.srv import Trigger
 
 from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node, take_pending
 from ftquad_msgs_py import converters as cv
-
-from .compiled import resolve_engine
-from .ros_params import NodeParameters, RosParameterError
+from ftquad_sim.engine import resolve_engine
+from ftquad_sim.plant import Plant
+from ftquad_sim.world import validate
 
 __all__ = ["PlantSimulatorNode", "main"]
 
@@ -67,7 +67,7 @@ class PlantSimulatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("plant_simulator", **kwargs)
-        self.params = NodeParameters(self, live_keys={"sim.real_time_factor"}, on_change=self._on_params)
+        self.params = NodeParameters(self, validate, live_keys={"sim.real_time_factor"}, on_change=self._on_params)
         if self.get_parameter("use_sim_time").value:
             self.get_logger().info("the plant owns sim time: use_sim_time is ignored (set to false)")
             self.set_parameters([Parameter("use_sim_time", value=False)])

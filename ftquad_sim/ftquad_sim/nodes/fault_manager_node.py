@@ -35,7 +35,7 @@ Watchdog: no odometry at all (not even a resend) for ``controller.stale_timeout`
 ``lockstep.resend_period``) of wall time while the run has not ended means the plant is silent:
 one warning, diagnosis paused, and one line when odometry is back.
 
-    ros2 run ftquad_control fault_manager --ros-args --params-file config/paper.yaml
+    ros2 run ftquad_sim fault_manager --ros-args --params-file config/paper.yaml
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ import sys
 import time
 
 import numpy as np
-from ftquad_sim.diagnosis import ResidualDiagnoser
+from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -60,8 +60,8 @@ from ftquad_msgs_py import (
     take_pending,
 )
 from ftquad_msgs_py import converters as cv
-
-from .ros_params import NodeParameters, RosParameterError
+from ftquad_sim.diagnosis import ResidualDiagnoser
+from ftquad_sim.world import validate
 
 __all__ = ["FaultManagerNode", "main"]
 
@@ -74,7 +74,7 @@ class FaultManagerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("fault_manager", **kwargs)
-        self.params = NodeParameters(self, live_keys=LIVE_KEYS, on_change=self._on_params)
+        self.params = NodeParameters(self, validate, live_keys=LIVE_KEYS, on_change=self._on_params)
         sc = self.params.scenario
         self.scenario = sc
         self.settings = self.params.settings

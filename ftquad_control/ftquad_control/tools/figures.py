@@ -1,7 +1,7 @@
 """The seed's Figs. 1–3 and the extra plots, drawn from plain arrays (a live run or a bag).
 
 Matplotlib with the Agg backend: no display needed. Every function writes one PNG and returns its
-path; a folder or file that cannot be written raises :class:`~ftquad_control.output_paths.OutputError`
+path; a folder or file that cannot be written raises :class:`~ftquad_control.tools.output_paths.OutputError`
 naming it and the reason. Coordinates are plotted as recorded (world NED, z down); the 3-D plot inverts its z axis so
 that "up" on the page is up in the world.
 """

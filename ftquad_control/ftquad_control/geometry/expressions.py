@@ -1,10 +1,10 @@
 """Safe parsing of the scalar expressions users write in params files.
 
 An expression is plain arithmetic over named variables (``y1``, ``lam``, ``arc``...), number
-literals, ``pi`` and the functions in :data:`ftquad_control.jets.JET_FUNCTIONS`. It is checked
+literals, ``pi`` and the functions in :data:`ftquad_control.geometry.jets.JET_FUNCTIONS`. It is checked
 against a whitelist with :mod:`ast` before sympy sees it, so a params file can never run code.
 The parsed sympy expression is differentiated symbolically once, at start-up, and compiled into a
-function that accepts floats, numpy arrays or :class:`~ftquad_control.jets.Jet` objects.
+function that accepts floats, numpy arrays or :class:`~ftquad_control.geometry.jets.Jet` objects.
 
 Every step has a bounded cost, whatever the text (each refusal is an ExpressionError naming the
 field and the limit): at most :data:`MAX_EXPRESSION_CHARS` characters, :data:`MAX_EXPRESSION_NODES`

@@ -1,6 +1,6 @@
 """``path_follower``: the path-following controller as a ROS 2 node.
 
-A thin adapter around :class:`ftquad_control.path_follower.PathFollower`: one ``step`` per
+A thin adapter around :class:`ftquad_control.follower.path_follower.PathFollower`: one ``step`` per
 odometry message received, answered with ``/ftquad/rotor_cmd`` (stamped with the odometry's
 stamp, which is how the lockstep plant pairs them), ``/ftquad/wrench_cmd`` and
 ``/ftquad/controller_status``. It runs the nominal law until ``/ftquad/diagnosis`` announces a
@@ -45,9 +45,13 @@ import sys
 import time
 
 import numpy as np
+from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from ftquad_control.headless import build_follower
+from ftquad_control.laws.transverse_feedback import LawStatus
+from ftquad_control.scenario import validate
 from ftquad_msgs_py import (
     TOPICS,
     ControllerStatusRecord,
@@ -59,10 +63,6 @@ from ftquad_msgs_py import (
     take_pending,
 )
 from ftquad_msgs_py import converters as cv
-
-from .headless import build_follower
-from .ros_params import NodeParameters, RosParameterError
-from .transverse_feedback import LawStatus
 
 __all__ = ["PathFollowerNode", "main", "PATH_SAMPLES"]
 
@@ -82,7 +82,7 @@ class PathFollowerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("path_follower", **kwargs)
-        self.params = NodeParameters(self, live_keys={"controller.stale_timeout"}, on_change=self._on_params)
+        self.params = NodeParameters(self, validate, live_keys={"controller.stale_timeout"}, on_change=self._on_params)
         sc = self.params.scenario
         self.scenario = sc
         self.settings = self.params.settings

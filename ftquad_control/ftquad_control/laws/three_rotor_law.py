@@ -18,11 +18,12 @@ import numpy as np
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
+from ftquad_control.geometry.paths import Path
+from ftquad_control.geometry.speed_profile import SpeedProfile
+
 from .coning import ConingSettings, coning_reference
 from .gains import Gains
-from .paths import Path
 from .position_derivatives import position_derivatives
-from .speed_profile import SpeedProfile
 from .transverse_feedback import (
     LawOutput,
     Linearization,

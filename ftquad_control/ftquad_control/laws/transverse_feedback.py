@@ -19,11 +19,12 @@ import numpy as np
 from ftquad_sim.mixing import TorqueMap
 from ftquad_sim.vehicle import VehicleParams
 
+from ftquad_control.geometry.jets import Jet
+from ftquad_control.geometry.paths import Path
+from ftquad_control.geometry.speed_profile import SpeedProfile
+
 from .gains import Gains
-from .jets import Jet
-from .paths import Path
 from .position_derivatives import PositionDerivatives
-from .speed_profile import SpeedProfile
 
 __all__ = ["LawStatus", "SingularityLimits", "Linearization", "LawOutput", "PathOutputs", "path_outputs"]
 

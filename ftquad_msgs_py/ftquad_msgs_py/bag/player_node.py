@@ -27,15 +27,15 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from ftquad_msgs_py.node_main import run_node
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag_reader import BagError, BagReader
-from .bag_recorder_node import _number, import_message_type
+from ftquad_msgs_py.bag.reader import BagError, BagReader
+from ftquad_msgs_py.bag.recorder_node import _number, import_message_type
+from ftquad_msgs_py.node_main import run_node
 
 __all__ = ["BagPlayer", "PlayerConfig", "adapt_offer_qos", "main"]
 

@@ -12,12 +12,13 @@ import sys
 import time
 from pathlib import Path as FilePath
 
+from ftquad_control.headless import RunEnd, simulate
+from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError
+
 from .cli_common import fail, parse_overrides
-from .headless import RunEnd, simulate
 from .metrics import format_metrics_table
 from .output_paths import OutputError, check_file, check_folder, write_text
 from .run_report import result_figures, result_metrics
-from .scenario import CONFIG_DIR, Scenario, ScenarioError
 
 __all__ = ["main", "run_headless"]
 

@@ -29,7 +29,7 @@ from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Metadata, Schema
 
-from .bag_writer import parse_qos_profiles
+from ftquad_msgs_py.bag.writer import parse_qos_profiles
 
 __all__ = ["BagError", "BagReader", "BagTopic", "RawMessage", "bag_files"]
 

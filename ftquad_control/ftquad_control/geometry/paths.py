@@ -5,7 +5,7 @@ implicit description γ = s⁻¹(0), s: R³ → R² with rank-2 Jacobian on γ (
 The tangential output is the seed's ϖ (eq. 8) measured in arc length: π(y) = A(λ*(y)) where
 λ*(y) = argmin_λ |y − σ(λ)| and A(λ) = ∫₀^λ |σ′|. On closed curves λ and π wrap (π ∈ [0, L)).
 
-Everything the laws need is returned by :meth:`Path.evaluate` from a :class:`~ftquad_control.jets.Jet`
+Everything the laws need is returned by :meth:`Path.evaluate` from a :class:`~ftquad_control.geometry.jets.Jet`
 of the position y(t): the time derivatives of s(y(t)) and π(y(t)), exactly (Taylor mode; the
 closest-point condition ⟨σ′(λ), y − σ(λ)⟩ = 0 is solved order by order), plus the λ* found.
 

@@ -33,13 +33,14 @@ from typing import Any
 
 import numpy as np
 
+from ftquad_control.compiled import EngineError
+from ftquad_control.headless import announce_mode, scenario_engine, simulate
+from ftquad_control.scenario import Scenario, ScenarioError
+
 from .cli_common import fail, parse_overrides
-from .compiled import EngineError
-from .headless import announce_mode, scenario_engine, simulate
 from .metrics import METRIC_KEYS
 from .output_paths import OutputError, check_file, write_text
 from .run_report import result_metrics
-from .scenario import Scenario, ScenarioError
 
 __all__ = ["Variation", "parse_variation", "run_sweep", "main", "VARIABLE_KEYS"]
 

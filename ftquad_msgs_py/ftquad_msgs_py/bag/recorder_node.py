@@ -1,4 +1,4 @@
-"""bag_recorder: record topics to a rosbag2-compatible MCAP bag (see :mod:`ftquad_sim.bag_writer`).
+"""bag_recorder: record topics to a rosbag2-compatible MCAP bag (see :mod:`ftquad_msgs_py.bag.writer`).
 
 Subscribes to every selected topic as serialized (raw CDR bytes, exactly what the publisher
 sent), with a QoS adapted to the publishers' offers as rosbag2 does (reliable only if every
@@ -45,7 +45,6 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from ftquad_msgs_py.node_main import run_node
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -53,8 +52,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag_writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
-from .params_yaml import dump_params
+from ftquad_msgs_py.bag.writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
+from ftquad_msgs_py.node_main import run_node
+from ftquad_msgs_py.params_yaml import dump_params
 
 __all__ = ["BagRecorder", "RecorderConfig", "select_topic", "adapt_request_qos", "import_message_type", "main"]
 

@@ -6,7 +6,7 @@ MCAPStorage, ``rosbag2_storage/yaml.hpp``, ``qos.cpp``; metadata version 9):
 - ``<dir>/metadata.yaml`` (top key ``rosbag2_bagfile_information``) and ``<dir>/<name>_0.mcap``,
   ``<name>_1.mcap``, ... when split (``<name>`` = the directory's base name);
 - MCAP profile ``ros2``; one schema per message type (encoding ``ros2msg``, the full definition
-  with its dependencies, see :mod:`ftquad_sim.message_definitions`); one channel per topic,
+  with its dependencies, see :mod:`ftquad_msgs_py.bag.message_definitions`); one channel per topic,
   message encoding ``cdr``, channel metadata ``offered_qos_profiles`` (YAML text) and
   ``topic_type_hash``; messages are the CDR bytes as received;
 - a metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata, version 9);
@@ -17,7 +17,7 @@ the kernel when it reaches ``chunk_size`` bytes and, by :meth:`BagWriter.flush` 
 it every ``flush_period`` seconds), whenever messages are pending. After every such flush
 metadata.yaml is rewritten (atomically, by rename) to describe exactly the messages in the
 closed chunks. A writer killed without :meth:`BagWriter.close` leaves an .mcap without summary
-and footer whose closed chunks are intact: a sequential reader (``ftquad_sim.bag_reader``,
+and footer whose closed chunks are intact: a sequential reader (``ftquad_msgs_py.bag.reader``,
 ``mcap``'s ``StreamReader``, ``mcap recover``, ``ros2 bag reindex``) reads every message up to the
 last closed chunk, and metadata.yaml gives their count. Data reaches the kernel, not the disk:
 a killed process loses nothing the kernel has; power loss may (set ``fsync=True`` to sync
@@ -70,7 +70,7 @@ COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none"
 # Bytes a message record adds to its data in a chunk: opcode, length, channel id, sequence,
 # two times (1 + 8 + 2 + 4 + 8 + 8).
 _MESSAGE_OVERHEAD = 31
-_LIBRARY = "ftquad_sim.bag_writer"
+_LIBRARY = "ftquad_msgs_py.bag.writer"
 
 # rmw enum values (rmw/types.h) -> the names rmw_qos_*_to_str gives (rosbag2 metadata v9).
 _HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}

@@ -108,9 +108,9 @@ def _column(topic, key: str, n: int, default: float = np.nan) -> np.ndarray:
 
 def _scenario_from_bag(bag_path: FilePath, overrides: dict):
     """(scenario, source) from the params files stored in the bag, or (None, reason)."""
-    from ftquad_sim.bag_reader import BagReader
+    from ftquad_msgs_py.bag.reader import BagReader
 
-    from .scenario import Scenario, ScenarioError
+    from ftquad_control.scenario import Scenario, ScenarioError
 
     attachments = [a for a in BagReader(bag_path).attachments() if a.name.endswith((".yaml", ".yml"))]
     # explicit params files first, then the parameters the recorder was given
@@ -137,12 +137,13 @@ def analyze_bag(bag_path: str | FilePath, params: str | None = None, overrides: 
     :raises BagError: missing or corrupt bag; AnalysisError: not an ftquad run;
         ScenarioError: bad ``params`` file
     """
-    from ftquad_sim.bag_loader import load_bag
+    from ftquad_msgs_py.bag.loader import load_bag
+
+    from ftquad_control.scenario import Scenario
 
     from .figures import FigureData
     from .metrics import run_metrics
     from .run_report import expected_hover_yaw_rate, path_samples
-    from .scenario import Scenario
 
     bag = load_bag(bag_path)
     notes = list(bag.warnings)
@@ -292,16 +293,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # The bag reader's and loader's warnings come back as notes (printed below) or in the error:
     # not also on stderr through logging's last-resort handler.
-    sim_log = logging.getLogger("ftquad_sim")
+    sim_log = logging.getLogger("ftquad_msgs_py.bag")
     if not any(isinstance(h, logging.NullHandler) for h in sim_log.handlers):
         sim_log.addHandler(logging.NullHandler())
 
-    from ftquad_sim.bag_loader import BagError
+    from ftquad_msgs_py.bag.loader import BagError
+
+    from ftquad_control.scenario import ScenarioError
 
     from .figures import write_figures
     from .metrics import format_metrics_table
     from .output_paths import OutputError, check_file, check_folder, write_text
-    from .scenario import ScenarioError
 
     figures: list[FilePath] = []
     out = FilePath(args.out) if args.out else FilePath(str(FilePath(args.bag).resolve()).rstrip("/") + "_analysis")

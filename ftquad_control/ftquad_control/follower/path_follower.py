@@ -10,63 +10,22 @@ Each control period T the law gives u = (u_d, w) at the current state; the compe
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 from ftquad_sim.rotors import RotorParams, saturate
 from ftquad_sim.vehicle import VehicleParams
 
-from .compiled import EngineError, resolve_engine
-from .coning import ConingSettings
-from .gains import Gains
-from .nominal_law import NominalLaw
-from .paths import Path
-from .speed_profile import SpeedProfile
-from .three_rotor_law import ThreeRotorLaw
-from .transverse_feedback import Linearization, SingularityLimits
+from ftquad_control.compiled import EngineError, resolve_engine
+from ftquad_control.follower.command import NOMINAL, FollowerCommand, lag_lead
+from ftquad_control.geometry.paths import Path
+from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.coning import ConingSettings
+from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.nominal_law import NominalLaw
+from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
+from ftquad_control.laws.transverse_feedback import Linearization, SingularityLimits
 
 __all__ = ["PathFollower", "FollowerCommand", "NOMINAL", "lag_lead"]
-
-NOMINAL = 0  # mode value for the four-rotor law; modes 1..4 are "rotor i failed"
-
-
-def lag_lead(time_constant: float, period: float, enabled: bool, bandwidth: float) -> tuple[float, float]:
-    """(τ_m/T, 1 − exp(−ω_f T)): the motor-lag lead's gain (0 when disabled) and its low-pass factor,
-    for the motor time constant τ_m (s), the control period T (s) and the low-pass ω_f (rad/s)."""
-    return (time_constant / period if enabled else 0.0), float(-np.expm1(-bandwidth * period))
-
-
-@dataclass
-class FollowerCommand:
-    """One control period's output for N vehicles.
-
-    Attributes:
-        rotor_thrusts: (N, 4) commanded rotor thrusts, N, within the rotor limits.
-        wrench: (N, 4) commanded (τf, τp, τq, τr) before rotor limits, N and N·m.
-        inputs: (N, 4) law inputs (u_d, then the torques in the mode's order; unused entries 0).
-        mode: (N,) 0 nominal, i = three-rotor law for failed rotor i.
-        status: (N,) LawStatus flags.
-        saturated: (N, 4) which rotor commands were clipped to the limits.
-        distance: (N,) transversal error, m.
-        speed: (N,) speed along the path dπ/dt, m/s.
-        arc_length: (N,) π, m.
-        yaw_rate: (N,) ψ̇, rad/s.
-        det: (N,) det D of the active law.
-        linearizations: mode → (indices, Linearization) for the modes evaluated.
-    """
-
-    rotor_thrusts: np.ndarray
-    wrench: np.ndarray
-    inputs: np.ndarray
-    mode: np.ndarray
-    status: np.ndarray
-    saturated: np.ndarray
-    distance: np.ndarray
-    speed: np.ndarray
-    arc_length: np.ndarray
-    yaw_rate: np.ndarray
-    det: np.ndarray
-    linearizations: dict[int, tuple[np.ndarray, Linearization]]
 
 
 class PathFollower:
@@ -126,8 +85,8 @@ class PathFollower:
         self.engine = resolve_engine(engine, field="engine")
         self._compiled = None
         if self.engine == "compiled":
-            from .compiled.api import CompiledFollowerCore
-            from .compiled.tape import TapeError
+            from ftquad_control.compiled.api import CompiledFollowerCore
+            from ftquad_control.compiled.tape import TapeError
 
             try:
                 self._compiled = CompiledFollowerCore(self)

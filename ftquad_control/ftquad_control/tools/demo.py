@@ -21,7 +21,7 @@ import os
 import subprocess
 import sys
 
-from .scenario import CONFIG_DIR
+from ftquad_control.scenario import CONFIG_DIR
 
 __all__ = ["main"]
 
@@ -43,27 +43,27 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("FTQUAD_EXECUTOR", "events")  # 2–3× faster than the default executor
     codes = []
     if args.headless:
-        codes.append(_run(["ftquad_control.headless_cli", paper, "--out", "runs/paper",
+        codes.append(_run(["ftquad_control.tools.headless_cli", paper, "--out", "runs/paper",
                            "--json", "runs/paper/metrics.json", *short]))
-        codes.append(_run(["ftquad_control.headless_cli", midflight, "--out", "runs/midflight_fault",
+        codes.append(_run(["ftquad_control.tools.headless_cli", midflight, "--out", "runs/midflight_fault",
                            "--json", "runs/midflight_fault/metrics.json", *short]))
     else:
-        codes.append(_run(["ftquad_control.scenario_runner", paper, "--record", "runs/paper/bag",
+        codes.append(_run(["ftquad_control.tools.scenario_runner", paper, "--record", "runs/paper/bag",
                            "--json", "runs/paper/metrics.json", *short]))
         if codes[-1] == 0:
-            codes.append(_run(["ftquad_control.analyze_cli", "runs/paper/bag", "--out", "runs/paper",
+            codes.append(_run(["ftquad_control.tools.analyze_cli", "runs/paper/bag", "--out", "runs/paper",
                                "--json", "runs/paper/metrics_from_bag.json"]))
-        codes.append(_run(["ftquad_control.scenario_runner", diagnosed, "--record", "runs/diagnosed_fault/bag",
+        codes.append(_run(["ftquad_control.tools.scenario_runner", diagnosed, "--record", "runs/diagnosed_fault/bag",
                            "--json", "runs/diagnosed_fault/metrics.json", *short]))
     print("\nBaseline: the nominal law kept in charge after the failure (expected to lose the vehicle).")
-    _run(["ftquad_control.headless_cli", midflight, "--set", "controller.law=nominal_only",
+    _run(["ftquad_control.tools.headless_cli", midflight, "--set", "controller.law=nominal_only",
           "--set", "sim.duration=13", "--set", "scenario.name=baseline_nominal_only",
           "--out", "runs/baseline_nominal_only", "--json", "runs/baseline_nominal_only/metrics.json"])
     print("\nReal rotors: the coning law on the paper's scenario with thrust in [0, 30] N, then the mid-flight")
     print("fault with 30 ms motor lag, announced by the residual diagnoser.")
-    codes.append(_run(["ftquad_control.headless_cli", str(CONFIG_DIR / "paper_limited.yaml"), "--out",
+    codes.append(_run(["ftquad_control.tools.headless_cli", str(CONFIG_DIR / "paper_limited.yaml"), "--out",
                        "runs/paper_limited", "--json", "runs/paper_limited/metrics.json", *short]))
-    codes.append(_run(["ftquad_control.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--set",
+    codes.append(_run(["ftquad_control.tools.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--set",
                        "diagnoser.announce=diagnosed", "--out", "runs/realistic", "--json",
                        "runs/realistic/metrics.json", *short]))
     failed = sum(1 for c in codes if c != 0)
