@@ -38,6 +38,7 @@ setup(
     entry_points={
         'console_scripts': [
             'path_follower = ftquad_control.nodes.path_follower_node:main',
+            'markers = ftquad_control.nodes.markers_node:main',
             'ftquad_headless = ftquad_control.tools.headless_cli:main',
             'ftquad_run = ftquad_control.tools.scenario_runner:main',
             'ftquad_sweep = ftquad_control.tools.sweep_cli:main',

@@ -8,6 +8,8 @@ Arguments:
     record: bag directory for the MCAP recorder (ftquad_msgs_py bag_recorder); empty (default): no bag.
     exit_on_end: true (default): the plant exits when the run ends and launch shuts the others down
         (the launch's exit status is the plant's: 0 if the run completed); false: they keep running.
+    markers: true (default): also start the markers node (/ftquad/markers for RViz/Foxglove);
+        false: only the three nodes of the loop.
 
 Every node runs with use_sim_time (the plant owns /clock). ROS_DOMAIN_ID and
 ROS_AUTOMATIC_DISCOVERY_RANGE come from the caller's environment, as for ros2 run.
@@ -30,6 +32,7 @@ def generate_launch_description():
     params_file = LaunchConfiguration('params_file')
     record = LaunchConfiguration('record')
     exit_on_end = LaunchConfiguration('exit_on_end')
+    markers = LaunchConfiguration('markers')
     common = [params_file, {'use_sim_time': True}]
     plant = Node(package='ftquad_sim', executable='plant_simulator', name='plant_simulator', output='screen',
                  parameters=common + [{'sim.exit_on_end': PythonExpression(["'", exit_on_end, "' == 'true'"])}])
@@ -41,6 +44,8 @@ def generate_launch_description():
         Node(package='ftquad_msgs_py', executable='bag_recorder', name='bag_recorder', output='screen',
              parameters=[{'use_sim_time': True, 'output': record}],
              condition=IfCondition(PythonExpression(["'", record, "' != ''"]))),
+        Node(package='ftquad_control', executable='markers', name='markers', output='screen', parameters=common,
+             condition=IfCondition(markers)),
     ]
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
@@ -48,6 +53,8 @@ def generate_launch_description():
         DeclareLaunchArgument('record', default_value='', description='bag directory; empty: no recording'),
         DeclareLaunchArgument('exit_on_end', default_value='true',
                               description='shut the system down when the plant ends the run'),
+        DeclareLaunchArgument('markers', default_value='true',
+                              description='start the markers node (/ftquad/markers for RViz/Foxglove)'),
         # The recorder and the fault manager start before the plant so no tick is missed (lockstep
         # waits for the fault manager anyway).
         *nodes,

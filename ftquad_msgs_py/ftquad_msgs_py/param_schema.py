@@ -43,6 +43,8 @@ __all__ = [
     "ANNOUNCE_MODES",
     "CONTROL_NODES",
     "BAG_NODES",
+    "VIEW_NODES",
+    "MARKER_PARAMS",
     "FTQUAD_NODES",
     "node_parameter_names",
     "is_parameter_of",
@@ -220,8 +222,19 @@ PARAM_BY_KEY: dict[str, ParamSpec] = {p.key: p for p in PARAMS}
 CONTROL_NODES = ("plant_simulator", "fault_manager", "path_follower")
 #: The bag tools (``ftquad_msgs_py.bag``): their parameters are the fields of RecorderConfig / PlayerConfig.
 BAG_NODES = ("bag_recorder", "bag_player")
+#: The visualization node (``ftquad_control markers``): it declares :data:`PARAMS` and :data:`MARKER_PARAMS`.
+VIEW_NODES = ("markers",)
 #: Every ftquad node a params file can configure, by node name (fully qualified: ``/`` + name).
-FTQUAD_NODES = CONTROL_NODES + BAG_NODES
+FTQUAD_NODES = CONTROL_NODES + BAG_NODES + VIEW_NODES
+
+#: The visualization node's own keys (besides the scenario's, which it reads for the vehicle and path).
+MARKER_PARAMS: tuple[ParamSpec, ...] = (
+    _p("markers.rate", _D, 30.0, "Highest rate of /ftquad/markers, Hz of sim time (one MarkerArray per "
+       "1/rate s of stamps at most).", 0.0, 1000.0, "in (0, 1000]"),
+    _p("markers.path_window", _D, 1.5, "Arc length of the desired path drawn ahead of and behind the "
+       "vehicle's closest point, m.", 0.0, 1000.0, "in (0, 1000]"),
+)
+MARKER_PARAM_BY_KEY: dict[str, ParamSpec] = {p.key: p for p in MARKER_PARAMS}
 #: Parameters rclpy itself declares on (or accepts for) every node.
 ROS_BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
 ROS_BUILTIN_PREFIXES = ("qos_overrides.",)
@@ -238,6 +251,8 @@ def node_parameter_names(node: str) -> frozenset[str]:
     """
     if node in CONTROL_NODES:
         return frozenset(PARAM_BY_KEY) | ROS_BUILTIN_PARAMETERS
+    if node in VIEW_NODES:
+        return frozenset(PARAM_BY_KEY) | frozenset(MARKER_PARAM_BY_KEY) | ROS_BUILTIN_PARAMETERS
     if node in BAG_NODES:
         import dataclasses
 
@@ -288,7 +303,7 @@ def parameter_type_problem(key: str, value: Any) -> str | None:
     """
     from .params_yaml import format_value, ros_type_name
 
-    spec = PARAM_BY_KEY.get(key)
+    spec = PARAM_BY_KEY.get(key) or MARKER_PARAM_BY_KEY.get(key)
     if spec is None or value is None:
         return None
     number = (int, float)
@@ -548,8 +563,8 @@ class NodeParameters:
             self.on_change(changed, validated)
 
 
-def declare_parameters(node) -> dict[str, Any]:
-    """Declare every key of :data:`PARAMS` on ``node``; return the flat dict of the set ones.
+def declare_parameters(node, specs: Iterable[ParamSpec] = PARAMS) -> dict[str, Any]:
+    """Declare every key of ``specs`` (default :data:`PARAMS`) on ``node``; return the flat dict of the set ones.
 
     Raises RosParameterError for a key no ftquad node knows (with the closest known key), a value
     of the wrong type, or one out of the descriptor's range.
@@ -565,12 +580,13 @@ def declare_parameters(node) -> dict[str, Any]:
         problem = unknown_parameter(key, FTQUAD_NODES)
         if problem is not None:
             raise RosParameterError(problem)
-    for key in sorted(k for k in overrides if k in PARAM_BY_KEY):
+    specs = tuple(specs)
+    for key in sorted(k for k in overrides if k in PARAM_BY_KEY or k in MARKER_PARAM_BY_KEY):
         problem = parameter_type_problem(key, _value(overrides[key]))
         if problem is not None:
             raise RosParameterError(problem)
     flat: dict[str, Any] = {}
-    for spec in PARAMS:
+    for spec in specs:
         if spec.key in overrides:
             ov = overrides[spec.key]
             coerced = _coerce(spec, ov.value)

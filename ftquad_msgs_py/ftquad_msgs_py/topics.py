@@ -61,6 +61,8 @@ __all__ = [
     "CLOCK_QOS",
     "TopicSpec",
     "TOPICS",
+    "VIEW_TOPICS",
+    "VIEW_QOS",
     "topic",
     "markdown_table",
     "SERVICES",
@@ -103,11 +105,20 @@ CLOCK_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-_QOS = {"stream": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS}
+#: Visualization streams: the newest few frames, no history for late joiners (a viewer wants now).
+VIEW_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+_QOS = {"stream": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS, "view": VIEW_QOS}
 _QOS_TEXT = {
     "stream": f"reliable, keep last {STREAM_DEPTH}, transient local (control loop subscribes volatile)",
     "latched": "reliable, keep last 1, transient local (latched)",
     "clock": "reliable, keep last 1, volatile",
+    "view": "reliable, keep last 10, volatile",
 }
 
 
@@ -119,7 +130,7 @@ class TopicSpec:
         key: short name used in code (``TOPICS[key]``).
         name: absolute topic name.
         type_name: ROS type, ``pkg/msg/Type``.
-        qos_kind: "stream", "latched" or "clock".
+        qos_kind: "stream", "latched", "clock" or "view".
         rate: when it is published.
         frame: header.frame_id (and child_frame_id) or "—".
         units: what the numbers mean.
@@ -211,8 +222,20 @@ _TOPIC_LIST = (
               "plant_simulator", "scenario runner, path_follower (run end), users"),
 )
 
-#: Topic specs by key.
+#: Topic specs by key: what every run publishes.
 TOPICS: dict[str, TopicSpec] = {t.key: t for t in _TOPIC_LIST}
+
+_VIEW_TOPIC_LIST = (
+    TopicSpec("markers", "/ftquad/markers", "visualization_msgs/msg/MarkerArray", "view",
+              "at most markers.rate Hz of sim time (default 30), on ground-truth odometry", WORLD_FRAME,
+              "body (sphere) and arms; rotors m1..m4 coloured by applied thrust / full scale (blue 0 → red 1); "
+              "the failed rotor crossed out and labelled; commanded thrust vector (0.5 m at m g); desired path "
+              "± markers.path_window m around the closest point, the closest point and the error segment; m",
+              "markers (optional)", "RViz, Foxglove"),
+)
+#: Optional visualization topics, published only when the ``markers`` node runs (not in every run,
+#: so not in :data:`TOPICS`, which the runner waits for).
+VIEW_TOPICS: dict[str, TopicSpec] = {t.key: t for t in _VIEW_TOPIC_LIST}
 
 #: Services: (name, type, what it does).
 SERVICES = (
@@ -226,11 +249,11 @@ SERVICES = (
 
 
 def topic(key: str) -> TopicSpec:
-    """The spec of topic ``key``; KeyError names the known keys."""
+    """The spec of topic ``key`` (in :data:`TOPICS` or :data:`VIEW_TOPICS`); KeyError names the known keys."""
     try:
-        return TOPICS[key]
+        return TOPICS[key] if key in TOPICS else VIEW_TOPICS[key]
     except KeyError:
-        raise KeyError(f"unknown topic key {key!r}; known: {', '.join(TOPICS)}") from None
+        raise KeyError(f"unknown topic key {key!r}; known: {', '.join([*TOPICS, *VIEW_TOPICS])}") from None
 
 
 def markdown_table() -> str:
@@ -239,7 +262,7 @@ def markdown_table() -> str:
         "| topic | type | QoS | published | frame | units / content | publisher → subscribers |",
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for t in _TOPIC_LIST:
+    for t in _TOPIC_LIST + _VIEW_TOPIC_LIST:
         frame = t.frame if t.frame == "—" else f"`{t.frame}`"
         lines.append(
             f"| `{t.name}` | `{t.type_name}` | {t.qos_text} | {t.rate} | {frame} | {t.units} | "
