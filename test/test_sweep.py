@@ -9,7 +9,7 @@ import pytest
 from ftquad_control.headless import simulate
 from ftquad_control.scenario import CONFIG_DIR, Scenario
 from ftquad_control.tools.run_report import result_metrics
-from ftquad_control.tools.sweep_cli import SweepError, main, parse_variation, run_sweep
+from ftquad_control.tools.sweep_cli import ProgressBar, SweepError, main, parse_variation, run_sweep
 
 PARAMS = str(CONFIG_DIR / "midflight_fault.yaml")
 VARY = ["initial.position=±0.1", "fault.time=0.1:0.3", "fault.rotor=1,2", "initial.attitude=+-0.02"]
@@ -93,16 +93,92 @@ def test_cli_prints_the_distribution_and_writes_json(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,match", [
-    (["--vary", "mass=1:2"], "not variable per vehicle"),
+    (["--vary", "mass=1:2"], "--vary mass: unknown key (did you mean plant.vehicle.mass?)"),
+    (["--vary", "vehicle.mass=1:2"], "not variable per vehicle"),
+    (["--vary", "plant.vehicle.mass=±120%"], "--vary plant.vehicle.mass=±120%: its range [-0.8986, 9.8846] makes the "
+                                              "plant invalid: plant.vehicle.mass: must be > 0"),
+    (["--vary", "plant.vehicle.mass=-1:5"], "plant.vehicle.mass: must be > 0, got -1.0"),
+    (["--vary", "plant.vehicle.inertia_z=±20%"], "inertia_z must be ≤ the sum of the other two, 0.354 kg·m²"),
+    (["--vary", "plant.rotors.time_constant=-0.01:0.05"], "plant.rotors.time_constant: must be in [0, inf) s"),
+    (["--vary", "fault.time=1:2", "--vary", "fault.time=3:4"], "--vary fault.time: given more than once"),
+    (["--chunk", "0"], "--chunk: need at least 1 vehicle per chunk, got 0"),
+    (["--dask", "tcp://127.0.0.1"], "--dask tcp://127.0.0.1: expected tcp://HOST:PORT (PORT 1..65535)"),
+    (["--dask", "local:0"], "--dask local:0: local:N needs N ≥ 1 workers"),
+    (["--dask", "127.0.0.1:8786"], "expected tcp://HOST:PORT (an existing scheduler) or local:N"),
+    (["--dask", "tcp://127.0.0.1:9", "--dask-timeout", "1"],
+     "--dask tcp://127.0.0.1:9: cannot reach the Dask scheduler"),
+    (["--dask-timeout", "0"], "--dask-timeout: must be > 0 s"),
     (["--vary", "fault.health=0:2"], "health must stay in"),
     (["--vehicles", "0"], "at least 1"),
     (["--set", "sim.engine=fortran"], "unknown engine"),
 ])
-def test_cli_rejects_bad_input_with_a_message(argv, match, capsys):
-    assert main([PARAMS, "--duration", "0.1", *argv]) == 2
-    assert match in capsys.readouterr().err
+def test_cli_rejects_bad_input_with_a_message(argv, match, capsys, tmp_path):
+    """One line naming the option and the reason, exit 2, no traceback, nothing flown or written."""
+    out = tmp_path / "sweep.json"
+    assert main([PARAMS, "--duration", "0.1", "--json", str(out), *argv]) == 2
+    captured = capsys.readouterr()
+    assert match in captured.err
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    assert captured.out == "" and not out.exists()
 
 
 def test_cli_missing_params_file(capsys):
     assert main(["no/such/file.yaml"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_writes_csv_rows_equal_to_the_json_rows(tmp_path, capsys):
+    import csv
+
+    out, table = tmp_path / "sweep.json", tmp_path / "sweep.csv"
+    code = main([PARAMS, "--vehicles", "3", "--vary", "initial.position=±0.05", "--vary", "fault.rotor=0,2",
+                 "--vary", "plant.vehicle.mass=±5%", "--duration", "0.3", "--chunk", "2", "--json", str(out),
+                 "--csv", str(table)])
+    assert code == 0 and capsys.readouterr().err == ""  # not a terminal: no progress bar
+    rows = json.loads(out.read_text())["per_vehicle"]
+    with open(table, newline="") as f:
+        lines = list(csv.DictReader(f))
+    assert len(lines) == 3
+    for row, line in zip(rows, lines, strict=True):
+        assert int(line["vehicle"]) == row["vehicle"]
+        assert float(line["initial.position[1]"]) == row["drawn"]["initial.position"][1]
+        assert float(line["plant.vehicle.mass"]) == row["drawn"]["plant.vehicle.mass"]
+        assert float(line["transversal_error_final_m"]) == row["transversal_error_final_m"]
+        assert float(line["rotor_thrust_max_N[m3]"]) == row["rotor_thrust_max_N"][2]
+        assert line["exit_status"] == row["exit_status"]
+        assert line["transversal_error_max_after_fault_m"] == ("" if row["transversal_error_max_after_fault_m"] is None
+                                                               else repr(row["transversal_error_max_after_fault_m"]))
+
+
+def test_progress_bar_draws_on_a_terminal_only():
+    import io
+
+    from ftquad_control.tools.sweep import ChunkResult
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term, pipe = Terminal(), io.StringIO()
+    bars = [ProgressBar(8, term), ProgressBar(8, pipe)]
+    for bar in bars:
+        bar.update(ChunkResult(0, [], 0.0, 0.0), 2)
+        bar.update(ChunkResult(2, [], 0.0, 0.0), 8)
+    assert pipe.getvalue() == ""
+    text = term.getvalue()
+    assert text.startswith("\r[") and "2/8 vehicles" in text and "8/8 vehicles" in text and text.endswith("\n")
+    assert bars[0].line(2, 10.0).endswith("ETA 0:30")  # 6 more vehicles at 5 s each
+    assert bars[0].line(0, 0.0).endswith("ETA --:--")
+
+
+def test_keep_history_writes_each_chunk_and_streams_the_same_metrics(tmp_path):
+    variations = [parse_variation(v) for v in VARY]
+    bare = run_sweep(PARAMS, 3, variations, seed=3, duration=0.4, chunk=2)
+    kept = run_sweep(PARAMS, 3, variations, seed=3, duration=0.4, chunk=2, history_folder=str(tmp_path / "h"))
+    assert kept["per_vehicle"] == bare["per_vehicle"]
+    files = sorted(p.name for p in (tmp_path / "h").iterdir())
+    assert files == ["chunk_000000000.npz", "chunk_000000002.npz"]
+    with np.load(tmp_path / "h" / "chunk_000000002.npz") as data:
+        assert int(data["first_vehicle"]) == 2 and data["distance"].shape[1] == 1
+        row = kept["per_vehicle"][2]
+        assert data["distance"][int(data["end_step"][0]), 0] == row["transversal_error_final_m"]

@@ -28,16 +28,18 @@ from __future__ import annotations
 import enum
 import warnings
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from ftquad_sim.diagnosis import DiagnoserParams, ResidualDiagnoser
-from ftquad_sim.plant import Plant
+from ftquad_sim.plant import Plant, PlantModels
 from ftquad_sim.vehicle import ParameterError
 
 from ftquad_control.follower.path_follower import NOMINAL, PathFollower
+from ftquad_control.tools.metrics import accumulate_period, fault_threshold, new_accumulator, window_threshold
 
 from .compiled import EngineError, resolve_engine
-from .scenario import Scenario
+from .scenario import Scenario, per_vehicle_plant_models
 
 __all__ = ["RunEnd", "RunResult", "simulate", "build_follower", "announce_mode", "diagnoser_params",
            "ANNOUNCE_MODES"]
@@ -61,7 +63,8 @@ class RunEnd(enum.Enum):
 
 @dataclass
 class RunResult:
-    """Time histories of a run, sampled at every control period (T samples, N vehicles).
+    """Time histories of a run, sampled at every control period (T samples, N vehicles); the history
+    arrays (state ... saturated) are None for a run without them (``simulate(keep_history=False)``).
 
     Attributes (arrays keyed by meaning):
         time: (T,) s.
@@ -112,6 +115,13 @@ class RunResult:
     end: list[RunEnd]
     scenario: Scenario = field(repr=False)
     end_step: np.ndarray | None = None  # (N,) index of each vehicle's last period (its end; None: the last row)
+    plant_vehicles: list | None = None  # (N,) VehicleParams each vehicle's plant flew (None: scenario.plant_vehicle)
+    #: (N, ACC_SIZE) each vehicle's streaming metrics (ftquad_control.tools.metrics), None: from the histories.
+    metrics_accumulator: np.ndarray | None = None
+
+    def plant_vehicle(self, vehicle: int):
+        """The VehicleParams the plant of ``vehicle`` flew (the controller's model is scenario.vehicle)."""
+        return self.scenario.plant_vehicle if self.plant_vehicles is None else self.plant_vehicles[vehicle]
 
     def vehicle_rows(self, vehicle: int) -> slice:
         """The history rows of ``vehicle``: up to the period its run ended. Later rows hold its frozen state
@@ -177,6 +187,9 @@ def simulate(
     detection_delay=None,
     duration: float | None = None,
     engine: str | None = None,
+    plant_values: dict[str, Any] | None = None,
+    keep_history: bool = True,
+    threads: int | None = None,
 ) -> RunResult:
     """Run the closed loop for N = ``size`` vehicles.
 
@@ -189,10 +202,20 @@ def simulate(
         duration: override of the scenario's duration, s.
         engine: "compiled" or "numpy"; default the scenario's ``sim.engine`` (compiled when numba
             imports).
+        plant_values: per-vehicle plant model values (model mismatch): ``plant.vehicle.<field>`` or
+            ``plant.rotors.<field>`` key → scalar or (N,) array, over the scenario's plant; the
+            controller's model (``scenario.vehicle``, ``scenario.rotors``) is not changed.
+        keep_history: False: no per-period histories (the RunResult's history arrays are None; memory
+            O(N)); the metrics are streamed as the vehicles fly either way
+            (``RunResult.metrics_accumulator``, :func:`ftquad_control.run_report.result_metrics`).
+        threads: the compiled engine's worker threads (default one per core); the results do not
+            depend on it.
     """
     duration = scenario.duration if duration is None else float(duration)
     x0 = np.broadcast_to(scenario.initial_state if initial_states is None else initial_states, (size, 12))
-    plant = Plant(scenario.vehicle, scenario.rotors, x0, scenario.noise)
+    own_models = per_vehicle_plant_models(scenario, plant_values, size) if plant_values else None
+    models = None if own_models is None else PlantModels(*own_models)
+    plant = Plant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise, models=models)
     f_rotor = _per_vehicle(fault_rotor, scenario.fault.rotor, size, np.int64)
     f_time = _per_vehicle(fault_time, scenario.fault.time, size)
     f_health = _per_vehicle(fault_health, scenario.fault.health, size)
@@ -202,8 +225,15 @@ def simulate(
     diagnosed = announce_mode(scenario) == "diagnosed"
     dparams = diagnoser_params(scenario)
     if _use_compiled(scenario, engine):
-        return _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps, diagnosed,
-                                  dparams)
+        plants = None
+        if own_models is not None:
+            from ftquad_sim.compiled_plant import plant_constants
+
+            plants = np.stack([plant_constants(v, r) for v, r in zip(*own_models, strict=True)])
+        result = _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps, diagnosed,
+                                    dparams, plants, keep_history, threads)
+        result.plant_vehicles = None if own_models is None else own_models[0]
+        return result
     follower = build_follower(scenario, size, engine="numpy")
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
@@ -218,7 +248,11 @@ def simulate(
     previous_command: np.ndarray | None = None  # what the follower sent at tick k − 1
 
     substeps = int(round(T / scenario.plant_step))
-    shape = (steps + 1, size)
+    rows = steps + 1 if keep_history else 2  # without a history: a two-row ring (the freeze reads row k)
+    shape = (rows, size)
+    accumulator = new_accumulator(size)
+    window_from = window_threshold(steps * T)
+    fault_from = np.array([fault_threshold(int(r), float(t)) for r, t in zip(f_rotor, f_time, strict=True)])
     hist = {
         "state": np.empty(shape + (12,)),
         "rotor_command": np.empty(shape + (4,)),
@@ -266,19 +300,23 @@ def simulate(
             _announce(follower, now & ~announced, detected_rotor, t, announced, switch_time)
         cmd = follower.step(measured)
         previous_command = cmd.rotor_thrusts.copy()
-        hist["state"][k] = plant.state
-        hist["rotor_command"][k] = cmd.rotor_thrusts
-        hist["rotor_thrust"][k] = plant.applied_thrusts()
-        hist["wrench"][k] = cmd.wrench
-        hist["mode"][k] = cmd.mode
-        hist["status"][k] = cmd.status
-        hist["distance"][k] = cmd.distance
-        hist["speed"][k] = cmd.speed
-        hist["arc_length"][k] = cmd.arc_length
-        hist["lam"][k] = follower.lam
-        hist["yaw_rate"][k] = cmd.yaw_rate
-        hist["det"][k] = cmd.det
-        hist["saturated"][k] = cmd.saturated
+        row = k % rows
+        hist["state"][row] = plant.state
+        hist["rotor_command"][row] = cmd.rotor_thrusts
+        hist["rotor_thrust"][row] = plant.applied_thrusts()
+        hist["wrench"][row] = cmd.wrench
+        hist["mode"][row] = cmd.mode
+        hist["status"][row] = cmd.status
+        hist["distance"][row] = cmd.distance
+        hist["speed"][row] = cmd.speed
+        hist["arc_length"][row] = cmd.arc_length
+        hist["lam"][row] = follower.lam
+        hist["yaw_rate"][row] = cmd.yaw_rate
+        hist["det"][row] = cmd.det
+        hist["saturated"][row] = cmd.saturated
+        accumulate_period(accumulator, np.flatnonzero(alive), t, cmd.distance, cmd.speed,
+                          scenario.speed.derivatives(cmd.arc_length)[0], cmd.yaw_rate, hist["rotor_thrust"][row],
+                          cmd.saturated, window_from, fault_from)
         finite = np.all(np.isfinite(plant.state), axis=1)
         diverged = finite & (cmd.distance > scenario.divergence_distance)
         tumbling = finite & (np.max(np.abs(plant.state[:, 3:6]), axis=1) > scenario.max_body_rate)
@@ -292,14 +330,14 @@ def simulate(
         command = np.where(alive[:, None], cmd.rotor_thrusts, plant.applied_thrusts())
         for _ in range(substeps):
             plant.step(command, scenario.plant_step)
-            plant.state[~alive] = hist["state"][k][~alive]  # freeze ended vehicles
+            plant.state[~alive] = hist["state"][row][~alive]  # freeze ended vehicles
     sl = slice(0, last + 1)
     end_step = np.where(end_step < 0, last, end_step)
     # A vehicle's switch after the period it ended at is not part of its run.
     switch_time = np.where(switch_time <= (end_step + 0.5) * T, switch_time, np.nan)
     return RunResult(
         time=time[sl],
-        **{key: value[sl] for key, value in hist.items()},
+        **{key: value[sl] if keep_history else None for key, value in hist.items()},
         fault_rotor=f_rotor,
         fault_time=np.where(f_rotor > 0, f_time, np.nan),
         fault_health=f_health,
@@ -310,6 +348,8 @@ def simulate(
         end=end,
         scenario=scenario,
         end_step=end_step,
+        plant_vehicles=None if own_models is None else own_models[0],
+        metrics_accumulator=accumulator,
     )
 
 
@@ -343,7 +383,8 @@ def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
 
 
 def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_delay, steps: int, diagnosed: bool,
-                       dparams: DiagnoserParams) -> RunResult:
+                       dparams: DiagnoserParams, plants: np.ndarray | None = None,
+                       keep_history: bool = True, threads: int | None = None) -> RunResult:
     """The same run as the numpy loop above, by :func:`ftquad_control.compiled.closed_loop.run_loop`."""
     from .compiled.closed_loop import END_CODES, run_loop
 
@@ -352,13 +393,17 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
     faulty = f_rotor > 0
     if not np.all((f_health[faulty] >= 0) & (f_health[faulty] <= 1)):
         raise ParameterError(f"health: each rotor's health must be in [0, 1], got {f_health[faulty].tolist()}")
-    history, switch_time, end_codes, detection, end_step = run_loop(scenario, x0, f_rotor, f_time, f_health, f_delay,
-                                                                    steps,
-                                                          diagnosed=diagnosed, diagnoser=dparams)
+    history, switch_time, end_codes, detection, end_step, accumulator = run_loop(
+        scenario, x0, f_rotor, f_time, f_health, f_delay, steps, diagnosed=diagnosed, diagnoser=dparams,
+        plants=plants, keep_history=keep_history, threads=threads)
     time = np.arange(steps + 1) * scenario.control_period
+    if history is None:
+        history = dict.fromkeys(("state", "rotor_command", "rotor_thrust", "wrench", "mode", "status", "distance",
+                                 "speed", "arc_length", "lam", "yaw_rate", "det", "saturated"))
     return RunResult(
-        time=time[: history["state"].shape[0]],
+        time=time[: int(np.max(end_step)) + 1],
         **history,
+        metrics_accumulator=accumulator,
         fault_rotor=f_rotor,
         fault_time=np.where(f_rotor > 0, f_time, np.nan),
         fault_health=f_health,

@@ -33,7 +33,16 @@ from ftquad_sim.engine import EngineError, resolve_engine
 from ftquad_sim.plant import NoiseParams
 from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import ParameterError, VehicleParams
-from ftquad_sim.world import LAWS, FaultSpec, World, check_rotor_limits
+from ftquad_sim.world import (
+    LAWS,
+    PLANT_KEYS,
+    PLANT_PREFIX,
+    FaultSpec,
+    World,
+    check_rotor_limits,
+    per_vehicle_plant_models,
+    plant_model,
+)
 
 from ftquad_control.geometry.paths import Path, PathError, path_from_params
 from ftquad_control.geometry.speed_profile import SpeedProfile, SpeedProfileError
@@ -43,7 +52,8 @@ from ftquad_control.laws.transverse_feedback import SingularityLimits
 
 __all__ = ["ScenarioError", "Scenario", "FaultSpec", "check_rotor_limits", "load_params_file", "flatten_params",
            "CONFIG_DIR", "read_params", "check_params", "node_view", "check_overrides", "parse_override",
-           "effective_params_text", "validate", "LAWS"]
+           "effective_params_text", "validate", "LAWS", "plant_model", "per_vehicle_plant_models", "PLANT_PREFIX",
+           "PLANT_KEYS"]
 
 def _config_dir() -> FilePath:
     """The repository's config/ (source or editable install), else the installed share/ftquad_control/config."""
@@ -92,6 +102,16 @@ class Scenario:
     max_body_rate: float = 100.0
     name: str = "scenario"
     params: dict[str, Any] = field(default_factory=dict)
+    #: The simulated vehicle and rotors (``plant.vehicle.*``, ``plant.rotors.*`` over ``vehicle.*``,
+    #: ``rotors.*``: ftquad_sim.world.plant_model); None: the controller's model (``vehicle``, ``rotors``).
+    plant_vehicle: VehicleParams | None = None
+    plant_rotors: RotorParams | None = None
+
+    def __post_init__(self):
+        if self.plant_vehicle is None:
+            self.plant_vehicle = self.vehicle
+        if self.plant_rotors is None:
+            self.plant_rotors = self.rotors
 
     @classmethod
     def from_params(cls, params: Mapping, name: str = "scenario") -> Scenario:
@@ -143,6 +163,8 @@ class Scenario:
             max_body_rate=world.max_body_rate,
             name=world.name,
             params=world.params,
+            plant_vehicle=world.plant_vehicle,
+            plant_rotors=world.plant_rotors,
         )
 
     @classmethod

@@ -10,7 +10,6 @@ decides when it is used).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -20,41 +19,38 @@ from .plant import Plant
 from .rotors import RotorParams
 from .vehicle import VehicleParams
 
-__all__ = ["PlantConstants", "plant_constants", "new_plant_scratch", "plant_step", "CompiledPlant"]
+__all__ = ["PLANT_CONSTANTS_SIZE", "plant_constants", "new_plant_scratch", "plant_step", "CompiledPlant"]
 
 jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 # Non-allocating kernels run without reference counting (see ftquad_control/compiled/_numba.py).
 kernel = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
-class PlantConstants(NamedTuple):
-    mass: float
-    inertia_x: float
-    inertia_y: float
-    inertia_z: float
-    translational_drag: float
-    rotational_drag: float
-    gravity: float
-    mixer: np.ndarray  # (4, 4) wrench = mixer @ f
-    thrust_min: float
-    thrust_max: float
-    time_constant: float
+# The plant's constants as one float vector (rows of an (N, PLANT_CONSTANTS_SIZE) array when every vehicle
+# flies its own plant model): a row per vehicle is one argument of a kernel, whatever the batch.
+PC_MASS, PC_INERTIA_X, PC_INERTIA_Y, PC_INERTIA_Z = 0, 1, 2, 3
+PC_TRANSLATIONAL_DRAG, PC_ROTATIONAL_DRAG, PC_GRAVITY = 4, 5, 6
+PC_THRUST_MIN, PC_THRUST_MAX, PC_TIME_CONSTANT = 7, 8, 9
+PC_MIXER = 10  # 16 entries: wrench_j = Σ_i mixer[j, i] f_i at PC_MIXER + 4 j + i
+PLANT_CONSTANTS_SIZE = PC_MIXER + 16
 
 
-def plant_constants(vehicle: VehicleParams, rotors: RotorParams) -> PlantConstants:
-    return PlantConstants(
-        float(vehicle.mass),
-        float(vehicle.inertia_x),
-        float(vehicle.inertia_y),
-        float(vehicle.inertia_z),
-        float(vehicle.translational_drag),
-        float(vehicle.rotational_drag),
-        float(vehicle.gravity),
-        np.ascontiguousarray(mixer_matrix(vehicle), dtype=float),
-        float(rotors.thrust_min),
-        float(rotors.thrust_max),
-        float(rotors.time_constant),
-    )
+def plant_constants(vehicle: VehicleParams, rotors: RotorParams) -> np.ndarray:
+    """The constants of :func:`plant_step` for one plant model: (PLANT_CONSTANTS_SIZE,) float64,
+    the PC_* entries (kg, kg·m², N·s/m, N·m·s/rad, m/s², N, s; the (4, 4) mixer of eq. (2) row-major)."""
+    pc = np.empty(PLANT_CONSTANTS_SIZE)
+    pc[PC_MASS] = vehicle.mass
+    pc[PC_INERTIA_X] = vehicle.inertia_x
+    pc[PC_INERTIA_Y] = vehicle.inertia_y
+    pc[PC_INERTIA_Z] = vehicle.inertia_z
+    pc[PC_TRANSLATIONAL_DRAG] = vehicle.translational_drag
+    pc[PC_ROTATIONAL_DRAG] = vehicle.rotational_drag
+    pc[PC_GRAVITY] = vehicle.gravity
+    pc[PC_THRUST_MIN] = rotors.thrust_min
+    pc[PC_THRUST_MAX] = rotors.thrust_max
+    pc[PC_TIME_CONSTANT] = rotors.time_constant
+    pc[PC_MIXER:] = np.asarray(mixer_matrix(vehicle), dtype=float).ravel()
+    return pc
 
 
 # Scratch rows of plant_step, ws (PLANT_SCRATCH_ROWS, 12): one array, since numba's compile time
@@ -80,18 +76,18 @@ def state_derivative(x, wrench, pc, out):
     out[0] = p + a * s2 / c2
     out[1] = q * c1 - r * s1
     out[2] = a / c2
-    ix, iy, iz, kr = pc.inertia_x, pc.inertia_y, pc.inertia_z, pc.rotational_drag
+    ix, iy, iz, kr = pc[PC_INERTIA_X], pc[PC_INERTIA_Y], pc[PC_INERTIA_Z], pc[PC_ROTATIONAL_DRAG]
     out[3] = ((iy - iz) * q * r - kr * p + wrench[1]) / ix
     out[4] = ((iz - ix) * p * r - kr * q + wrench[2]) / iy
     out[5] = ((ix - iy) * p * q - kr * r + wrench[3]) / iz
     out[6] = x[9]
     out[7] = x[10]
     out[8] = x[11]
-    drag = pc.translational_drag / pc.mass
-    thrust = wrench[0] / pc.mass
+    drag = pc[PC_TRANSLATIONAL_DRAG] / pc[PC_MASS]
+    thrust = wrench[0] / pc[PC_MASS]
     out[9] = -drag * x[9] - thrust * (c1 * s2 * c3 + s1 * s3)
     out[10] = -drag * x[10] - thrust * (c1 * s2 * s3 - s1 * c3)
-    out[11] = -drag * x[11] - thrust * (c1 * c2) + pc.gravity
+    out[11] = -drag * x[11] - thrust * (c1 * c2) + pc[PC_GRAVITY]
 
 
 @kernel
@@ -100,11 +96,11 @@ def _stage(pc, x, f, health, command, kx, kf, wrench):
     for j in range(4):
         acc = 0.0
         for i in range(4):
-            acc += (f[i] * health[i]) * pc.mixer[j, i]
+            acc += (f[i] * health[i]) * pc[PC_MIXER + 4 * j + i]
         wrench[j] = acc
     state_derivative(x, wrench, pc, kx)
     for i in range(4):
-        kf[i] = (command[i] - f[i]) / pc.time_constant if pc.time_constant > 0 else 0.0
+        kf[i] = (command[i] - f[i]) / pc[PC_TIME_CONSTANT] if pc[PC_TIME_CONSTANT] > 0 else 0.0
 
 
 @kernel
@@ -113,11 +109,11 @@ def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws)
     saturated_steps (4,) in place; the command (4,) is clipped to the rotor limits."""
     command, wrench = ws[_COMMAND], ws[_WRENCH]
     for i in range(4):
-        c = min(max(command_in[i], pc.thrust_min), pc.thrust_max)
+        c = min(max(command_in[i], pc[PC_THRUST_MIN]), pc[PC_THRUST_MAX])
         if c != command_in[i]:
             saturated_steps[i] += 1
         command[i] = c
-        if pc.time_constant == 0:
+        if pc[PC_TIME_CONSTANT] == 0:
             rotor_thrust[i] = c
     kx, kf, xs, fs = ws[_KX:_KX + 4], ws[_KF:_KF + 4], ws[_XS], ws[_FS]
     _stage(pc, x, rotor_thrust, health, command, kx[0], kf[0], wrench)
@@ -129,7 +125,7 @@ def plant_step(pc, x, rotor_thrust, health, command_in, dt, saturated_steps, ws)
         _stage(pc, xs, fs, health, command, kx[s], kf[s], wrench)
     for j in range(12):
         x[j] = x[j] + (dt / 6.0) * (kx[0, j] + 2 * kx[1, j] + 2 * kx[2, j] + kx[3, j])
-    if pc.time_constant > 0:
+    if pc[PC_TIME_CONSTANT] > 0:
         for j in range(4):
             rotor_thrust[j] = rotor_thrust[j] + (dt / 6.0) * (kf[0, j] + 2 * kf[1, j] + 2 * kf[2, j] + kf[3, j])
 

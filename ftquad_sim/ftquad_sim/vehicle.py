@@ -54,10 +54,12 @@ class VehicleParams:
                 bound = "≥ 0" if lower_inclusive else "> 0"
                 raise ParameterError(f"vehicle.{f.name}: must be {bound}, got {value!r}")
         ix, iy, iz = self.inertia_x, self.inertia_y, self.inertia_z
-        if ix + iy < iz or iy + iz < ix or ix + iz < iy:
-            raise ParameterError(
-                f"vehicle.inertia_*: ({ix}, {iy}, {iz}) kg·m² violate the triangle inequality of a rigid body"
-            )
+        for name, own, others in (("inertia_x", ix, iy + iz), ("inertia_y", iy, ix + iz), ("inertia_z", iz, ix + iy)):
+            if own > others:
+                raise ParameterError(
+                    f"vehicle.inertia_*: ({ix}, {iy}, {iz}) kg·m² violate the triangle inequality of a rigid body "
+                    f"({name} must be ≤ the sum of the other two, {others:.6g} kg·m²)"
+                )
 
     @property
     def inertia(self) -> np.ndarray:

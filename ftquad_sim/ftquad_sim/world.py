@@ -11,7 +11,7 @@ fault manager's parameter validator (:class:`ftquad_msgs_py.param_schema.NodePar
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -24,7 +24,8 @@ from .plant import NoiseParams
 from .rotors import RotorParams
 from .vehicle import ParameterError, VehicleParams
 
-__all__ = ["World", "FaultSpec", "LAWS", "check_rotor_limits", "validate"]
+__all__ = ["World", "FaultSpec", "LAWS", "check_rotor_limits", "validate", "plant_model", "per_vehicle_plant_models",
+           "PLANT_PREFIX", "PLANT_KEYS"]
 
 #: controller.law values (the plant checks the rotor limits against the flight the law asks for).
 LAWS = ("fault_tolerant", "nominal_only")
@@ -83,12 +84,80 @@ def check_rotor_limits(vehicle: VehicleParams, rotors: RotorParams, fault: Fault
             )
 
 
+#: Prefix of the plant's own model keys: ``plant.vehicle.mass`` is the simulated vehicle's ``vehicle.mass``.
+PLANT_PREFIX = "plant."
+#: The plant keys that can differ between the vehicles of one run (headless.simulate's ``plant_values``).
+PLANT_VEHICLE_KEYS = tuple(f"plant.vehicle.{f.name}" for f in fields(VehicleParams))
+PLANT_ROTOR_KEYS = ("plant.rotors.thrust_min", "plant.rotors.thrust_max", "plant.rotors.time_constant")
+PLANT_KEYS = PLANT_VEHICLE_KEYS + PLANT_ROTOR_KEYS
+
+
+def _plant_message(exc: ParameterError) -> str:
+    text = str(exc)
+    return PLANT_PREFIX + text if text.startswith(("vehicle.", "rotors.")) else text
+
+
+def plant_model(params: Mapping, vehicle: VehicleParams, rotors: RotorParams) -> tuple[VehicleParams, RotorParams]:
+    """The plant's vehicle and rotors: ``plant.vehicle.*`` / ``plant.rotors.*`` over the controller's model.
+
+    Model mismatch: the simulated vehicle differs from the model the controller (and the diagnoser)
+    use, ``vehicle.*`` / ``rotors.*``. With no ``plant.*`` key the controller's own objects are
+    returned (no mismatch, nothing rebuilt). ``rotors.limited: false`` applies to the plant's rotors
+    too. Raises ParameterError naming the ``plant.*`` key and its accepted range.
+    """
+    own = {k[len(PLANT_PREFIX):]: v for k, v in params.items() if k.startswith(PLANT_PREFIX) and v is not None}
+    if not own:
+        return vehicle, rotors
+    merged = {**params, **own}
+    try:
+        plant_vehicle = VehicleParams.from_params(merged) if any(k.startswith("vehicle.") for k in own) else vehicle
+        plant_rotors = rotors
+        if any(k.startswith("rotors.") for k in own):
+            plant_rotors = RotorParams.from_params(merged)
+            if not params.get("rotors.limited", True):
+                plant_rotors = RotorParams(time_constant=plant_rotors.time_constant)
+    except ParameterError as exc:
+        raise ParameterError(_plant_message(exc)) from None
+    return plant_vehicle, plant_rotors
+
+
+def per_vehicle_plant_models(world, values: Mapping[str, Any], size: int) -> tuple[list[VehicleParams],
+                                                                                  list[RotorParams]]:
+    """Each vehicle's plant model: the world's plant (``world.plant_vehicle``, ``world.plant_rotors``) with
+    ``values`` (key of :data:`PLANT_KEYS` → scalar or (size,) array) applied, validated as the params
+    file's ``plant.*`` keys are.
+
+    Raises ScenarioError naming the key, the vehicle and the accepted range for a value that makes a
+    plant model invalid (e.g. plant.vehicle.mass ≤ 0).
+    """
+    unknown = [k for k in values if k not in PLANT_KEYS]
+    if unknown:
+        raise ScenarioError(f"{unknown[0]}: not a plant model key; accepted: {', '.join(PLANT_KEYS)}")
+    limited = world.params.get("rotors.limited", True)
+    columns = {k: np.broadcast_to(np.asarray(v, dtype=float), (size,)) for k, v in values.items()}
+    vehicles: list[VehicleParams] = []
+    rotors: list[RotorParams] = []
+    for i in range(size):
+        own = {k.rsplit(".", 1)[1]: float(c[i]) for k, c in columns.items() if k.startswith("plant.vehicle.")}
+        own_rotors = {k.rsplit(".", 1)[1]: float(c[i]) for k, c in columns.items()
+                      if k.startswith("plant.rotors.") and (limited or k.endswith("time_constant"))}
+        try:
+            vehicles.append(replace(world.plant_vehicle, **own) if own else world.plant_vehicle)
+            rotors.append(replace(world.plant_rotors, **own_rotors) if own_rotors else world.plant_rotors)
+        except ParameterError as exc:
+            drawn = ", ".join(f"{k}={float(c[i]):g}" for k, c in columns.items())
+            raise ScenarioError(f"{_plant_message(exc)} (vehicle {i}: {drawn})") from None
+    return vehicles, rotors
+
+
 @dataclass
 class World:
     """The simulated world of a scenario, validated.
 
     Attributes:
-        vehicle, rotors, noise: the plant's parameters.
+        vehicle, rotors: the vehicle model (``vehicle.*``, ``rotors.*``), what the controller and the
+            diagnoser know; the plant flies ``plant_vehicle``, ``plant_rotors`` (the same without a
+            ``plant.*`` key). noise: the sensor noise.
         initial_state: (12,) x(0), seed's order.
         initial_thrust: τf(0), N.
         fault: the scheduled fault.
@@ -96,6 +165,8 @@ class World:
         plant_step: RK4 step, s. control_period: T, s (a whole multiple of plant_step).
         duration: run length, s. divergence_distance: m. max_body_rate: rad/s.
         name: scenario name. params: the flat parameters it was read from.
+        plant_vehicle, plant_rotors: the simulated vehicle and rotors (``plant.*`` over ``vehicle.*``,
+            ``rotors.*``: :func:`plant_model`); None: the controller's model, no mismatch.
     """
 
     vehicle: VehicleParams
@@ -112,6 +183,14 @@ class World:
     max_body_rate: float = 100.0
     name: str = "scenario"
     params: dict[str, Any] = field(default_factory=dict)
+    plant_vehicle: VehicleParams | None = None
+    plant_rotors: RotorParams | None = None
+
+    def __post_init__(self):
+        if self.plant_vehicle is None:
+            self.plant_vehicle = self.vehicle
+        if self.plant_rotors is None:
+            self.plant_rotors = self.rotors
 
     @classmethod
     def from_params(cls, params: Mapping, name: str = "scenario") -> World:
@@ -121,6 +200,7 @@ class World:
             rotors = RotorParams.from_params(params)
             if not params.get("rotors.limited", True):
                 rotors = RotorParams(time_constant=rotors.time_constant)
+            plant_vehicle, plant_rotors = plant_model(params, vehicle, rotors)
             noise = NoiseParams.from_params(params)
         except ParameterError as exc:
             raise ScenarioError(str(exc)) from None
@@ -166,6 +246,8 @@ class World:
             max_body_rate=read_number(params, "sim.max_body_rate", 100.0, 0.0, lo_open=True),
             name=str(params.get("scenario.name", name)),
             params=dict(params),
+            plant_vehicle=plant_vehicle,
+            plant_rotors=plant_rotors,
         )
 
 

@@ -21,14 +21,16 @@ from typing import NamedTuple
 
 import numpy as np
 from ftquad_sim.compiled_diagnosis import diagnoser_constants, diagnoser_update, new_diagnoser_state
-from ftquad_sim.compiled_plant import PlantConstants, new_plant_scratch, plant_constants, plant_step
+from ftquad_sim.compiled_plant import PC_GRAVITY, PC_MASS, new_plant_scratch, plant_constants, plant_step
 
 from ftquad_control.follower.command import lag_lead
+from ftquad_control.tools.metrics import fault_threshold, new_accumulator, window_threshold
 
 from . import layout as L
 from ._numba import jit, kernel
 from .follower_kernel import FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
+from .metrics_kernel import accumulate_period_one, desired_speed
 
 __all__ = ["LoopData", "run_loop", "END_CODES"]
 
@@ -39,7 +41,7 @@ CHUNK = 1000  # control periods per kernel call
 
 class LoopData(NamedTuple):
     follower: FollowerData
-    plant: PlantConstants
+    plant: np.ndarray  # (PLANT_CONSTANTS_SIZE,) the scenario's plant model (LoopState.plant: each vehicle's)
     plant_step: float
     substeps: int
     steps: int
@@ -49,6 +51,8 @@ class LoopData(NamedTuple):
     noise_std: np.ndarray  # (12,)
     diagnoser: np.ndarray  # (DC_SIZE,) residual diagnoser constants (ftquad_sim.compiled_diagnosis)
     diagnosed: bool  # diagnoser.announce: diagnosed (else injected: announce after the detection delay)
+    window_from: float  # s: periods from here on are in the last third of the scheduled run (metrics)
+    speed_constant: float  # m/s: the constant desired speed, NaN for a speed expression (metrics)
 
 
 # Per-vehicle flags (LoopState.flags columns) and fault columns.
@@ -71,6 +75,9 @@ class LoopState(NamedTuple):
     switch_time: np.ndarray  # (N,)
     diagnoser: np.ndarray  # (N, state_size(W)) residual diagnoser states
     detection: np.ndarray  # (N, 3) DET_* columns
+    plant: np.ndarray  # (N, PLANT_CONSTANTS_SIZE) each vehicle's plant model (ftquad_sim.compiled_plant)
+    metrics: np.ndarray  # (N, ACC_SIZE) streaming metrics (ftquad_control.tools.metrics accumulators)
+    fault_from: np.ndarray  # (N,) s: periods from here on are after the fault (metrics.fault_threshold)
 
 
 class History(NamedTuple):
@@ -118,6 +125,8 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
     rotor = int(fault[FAULT_ROTOR])
     t = k * T
+    # History rows: row k of a full history, or a two-row ring without one (keep_history=False).
+    r, rp = k % hist.state.shape[0], max(k - 1, 0) % hist.state.shape[0]
     if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
         health[rotor - 1] = fault[FAULT_HEALTH]
         flags[INJECTED] = 1
@@ -128,7 +137,7 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
         measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if noise.shape[0] > 0 else state[j]
     if flags[ALIVE]:
         # What the fault manager sees: measured ω of tick k, the command sent at tick k − 1.
-        found = diagnoser_update(ld.diagnoser, st.diagnoser[i], measured[3:6], hist.rotor_command[max(k - 1, 0), i],
+        found = diagnoser_update(ld.diagnoser, st.diagnoser[i], measured[3:6], hist.rotor_command[rp, i],
                                  k > 0)
         if found != 0:
             det = st.detection[i]
@@ -141,24 +150,28 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     finite = True
     rate_max = 0.0
     for j in range(12):
-        hist.state[k, i, j] = state[j]
+        hist.state[r, i, j] = state[j]
         finite = finite and np.isfinite(state[j])
     for j in range(3, 6):
         rate_max = max(rate_max, abs(state[j]))
     for j in range(4):
-        hist.rotor_command[k, i, j] = cmd[L.C_ROTORS + j]
-        hist.rotor_thrust[k, i, j] = thrust[j] * health[j]
-        hist.wrench[k, i, j] = cmd[L.C_WRENCH + j]
-        hist.saturated[k, i, j] = cmd[L.C_SATURATED + j] != 0.0
-    hist.mode[k, i] = int(fstate[L.F_MODE])
-    hist.status[k, i] = status[L.ST_STATUS]
-    hist.distance[k, i] = cmd[L.C_DIST]
-    hist.speed[k, i] = cmd[L.C_SPEED]
-    hist.arc_length[k, i] = cmd[L.C_ARC]
-    hist.lam[k, i] = fstate[L.F_LAM]
-    hist.yaw_rate[k, i] = cmd[L.C_YAW_RATE]
-    hist.det[k, i] = cmd[L.C_DET]
+        hist.rotor_command[r, i, j] = cmd[L.C_ROTORS + j]
+        hist.rotor_thrust[r, i, j] = thrust[j] * health[j]
+        hist.wrench[r, i, j] = cmd[L.C_WRENCH + j]
+        hist.saturated[r, i, j] = cmd[L.C_SATURATED + j] != 0.0
+    hist.mode[r, i] = int(fstate[L.F_MODE])
+    hist.status[r, i] = status[L.ST_STATUS]
+    hist.distance[r, i] = cmd[L.C_DIST]
+    hist.speed[r, i] = cmd[L.C_SPEED]
+    hist.arc_length[r, i] = cmd[L.C_ARC]
+    hist.lam[r, i] = fstate[L.F_LAM]
+    hist.yaw_rate[r, i] = cmd[L.C_YAW_RATE]
+    hist.det[r, i] = cmd[L.C_DET]
     if flags[ALIVE]:
+        desired = ld.speed_constant if ld.speed_constant == ld.speed_constant else \
+            desired_speed(fd.law, cmd[L.C_ARC], W)
+        accumulate_period_one(st.metrics[i], t, cmd[L.C_DIST], cmd[L.C_SPEED], desired, cmd[L.C_YAW_RATE], thrust,
+                              health, cmd, ld.window_from, st.fault_from[i])
         code = COMPLETED
         if not finite:
             code = NON_FINITE
@@ -176,10 +189,10 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     for j in range(4):
         command[j] = cmd[L.C_ROTORS + j] if alive else thrust[j] * health[j]
     for _ in range(ld.substeps):
-        plant_step(ld.plant, state, thrust, health, command, ld.plant_step, st.saturated_steps[i], pws)
+        plant_step(st.plant[i], state, thrust, health, command, ld.plant_step, st.saturated_steps[i], pws)
         if not alive:  # ended vehicles are frozen
             for j in range(12):
-                state[j] = hist.state[k, i, j]
+                state[j] = hist.state[r, i, j]
 
 
 @kernel
@@ -208,7 +221,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
     )
     return LoopData(
         follower=follower,
-        plant=plant_constants(scenario.vehicle, scenario.rotors),
+        plant=plant_constants(scenario.plant_vehicle, scenario.plant_rotors),
         plant_step=float(scenario.plant_step),
         substeps=int(round(scenario.control_period / scenario.plant_step)),
         steps=int(steps),
@@ -220,6 +233,8 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         diagnoser=diagnoser_constants(scenario.vehicle, scenario.rotors, float(scenario.control_period), diagnoser,
                                       initial_thrust=scenario.vehicle.hover_thrust / 4.0),
         diagnosed=bool(diagnosed),
+        window_from=float(window_threshold(steps * float(scenario.control_period))),
+        speed_constant=float("nan") if scenario.speed.constant is None else float(scenario.speed.constant),
     )
 
 
@@ -231,7 +246,8 @@ def _cores() -> int:
 
 
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
-             threads: int | None = None, diagnosed: bool = False, diagnoser=None):
+             threads: int | None = None, diagnosed: bool = False, diagnoser=None, plants: np.ndarray | None = None,
+             keep_history: bool = True):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
     detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool,
     end_step (N,): each vehicle's last period).
@@ -239,9 +255,15 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     Arguments are validated by the caller (headless.simulate): x0 (N, 12), fault arrays (N,).
     threads: worker threads (default: one per available core, at most one per vehicle).
     diagnosed, diagnoser: see loop_data.
+    plants: (N, PLANT_CONSTANTS_SIZE) each vehicle's plant model (compiled_plant.plant_constants); default
+        the scenario's plant for every vehicle.
+    keep_history: False: no per-period history (a two-row ring), the history dict is None; the streaming
+        metrics (the returned accumulators, (N, ACC_SIZE)) are computed either way.
+    Returns (history, switch_time, end codes, detection, end_step, accumulators).
     """
     size = x0.shape[0]
     ld = loop_data(scenario, steps, diagnosed, diagnoser)
+    plants = np.tile(ld.plant, (size, 1)) if plants is None else np.ascontiguousarray(plants, dtype=float)
     follower = np.zeros((size, L.FSTATE_SIZE))
     follower[:, L.F_THRUST] = scenario.initial_thrust
     follower[:, L.F_LAM] = np.nan
@@ -253,7 +275,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     flags[:, END_STEP] = steps
     st = LoopState(
         state=np.array(x0, dtype=float, order="C"),
-        rotor_thrust=np.full((size, 4), scenario.vehicle.hover_thrust / 4.0),
+        # The rotors start at the plant's hover thrust m g / 4 (the plant model's m and g).
+        rotor_thrust=np.repeat((plants[:, PC_MASS] * plants[:, PC_GRAVITY] / 4.0)[:, None], 4, axis=1),
         health=np.ones((size, 4)),
         saturated_steps=np.zeros((size, 4), dtype=np.int64),
         follower=follower,
@@ -262,8 +285,11 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         switch_time=np.full(size, np.nan),
         diagnoser=new_diagnoser_state(ld.diagnoser, size),
         detection=np.stack([np.zeros(size), np.full(size, np.nan), np.zeros(size)], axis=1),
+        plant=plants,
+        metrics=new_accumulator(size),
+        fault_from=np.array([fault_threshold(int(r), float(t)) for r, t in zip(fault_rotor, fault_time, strict=True)]),
     )
-    shape = (steps + 1, size)
+    shape = (steps + 1 if keep_history else 2, size)
     hist = History(
         state=np.empty(shape + (12,)),
         rotor_command=np.empty(shape + (4,)),
@@ -296,7 +322,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
                 last = int(np.max(flags[:, END_STEP]))
                 break
     sl = slice(0, last + 1)
-    history = {name: getattr(hist, name)[sl] for name in History._fields}
+    history = {name: getattr(hist, name)[sl] for name in History._fields} if keep_history else None
     # A chunk may run ended vehicles past the last recorded period; what happened there is not part
     # of the run (the reference stops at the period where the last vehicle ended).
     switch_time = np.where(st.switch_time <= (last + 0.5) * scenario.control_period, st.switch_time, np.nan)
@@ -309,4 +335,4 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     # A vehicle's switch after the period it ended at is not part of its run either.
     end_step = np.minimum(flags[:, END_STEP], last)
     switch_time = np.where(st.switch_time <= (end_step + 0.5) * scenario.control_period, switch_time, np.nan)
-    return history, switch_time, flags[:, END_CODE].copy(), detection, end_step
+    return history, switch_time, flags[:, END_CODE].copy(), detection, end_step, st.metrics

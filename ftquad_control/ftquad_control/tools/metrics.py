@@ -8,7 +8,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run_metrics", "format_metrics_table", "METRIC_KEYS"]
+__all__ = ["run_metrics", "metrics_from_accumulator", "accumulate_history", "new_accumulator", "window_threshold",
+           "fault_threshold", "accumulate_period", "format_metrics_table", "METRIC_KEYS", "ACC_SIZE"]
 
 METRIC_KEYS = (
     "exit_status",
@@ -39,6 +40,113 @@ def _none_if_nan(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 
 
+#: Accumulator columns of one vehicle's streaming metrics (:func:`metrics_from_accumulator`): row counts,
+#: running maxima / minima and sums in the order the periods were flown. The numpy engine
+#: (:func:`accumulate_period`), the compiled kernel
+#: (:mod:`ftquad_control.compiled.metrics_kernel`) and :func:`run_metrics` (from histories) fill the same
+#: columns with the same floating-point operations, so a vehicle's metrics do not depend on how they
+#: were computed or on the other vehicles of its batch.
+(ACC_ROWS, ACC_LAST_TIME, ACC_LAST_DISTANCE, ACC_LAST_YAW_RATE, ACC_MAX_ABS_YAW_RATE, ACC_WINDOW_ROWS,
+ ACC_WINDOW_MAX_DISTANCE, ACC_WINDOW_SPEED_SUM, ACC_WINDOW_SQUARED_SPEED_ERROR_SUM, ACC_AFTER_FAULT_ROWS,
+ ACC_AFTER_FAULT_MAX_DISTANCE, ACC_SATURATED_COUNT) = range(12)
+ACC_THRUST_MIN = 12  # 4 rotors
+ACC_THRUST_MAX = 16  # 4 rotors
+ACC_SIZE = 20
+
+
+def new_accumulator(size: int) -> np.ndarray:
+    """Empty accumulators of ``size`` vehicles, (size, ACC_SIZE): counts and sums 0, maxima −inf, minima +inf."""
+    acc = np.zeros((size, ACC_SIZE))
+    for col in (ACC_MAX_ABS_YAW_RATE, ACC_WINDOW_MAX_DISTANCE, ACC_AFTER_FAULT_MAX_DISTANCE):
+        acc[:, col] = -np.inf
+    acc[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.inf
+    acc[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = -np.inf
+    return acc
+
+
+def window_threshold(end: float, start: float = 0.0) -> float:
+    """Time from which a period is in the last third of a run from ``start`` to ``end`` (s), s.
+
+    The tolerance: times rebuilt from nanosecond stamps (a bag) differ from the runner's by ulps.
+    """
+    first = start + (end - start) * 2.0 / 3.0
+    return first - 1e-9 * (1.0 + abs(first))
+
+
+def fault_threshold(fault_rotor: int, fault_time: float | None) -> float:
+    """Time from which a period is after the fault, s (+inf without a fault: no period is)."""
+    if not fault_rotor or fault_time is None or not np.isfinite(fault_time):
+        return np.inf
+    return fault_time - 1e-9 * (1.0 + abs(fault_time))
+
+
+def _sequential_sum(values: np.ndarray) -> float:
+    """0 + v0 + v1 + ... in that order (as the streaming accumulators add; np.sum is pairwise)."""
+    return float(np.cumsum(np.concatenate(([0.0], values)))[-1])
+
+
+def accumulate_history(time: np.ndarray, distance: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray,
+                       rotor_thrust: np.ndarray, saturated: np.ndarray, desired_speed: np.ndarray,
+                       window_from: float, fault_from: float) -> np.ndarray:
+    """One vehicle's accumulator (ACC_SIZE,) from its histories, (T,) and (T, 4) arrays; ``window_from`` and
+    ``fault_from`` (s) from :func:`window_threshold` and :func:`fault_threshold`."""
+    acc = new_accumulator(1)[0]
+    acc[ACC_ROWS] = len(time)
+    acc[ACC_LAST_TIME] = time[-1]
+    acc[ACC_LAST_DISTANCE] = distance[-1]
+    acc[ACC_LAST_YAW_RATE] = yaw_rate[-1]
+    acc[ACC_MAX_ABS_YAW_RATE] = np.max(np.abs(yaw_rate))
+    window = time >= window_from
+    if np.any(window):
+        error = speed[window] - desired_speed[window]
+        acc[ACC_WINDOW_ROWS] = np.count_nonzero(window)
+        acc[ACC_WINDOW_MAX_DISTANCE] = np.max(distance[window])
+        acc[ACC_WINDOW_SPEED_SUM] = _sequential_sum(speed[window])
+        acc[ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] = _sequential_sum(error * error)
+    after = time >= fault_from
+    if np.any(after):
+        acc[ACC_AFTER_FAULT_ROWS] = np.count_nonzero(after)
+        acc[ACC_AFTER_FAULT_MAX_DISTANCE] = np.max(distance[after])
+    acc[ACC_SATURATED_COUNT] = np.count_nonzero(saturated)
+    acc[ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.min(rotor_thrust, axis=0)
+    acc[ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = np.max(rotor_thrust, axis=0)
+    return acc
+
+
+def accumulate_period(acc: np.ndarray, vehicles: np.ndarray, t: float, distance: np.ndarray, speed: np.ndarray,
+                      desired_speed: np.ndarray, yaw_rate: np.ndarray, rotor_thrust: np.ndarray,
+                      saturated: np.ndarray, window_from: float, fault_from: np.ndarray) -> None:
+    """Add one period at time t (s) to the accumulators of the vehicles ``vehicles`` (indices), in place.
+
+    acc: (N, ACC_SIZE); distance (m), speed, desired_speed (m/s), yaw_rate (rad/s): (N,); rotor_thrust
+    (N, 4) applied thrusts, N; saturated (N, 4) bool; fault_from (N,) s (:func:`fault_threshold`). The
+    operations per vehicle are those of the compiled kernel (ftquad_control.compiled.metrics_kernel).
+    """
+    if vehicles.size == 0:
+        return
+    a = acc[vehicles]
+    d, s, y = distance[vehicles], speed[vehicles], yaw_rate[vehicles]
+    a[:, ACC_ROWS] += 1.0
+    a[:, ACC_LAST_TIME] = t
+    a[:, ACC_LAST_DISTANCE] = d
+    a[:, ACC_LAST_YAW_RATE] = y
+    a[:, ACC_MAX_ABS_YAW_RATE] = np.maximum(a[:, ACC_MAX_ABS_YAW_RATE], np.abs(y))
+    if t >= window_from:
+        error = s - desired_speed[vehicles]
+        a[:, ACC_WINDOW_ROWS] += 1.0
+        a[:, ACC_WINDOW_MAX_DISTANCE] = np.maximum(a[:, ACC_WINDOW_MAX_DISTANCE], d)
+        a[:, ACC_WINDOW_SPEED_SUM] += s
+        a[:, ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] += error * error
+    after = t >= fault_from[vehicles]
+    a[after, ACC_AFTER_FAULT_ROWS] += 1.0
+    a[after, ACC_AFTER_FAULT_MAX_DISTANCE] = np.maximum(a[after, ACC_AFTER_FAULT_MAX_DISTANCE], d[after])
+    thrust = rotor_thrust[vehicles]
+    a[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.minimum(a[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4], thrust)
+    a[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = np.maximum(a[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4], thrust)
+    a[:, ACC_SATURATED_COUNT] += np.count_nonzero(saturated[vehicles], axis=1)
+    acc[vehicles] = a
+
+
 def run_metrics(
     time: np.ndarray,
     distance: np.ndarray,
@@ -55,45 +163,65 @@ def run_metrics(
     detected_rotor: int = 0,
     detection_time: float | None = None,
     false_alarm: bool | None = None,
+    scheduled_duration: float | None = None,
 ) -> dict[str, Any]:
-    """Metrics of one vehicle's run from its histories (all (T,) or (T, 4) arrays).
+    """Metrics of one vehicle's run from its histories (all (T,) or (T, 4) arrays, time from 0 s).
 
-    ``transversal_error_max_after_fault_m`` is the largest transversal error from the fault time on
-    (the post-failure excursion; None without a fault).
-
-    "Last third" is the final third of the run's duration; speed error is against the desired
-    speed at the same samples. ``detection_latency_s`` is the time from the fault to the switch of
-    law (s; what the controller experienced, whatever announced the fault);
-    ``diagnoser_latency_s`` the time from the fault to the residual diagnoser's detection (s; None
-    when nothing was detected or the detection was a false alarm). ``detected_rotor`` (0: none),
-    ``detection_time`` (s, None or NaN: none) and ``false_alarm`` (None: unknown, e.g. a bag without
-    the fault status) are the diagnoser's result.
+    ``scheduled_duration`` (s): the run's scheduled length from ``time[0]``, whose last third is the window
+    of the ``*_last_third`` metrics; None: the run's own length (the same for a completed run).
+    See :func:`metrics_from_accumulator` for the metrics.
     """
-    t_end = float(time[-1])
-    start_last = time[0] + (t_end - time[0]) * 2.0 / 3.0
-    # Tolerance: times rebuilt from nanosecond stamps (a bag) differ from the runner's by ulps.
-    last = time >= start_last - 1e-9 * (1.0 + abs(start_last))
-    if not np.any(last):
-        last = np.ones_like(time, dtype=bool)
-    speed_err = speed[last] - desired_speed[last]
-    after_fault = None
-    if fault_rotor and fault_time is not None and np.isfinite(fault_time):
-        since = time >= fault_time - 1e-9 * (1.0 + abs(fault_time))
-        after_fault = float(np.max(distance[since])) if np.any(since) else None
+    start = float(time[0])
+    end = float(time[-1]) if scheduled_duration is None else start + float(scheduled_duration)
+    acc = accumulate_history(time, distance, speed, yaw_rate, rotor_thrust, saturated, desired_speed,
+                             window_threshold(end, start), fault_threshold(fault_rotor, fault_time))
+    return metrics_from_accumulator(acc, exit_status, fault_rotor, fault_time, switch_time, expected_yaw_rate,
+                                    detected_rotor, detection_time, false_alarm)
+
+
+def metrics_from_accumulator(
+    acc: np.ndarray,
+    exit_status: str,
+    fault_rotor: int,
+    fault_time: float,
+    switch_time: float,
+    expected_yaw_rate: float,
+    detected_rotor: int = 0,
+    detection_time: float | None = None,
+    false_alarm: bool | None = None,
+) -> dict[str, Any]:
+    """The metrics of one vehicle from its accumulator (ACC_SIZE,) and its event times.
+
+    ``duration_s`` is the vehicle's own flight (to the period its run ended). "Last third" is the
+    final third of the run's *scheduled* duration (the same window for every vehicle of a sweep); a
+    run that ended before it has no last-third metrics (None). Speed error is against the desired
+    speed at the same samples. ``transversal_error_max_after_fault_m`` is the largest transversal
+    error from the fault time on (the post-failure excursion; None without a fault).
+    ``detection_latency_s`` is the time from the fault to the switch of law (s; what the controller
+    experienced, whatever announced the fault); ``diagnoser_latency_s`` the time from the fault to
+    the residual diagnoser's detection (s; None when nothing was detected or the detection was a
+    false alarm). ``detected_rotor`` (0: none), ``detection_time`` (s, None or NaN: none) and
+    ``false_alarm`` (None: unknown, e.g. a bag without the fault status) are the diagnoser's result.
+    ``saturated_fraction``: clipped rotor commands over all commands of the flight.
+    """
+    rows, window_rows = acc[ACC_ROWS], acc[ACC_WINDOW_ROWS]
+    in_window = window_rows > 0
     return {
         "exit_status": exit_status,
-        "duration_s": t_end,
-        "transversal_error_final_m": float(distance[-1]),
-        "transversal_error_max_last_third_m": float(np.max(distance[last])),
-        "transversal_error_max_after_fault_m": after_fault,
-        "speed_mean_last_third_mps": float(np.mean(speed[last])),
-        "speed_error_rms_last_third_mps": float(np.sqrt(np.mean(speed_err**2))),
-        "yaw_rate_max_abs_radps": float(np.max(np.abs(yaw_rate))),
-        "yaw_rate_final_radps": float(yaw_rate[-1]),
+        "duration_s": float(acc[ACC_LAST_TIME]),
+        "transversal_error_final_m": float(acc[ACC_LAST_DISTANCE]),
+        "transversal_error_max_last_third_m": float(acc[ACC_WINDOW_MAX_DISTANCE]) if in_window else None,
+        "transversal_error_max_after_fault_m":
+            float(acc[ACC_AFTER_FAULT_MAX_DISTANCE]) if acc[ACC_AFTER_FAULT_ROWS] > 0 else None,
+        "speed_mean_last_third_mps": float(acc[ACC_WINDOW_SPEED_SUM] / window_rows) if in_window else None,
+        "speed_error_rms_last_third_mps":
+            float(math.sqrt(acc[ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] / window_rows)) if in_window else None,
+        "yaw_rate_max_abs_radps": float(acc[ACC_MAX_ABS_YAW_RATE]),
+        "yaw_rate_final_radps": float(acc[ACC_LAST_YAW_RATE]),
         "yaw_rate_expected_hover_radps": float(expected_yaw_rate),
-        "rotor_thrust_min_N": [float(v) for v in np.min(rotor_thrust, axis=0)],
-        "rotor_thrust_max_N": [float(v) for v in np.max(rotor_thrust, axis=0)],
-        "saturated_fraction": float(np.mean(saturated)),
+        "rotor_thrust_min_N": [float(v) for v in acc[ACC_THRUST_MIN:ACC_THRUST_MIN + 4]],
+        "rotor_thrust_max_N": [float(v) for v in acc[ACC_THRUST_MAX:ACC_THRUST_MAX + 4]],
+        "saturated_fraction": float(acc[ACC_SATURATED_COUNT] / (4.0 * rows)),
         "fault_rotor": int(fault_rotor),
         "fault_time_s": _none_if_nan(fault_time),
         "switch_time_s": _none_if_nan(switch_time),

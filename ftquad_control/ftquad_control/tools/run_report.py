@@ -11,20 +11,35 @@ from ftquad_control.geometry.paths import Path
 from ftquad_control.headless import RunResult
 
 from .figures import FigureData, write_figures
-from .metrics import run_metrics
+from .metrics import metrics_from_accumulator, run_metrics
 
 __all__ = ["result_metrics", "expected_hover_yaw_rate", "path_samples", "result_figures"]
 
 
-def expected_hover_yaw_rate(scenario) -> float:
-    """d m g / k_r, rad/s: the yaw rate at which rotational drag balances the three rotors' yaw torque."""
-    v = scenario.vehicle
+def expected_hover_yaw_rate(scenario, vehicle=None) -> float:
+    """d m g / k_r, rad/s: the yaw rate at which rotational drag balances the three rotors' yaw torque,
+    of the plant (``vehicle``: a VehicleParams, default the scenario's plant model)."""
+    v = scenario.plant_vehicle if vehicle is None else vehicle
     return v.drag_thrust_ratio * v.hover_thrust / v.rotational_drag if v.rotational_drag > 0 else float("inf")
 
 
 def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
-    """The metrics of one vehicle of a headless run."""
+    """The metrics of one vehicle of a headless run: its streaming accumulator when the run has one
+    (every :func:`~ftquad_control.headless.simulate` run), else computed from its histories; the same
+    numbers either way (:mod:`ftquad_control.tools.metrics`)."""
     i = vehicle
+    events = {
+        "exit_status": result.end[i].label,
+        "fault_rotor": int(result.fault_rotor[i]),
+        "fault_time": float(result.fault_time[i]),
+        "switch_time": float(result.switch_time[i]),
+        "expected_yaw_rate": expected_hover_yaw_rate(result.scenario, result.plant_vehicle(i)),
+        "detected_rotor": int(result.detected_rotor[i]),
+        "detection_time": float(result.detection_time[i]),
+        "false_alarm": bool(result.false_alarm[i]),
+    }
+    if result.metrics_accumulator is not None:
+        return metrics_from_accumulator(result.metrics_accumulator[i], **events)
     rows = result.vehicle_rows(i)  # its own run, whatever the other vehicles of the batch did
     desired = result.scenario.speed.derivatives(result.arc_length[rows, i])[0]
     return run_metrics(
@@ -35,14 +50,8 @@ def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
         rotor_thrust=result.rotor_thrust[rows, i],
         saturated=result.saturated[rows, i],
         desired_speed=desired,
-        exit_status=result.end[i].label,
-        fault_rotor=int(result.fault_rotor[i]),
-        fault_time=float(result.fault_time[i]),
-        switch_time=float(result.switch_time[i]),
-        expected_yaw_rate=expected_hover_yaw_rate(result.scenario),
-        detected_rotor=int(result.detected_rotor[i]),
-        detection_time=float(result.detection_time[i]),
-        false_alarm=bool(result.false_alarm[i]),
+        scheduled_duration=float(result.time[-1]),
+        **events,
     )
 
 

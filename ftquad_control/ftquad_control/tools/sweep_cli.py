@@ -3,230 +3,96 @@
     ftquad_sweep config/midflight_fault.yaml --vehicles 256 --vary initial.position=±0.5 \\
         --vary fault.time=5:15 --seed 0 --json runs/sweep.json
 
-Each vehicle gets its own draw of the varied quantities; all of them fly through one batched
-``headless.simulate`` call (the compiled engine runs the vehicles in parallel). The metrics of every
-vehicle (``run_report.result_metrics``) are summarized as min / median / p95 / max over vehicles,
-next to the throughput in simulated vehicle-seconds per wall-second. The residual diagnoser flies
+Each vehicle gets its own draw of the varied quantities (vehicle i's values depend only on the seed,
+the key and i); the vehicles fly in chunks of ``--chunk`` through batched ``headless.simulate`` calls
+(the compiled engine runs a chunk's vehicles in parallel), here or as tasks on a Dask cluster
+(``--dask tcp://HOST:8786`` or ``--dask local:N``). Their metrics are streamed as they fly (no
+per-period history unless ``--keep-history DIR``); every vehicle's row equals its single headless run
+(:mod:`ftquad_control.tools.sweep`). They are summarized as min / median / p95 / max over vehicles, next to
+the throughput in simulated vehicle-seconds per wall-second; ``--json`` writes the report with every
+row, ``--csv`` one line per vehicle (drawn values and metrics). A progress bar with an ETA goes to a
+terminal's stderr (nothing when it is not a terminal). The residual diagnoser flies
 in every vehicle (it announces the fault with ``diagnoser.announce: diagnosed``): the report's
 ``diagnosis`` counts the faults it detected, the false alarms, and its latency distribution.
 
 Variations (``--vary KEY=SPEC``, repeatable):
     ``±D`` (or ``+-D``)   uniform offset in [−D, D] added to the file's value (each component of a vector)
+    ``±P%``               uniform relative offset: the file's value times 1 + U(−P/100, P/100)
     ``A:B``               uniform in [A, B] (integers A..B for fault.rotor)
     ``a,b,c``             one of the listed values
 Keys that can differ between vehicles of one run: initial.position, initial.attitude,
 initial.velocity, initial.body_rates (vectors), fault.rotor, fault.time, fault.health,
-fault.detection_delay. Anything else is one value per run: set it with ``--set KEY=VALUE``.
+fault.detection_delay, and the plant's own model (model mismatch: the simulated vehicle differs from
+the controller's model, which stays the file's ``vehicle.*`` / ``rotors.*``): ``plant.vehicle.<field>``
+(mass, inertia_x/y/z, arm_length, drag_thrust_ratio, translational_drag, rotational_drag, gravity) and
+``plant.rotors.<field>`` (thrust_min, thrust_max, time_constant); their base value is the file's
+``plant.*`` value, else its ``vehicle.*`` / ``rotors.*`` one. Anything else is one value per run: set it
+with ``--set KEY=VALUE``.
+
+    ftquad_sweep config/realistic.yaml --set diagnoser.announce=diagnosed --vary plant.vehicle.mass=±10% \
+        --vary plant.vehicle.inertia_z=±20% --vary plant.rotors.time_constant=0:0.05
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
-from collections import Counter
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
+from typing import Any, TextIO
 
 from ftquad_control.compiled import EngineError
-from ftquad_control.headless import announce_mode, scenario_engine, simulate
-from ftquad_control.scenario import Scenario, ScenarioError
+from ftquad_control.scenario import ScenarioError
 
 from .cli_common import fail, parse_overrides
-from .metrics import METRIC_KEYS
-from .output_paths import OutputError, check_file, write_text
-from .run_report import result_metrics
+from .output_paths import OutputError, check_file, check_folder, write_text
+from .sweep import (
+    VARIABLE_KEYS,
+    ChunkResult,
+    SweepError,
+    Variation,
+    csv_text,
+    diagnosis_summary,
+    parse_dask_address,
+    parse_variation,
+    run_sweep,
+    summarize,
+)
 
-__all__ = ["Variation", "parse_variation", "run_sweep", "main", "VARIABLE_KEYS"]
-
-#: Per-vehicle keys: state slices of the initial 12-state, or fault arguments of simulate().
-STATE_SLICES = {
-    "initial.attitude": slice(0, 3),
-    "initial.body_rates": slice(3, 6),
-    "initial.position": slice(6, 9),
-    "initial.velocity": slice(9, 12),
-}
-FAULT_KEYS = {"fault.rotor": "fault_rotor", "fault.time": "fault_time", "fault.health": "fault_health",
-              "fault.detection_delay": "detection_delay"}
-VARIABLE_KEYS = tuple(STATE_SLICES) + tuple(FAULT_KEYS)
-
-
-class SweepError(ValueError):
-    """A --vary specification that cannot be applied; the message names it."""
+__all__ = ["Variation", "parse_variation", "run_sweep", "main", "VARIABLE_KEYS", "SweepError", "format_report",
+           "summarize", "diagnosis_summary", "ProgressBar"]
 
 
-@dataclass(frozen=True)
-class Variation:
-    """One ``--vary`` item: kind "offset" (±D), "uniform" (A:B) or "choice" (a,b,c)."""
+class ProgressBar:
+    """``[#####.....]  45%  115/256 vehicles  ETA 0:12`` on a terminal, redrawn as chunks finish.
 
-    key: str
-    kind: str
-    values: tuple[float, ...]
-    text: str
-
-    def sample(self, base, n: int, rng: np.random.Generator) -> np.ndarray:
-        base = np.asarray(base, dtype=float)
-        shape = (n,) + base.shape
-        if self.kind == "offset":
-            return base + rng.uniform(-self.values[0], self.values[0], shape)
-        if self.kind == "uniform":
-            lo, hi = self.values
-            if self.key == "fault.rotor":
-                return rng.integers(int(lo), int(hi) + 1, shape).astype(float)
-            return rng.uniform(lo, hi, shape)
-        return rng.choice(np.asarray(self.values), shape)
-
-
-def parse_variation(item: str) -> Variation:
-    key, sep, spec = item.partition("=")
-    key, spec = key.strip(), spec.strip().replace(" ", "")
-    if not sep or not spec:
-        raise SweepError(f"--vary {item!r}: expected KEY=SPEC, e.g. initial.position=±0.5 or fault.time=5:15")
-    if key not in VARIABLE_KEYS:
-        raise SweepError(f"--vary {key}: not variable per vehicle; accepted: {', '.join(VARIABLE_KEYS)} "
-                         f"(use --set {key}=VALUE for one value per run)")
-    offset = spec[0] == "±" or spec.startswith("+-")
-    if offset and key == "fault.rotor":
-        raise SweepError("--vary fault.rotor: use A:B or a list such as 1,2,3,4 for rotors")
-    try:
-        if offset:
-            width = float(spec.lstrip("±").removeprefix("+-"))
-            if not (math.isfinite(width) and width >= 0):
-                raise ValueError
-            return Variation(key, "offset", (width,), spec)
-        if ":" in spec:
-            lo, hi = (float(v) for v in spec.split(":"))
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-                raise ValueError
-            return Variation(key, "uniform", (lo, hi), spec)
-        values = tuple(float(v) for v in spec.split(","))
-        if not all(math.isfinite(v) for v in values):
-            raise ValueError
-        return Variation(key, "choice", values, spec)
-    except ValueError:
-        raise SweepError(f"--vary {item!r}: SPEC must be ±D, A:B (A ≤ B) or a,b,c with finite numbers") from None
-
-
-def _check(variation: Variation, samples: np.ndarray) -> None:
-    key = variation.key
-    if key == "fault.rotor" and not np.all(np.isin(samples, (0, 1, 2, 3, 4))):
-        raise SweepError(f"--vary fault.rotor={variation.text}: rotors are 0 (no fault) or 1..4")
-    if key == "fault.health" and not np.all((samples >= 0) & (samples <= 1)):
-        raise SweepError(f"--vary fault.health={variation.text}: health must stay in [0, 1]")
-    if key in ("fault.time", "fault.detection_delay") and not np.all(samples >= 0):
-        raise SweepError(f"--vary {key}={variation.text}: must stay ≥ 0 s")
-
-
-def _draws(scenario: Scenario, variations: Sequence[Variation], n: int, seed: int):
-    rng = np.random.default_rng(seed)
-    x0 = np.tile(scenario.initial_state, (n, 1))
-    fault: dict[str, np.ndarray] = {}
-    drawn: dict[str, np.ndarray] = {}
-    base_fault = {"fault.rotor": scenario.fault.rotor, "fault.time": scenario.fault.time,
-                  "fault.health": scenario.fault.health, "fault.detection_delay": scenario.fault.detection_delay}
-    for v in variations:
-        if v.key in STATE_SLICES:
-            sl = STATE_SLICES[v.key]
-            x0[:, sl] = v.sample(scenario.initial_state[sl], n, rng)
-            drawn[v.key] = x0[:, sl].copy()
-        else:
-            samples = v.sample(base_fault[v.key], n, rng)
-            _check(v, samples)
-            fault[FAULT_KEYS[v.key]] = samples.astype(np.int64) if v.key == "fault.rotor" else samples
-            drawn[v.key] = samples
-    return x0, fault, drawn
-
-
-def _summary(values: list) -> dict[str, Any]:
-    finite = np.array([v for v in values if v is not None and np.isfinite(v)], dtype=float)
-    if finite.size == 0:
-        return {"count": 0, "min": None, "median": None, "p95": None, "max": None}
-    return {"count": int(finite.size), "min": float(finite.min()), "median": float(np.median(finite)),
-            "p95": float(np.percentile(finite, 95)), "max": float(finite.max())}
-
-
-def summarize(per_vehicle: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """min / median / p95 / max (and count of defined values) of every numeric metric over vehicles."""
-    out: dict[str, dict[str, Any]] = {}
-    for key in METRIC_KEYS:
-        values = [m.get(key) for m in per_vehicle]
-        if key in ("exit_status", "fault_rotor", "detected_rotor", "false_alarm"):  # labels, counted elsewhere
-            continue
-        if values and isinstance(values[0], list):
-            for r in range(len(values[0])):
-                out[f"{key}[m{r + 1}]"] = _summary([v[r] for v in values])
-        else:
-            out[key] = _summary(values)
-    return out
-
-
-def diagnosis_summary(per_vehicle: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """What the residual diagnoser did over the vehicles.
-
-    Returns: faults (vehicles with a fault injected), detected (the injected rotor detected, no
-    false alarm), undetected (faults not detected: losses below ``diagnoser.min_loss``, or runs
-    that ended first), false_alarms (vehicles whose detection named another rotor or came before
-    the injection, faulty or not), latency_s (min / median / p95 / max of the detection latency, s).
+    Silent when ``stream`` is not a terminal (a log file, a pipe, CI). The ETA assumes the remaining
+    vehicles cost what the finished ones did on average, s.
     """
-    faults = [m for m in per_vehicle if m.get("fault_rotor")]
-    detected = [m for m in faults if m.get("detected_rotor") == m.get("fault_rotor") and not m.get("false_alarm")]
-    return {
-        "faults": len(faults),
-        "detected": len(detected),
-        "undetected": sum(1 for m in faults if not m.get("detected_rotor")),
-        "false_alarms": sum(1 for m in per_vehicle if m.get("false_alarm")),
-        "latency_s": _summary([m.get("diagnoser_latency_s") for m in per_vehicle]),
-    }
 
+    def __init__(self, total: int, stream: TextIO | None = None, width: int = 30):
+        self.total = total
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.start = time.perf_counter()
 
-def run_sweep(params_file: str, vehicles: int, variations: Sequence[Variation], seed: int = 0,
-              overrides: dict | None = None, duration: float | None = None, batch: int | None = None,
-              engine: str | None = None) -> dict[str, Any]:
-    """Run the sweep; returns the report (the --json content). ``batch`` bounds the vehicles per
-    simulate call (memory: the histories of a call take ≈ 0.3 kB per vehicle and control period)."""
-    if vehicles < 1:
-        raise SweepError(f"--vehicles: need at least 1, got {vehicles}")
-    scenario = Scenario.from_file(params_file, overrides)
-    chosen = scenario_engine(scenario, engine)
-    x0, fault, drawn = _draws(scenario, variations, vehicles, seed)
-    batch = vehicles if batch is None else max(1, int(batch))
-    per_vehicle: list[dict[str, Any]] = []
-    wall = 0.0
-    simulated = 0.0
-    for start in range(0, vehicles, batch):
-        sl = slice(start, min(start + batch, vehicles))
-        size = sl.stop - sl.start
-        begin = time.perf_counter()
-        result = simulate(scenario, size=size, initial_states=x0[sl], duration=duration, engine=chosen,
-                          **{name: values[sl] for name, values in fault.items()})
-        wall += time.perf_counter() - begin
-        simulated += size * float(result.time[-1])
-        per_vehicle += [result_metrics(result, i) for i in range(size)]
-        del result
-    for i, metrics in enumerate(per_vehicle):
-        metrics["drawn"] = {key: np.asarray(values[i]).tolist() for key, values in drawn.items()}
-    return {
-        "params": str(params_file),
-        "vehicles": vehicles,
-        "seed": seed,
-        "vary": {v.key: v.text for v in variations},
-        "set": dict(overrides or {}),
-        "engine": chosen,
-        "announce": announce_mode(scenario),
-        "duration_s": float(scenario.duration if duration is None else duration),
-        "wall_time_s": wall,
-        "simulated_vehicle_seconds": simulated,
-        "vehicle_seconds_per_second": simulated / wall if wall > 0 else None,
-        "exit_status": dict(Counter(m["exit_status"] for m in per_vehicle)),
-        "distribution": summarize(per_vehicle),
-        "diagnosis": diagnosis_summary(per_vehicle),
-        "per_vehicle": per_vehicle,
-    }
+    def line(self, done: int, elapsed: float) -> str:
+        """The bar for ``done`` of ``total`` vehicles after ``elapsed`` s."""
+        fraction = done / self.total if self.total else 1.0
+        filled = int(round(fraction * self.width))
+        eta = elapsed * (self.total - done) / done if done else float("nan")
+        eta_text = "--:--" if eta != eta else f"{int(eta // 60)}:{int(eta % 60):02d}"
+        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%  {done}/{self.total} vehicles  "
+                f"ETA {eta_text}")
+
+    def update(self, result: ChunkResult, done: int) -> None:
+        if not self.enabled:
+            return
+        self.stream.write("\r" + self.line(done, time.perf_counter() - self.start))
+        if done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
 
 
 def format_report(report: dict[str, Any]) -> str:
@@ -234,7 +100,8 @@ def format_report(report: dict[str, Any]) -> str:
         return "—" if v is None else f"{v:.4g}"
 
     lines = [f"ftquad sweep: {report['params']}, {report['vehicles']} vehicles, seed {report['seed']}, "
-             f"engine {report['engine']}"]
+             f"engine {report['engine']}, {report['chunks']} chunk(s) of ≤ {report['chunk']} on {report['executor']}"
+             + (f" ({report['workers']} workers)" if report["executor"] != "local" else "")]
     for key, text in report["vary"].items():
         lines.append(f"  vary {key} = {text}")
     lines.append("  exit status: " + ", ".join(f"{k} {v}" for k, v in sorted(report["exit_status"].items())))
@@ -257,37 +124,73 @@ def format_report(report: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ftquad_sweep", description=__doc__.split("\n\n")[0],
-                                     epilog="Variations: ±D offset, A:B uniform, a,b,c choice. Variable keys: "
-                                     + ", ".join(VARIABLE_KEYS))
+                                     epilog="Variations: ±D offset, ±P%% relative offset, A:B uniform, a,b,c "
+                                     "choice. Variable keys: " + ", ".join(VARIABLE_KEYS))
     parser.add_argument("params", help="ROS 2 params file, e.g. config/midflight_fault.yaml")
     parser.add_argument("--vehicles", type=int, default=256, help="number of vehicles (default 256)")
     parser.add_argument("--vary", action="append", default=[], metavar="KEY=SPEC",
-                        help="vary a quantity per vehicle, e.g. initial.position=±0.5, fault.time=5:15 (repeatable)")
+                        help="vary a quantity per vehicle, e.g. initial.position=±0.5, fault.time=5:15, "
+                        "plant.vehicle.mass=±10%% (repeatable)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a parameter for every vehicle, e.g. sim.duration=20 (repeatable)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
     parser.add_argument("--duration", type=float, default=None, help="simulated time per vehicle, s (default: file)")
-    parser.add_argument("--batch", type=int, default=None,
-                        help="vehicles per headless call (default: all in one; ≈ 0.3 kB per vehicle and period)")
+    parser.add_argument("--chunk", "--batch", dest="chunk", type=int, default=None, metavar="N",
+                        help="vehicles per headless call / Dask task (default 256; with --dask, enough chunks for "
+                        "every worker)")
     parser.add_argument("--engine", choices=("compiled", "numpy"), default=None,
                         help="headless engine (default: sim.engine, compiled when numba imports)")
+    parser.add_argument("--dask", default=None, metavar="ADDRESS",
+                        help="run the chunks on Dask: tcp://HOST:PORT (an existing scheduler) or local:N (a "
+                        "LocalCluster of N single-threaded workers on 127.0.0.1)")
+    parser.add_argument("--dask-timeout", type=float, default=10.0, metavar="S",
+                        help="how long to try to reach the Dask scheduler, s (default 10)")
+    parser.add_argument("--keep-history", default=None, metavar="DIR",
+                        help="also keep every chunk's per-period histories, as DIR/chunk_<first vehicle>.npz "
+                        "(default: none, memory O(vehicles))")
     parser.add_argument("--json", default=None, help="write the report (with every vehicle's metrics) to this file")
+    parser.add_argument("--csv", default=None, help="write one row per vehicle (drawn values and metrics) to this file")
+    parser.add_argument("--report", default=None, metavar="DIR",
+                        help="write the campaign figures (PNG) and their data to this folder")
     args = parser.parse_args(argv)
     try:
         variations = [parse_variation(item) for item in args.vary]
-        if args.json:
-            check_file(args.json, "report file")  # before the sweep, not after it
+        if args.chunk is not None and args.chunk < 1:
+            raise SweepError(f"--chunk: need at least 1 vehicle per chunk, got {args.chunk}")
+        if args.vehicles < 1:
+            raise SweepError(f"--vehicles: need at least 1, got {args.vehicles}")
+        if args.dask:
+            parse_dask_address(args.dask)
+        if not args.dask_timeout > 0:
+            raise SweepError(f"--dask-timeout: must be > 0 s, got {args.dask_timeout!r}")
+        # Outputs before the sweep, not after it.
+        for path, what in ((args.json, "report file"), (args.csv, "CSV file")):
+            if path:
+                check_file(path, what)
+        for folder, what in ((args.keep_history, "history folder"), (args.report, "report folder")):
+            if folder:
+                check_folder(folder, what)
+        progress = ProgressBar(args.vehicles)
         report = run_sweep(args.params, args.vehicles, variations, args.seed, parse_overrides(args.set),
-                           args.duration, args.batch, args.engine)
+                           args.duration, args.chunk, args.engine, dask=args.dask, history_folder=args.keep_history,
+                           on_chunk=progress.update, connect_timeout=args.dask_timeout)
     except (ScenarioError, SweepError, EngineError, ValueError, OutputError) as exc:
         return fail(str(exc))
     print(format_report(report))
-    if args.json:
-        try:
+    try:
+        if args.json:
             write_text(args.json, json.dumps(report, indent=1) + "\n", "report file")
-        except OutputError as exc:
-            return fail(str(exc))
-        print(f"  wrote {args.json}")
+            print(f"  wrote {args.json}")
+        if args.csv:
+            write_text(args.csv, csv_text(report["per_vehicle"]), "CSV file")
+            print(f"  wrote {args.csv}")
+        if args.report:
+            from .sweep_report import write_campaign_report
+
+            for path in write_campaign_report(report, args.report):
+                print(f"  wrote {path}")
+    except OutputError as exc:
+        return fail(str(exc))
     return 0
 
 

@@ -129,9 +129,9 @@ class PlantSimulatorNode(Node):
             from ftquad_sim.compiled_plant import CompiledPlant
 
             cls = CompiledPlant
-            scratch = CompiledPlant(sc.vehicle, sc.rotors, sc.initial_state)
+            scratch = CompiledPlant(sc.plant_vehicle, sc.plant_rotors, sc.initial_state)
             scratch.step(scratch.applied_thrusts(), sc.plant_step)
-        return cls(sc.vehicle, sc.rotors, sc.initial_state, sc.noise)
+        return cls(sc.plant_vehicle, sc.plant_rotors, sc.initial_state, sc.noise)
 
     # --- properties used by tests and the scenario runner ------------------------------------
 
