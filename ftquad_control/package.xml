@@ -22,6 +22,9 @@
   <exec_depend>python3-sympy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
+  <!-- Optional, PyPI only (pinned in requirements.txt): numba for the compiled engine (without it
+       the numpy engine runs), distributed (Dask) for the sweeps on a Dask cluster. -->
+
   <test_depend>python3-pytest</test_depend>
 
   <export>
