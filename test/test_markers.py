@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import rclpy
 from ftquad_control.nodes.markers_node import MarkersNode, check_marker_settings, marker_is_finite
-from ftquad_control.tools.scene import fraction_colour
+from ftquad_control.view.scene import fraction_colour
 from ftquad_msgs_py.param_schema import RosParameterError
 from ftquad_msgs_py.records import FaultStatusRecord
 from ftquad_msgs_py.topics import VIEW_TOPICS, WORLD_FRAME

@@ -39,7 +39,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ftquad_control.scenario import validate
-from ftquad_control.tools.scene import Scene, build_scene, fraction_colour, thrust_full_scale
+from ftquad_control.view.scene import Scene, build_scene, fraction_colour, thrust_full_scale
 from ftquad_msgs_py import TOPICS, FaultStatusRecord, run_node
 from ftquad_msgs_py import converters as cv
 
