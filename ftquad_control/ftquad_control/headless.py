@@ -154,6 +154,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         coning=scenario.coning,
         lag_compensation=scenario.lag_compensation,
         lag_bandwidth=scenario.lag_lead_bandwidth,
+        allocation=scenario.allocation,
     )
 
 

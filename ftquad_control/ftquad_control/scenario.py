@@ -46,6 +46,7 @@ from ftquad_sim.world import (
 
 from ftquad_control.geometry.paths import Path, PathError, path_from_params
 from ftquad_control.geometry.speed_profile import SpeedProfile, SpeedProfileError
+from ftquad_control.laws.allocation import ALLOCATIONS
 from ftquad_control.laws.coning import ConingSettings
 from ftquad_control.laws.gains import Gains
 from ftquad_control.laws.transverse_feedback import SingularityLimits
@@ -94,6 +95,7 @@ class Scenario:
     coning: ConingSettings = field(default_factory=ConingSettings)
     lag_compensation: bool = False
     lag_lead_bandwidth: float = 100.0
+    allocation: str = "priority"
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -141,6 +143,9 @@ class Scenario:
         if not isinstance(lag_compensation, bool):
             raise ScenarioError(f"controller.lag_compensation: expected true or false, got {lag_compensation!r}")
         lag_lead_bandwidth = read_number(params, "controller.lag_lead_bandwidth", 100.0, 0.0, 1e4, lo_open=True)
+        allocation = params.get("controller.allocation", "priority")
+        if allocation not in ALLOCATIONS:
+            raise ScenarioError(f"controller.allocation: expected one of {', '.join(ALLOCATIONS)}, got {allocation!r}")
         return cls(
             vehicle=world.vehicle,
             rotors=world.rotors,
@@ -152,6 +157,7 @@ class Scenario:
             coning=coning,
             lag_compensation=lag_compensation,
             lag_lead_bandwidth=lag_lead_bandwidth,
+            allocation=allocation,
             initial_state=world.initial_state,
             initial_thrust=world.initial_thrust,
             fault=world.fault,

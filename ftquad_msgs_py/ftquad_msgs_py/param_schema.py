@@ -204,6 +204,9 @@ PARAMS: tuple[ParamSpec, ...] = (
        "(default false)."),
     _p("controller.lag_lead_bandwidth", _D, None, "Low-pass of the lag lead's thrust step, rad/s (default 100).",
        0.0, 1e4, "in (0, 10000]"),
+    _p("controller.allocation", _S, None, "How wanted rotor thrusts become commands within the rotor limits: "
+       "priority (three-rotor modes: keep the total thrust, then the two-sided torque) or clip (each rotor on its "
+       "own). Equal where no limit binds (default priority).", constraints="priority, clip"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -16,7 +16,7 @@ import numpy as np
 from ftquad_control.laws.transverse_feedback import LawOutput, Linearization
 
 from . import layout as L
-from .follower_kernel import follower_step, law_batch
+from .follower_kernel import ALLOCATION_CODES, follower_step, law_batch
 from .law_kernel import law_data, scratch_rows
 
 __all__ = ["CompiledLaw", "CompiledFollowerCore", "linearization_from_record"]
@@ -142,6 +142,7 @@ class CompiledFollowerCore:
         self.thrust_max = float(follower.rotors.thrust_max)
         self.lead = float(follower.lead)
         self.lead_alpha = float(follower.lead_alpha)
+        self.allocation = ALLOCATION_CODES[follower.allocation]
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
         self._local = threading.local()
         self._compile()
@@ -152,9 +153,9 @@ class CompiledFollowerCore:
         d = self.data
         one = np.zeros(1)
         follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
-                      self.thrust_max, self.lead, self.lead_alpha, np.zeros((1, 12)), one + d.params[L.HOVER],
-                      one.copy(), np.zeros(1, dtype=np.int64), np.full(1, np.nan), np.full((1, 4), np.nan),
-                      np.zeros((1, 4)), np.empty((1, L.RECORD_SIZE)),
+                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, np.zeros((1, 12)),
+                      one + d.params[L.HOVER], one.copy(), np.zeros(1, dtype=np.int64), np.full(1, np.nan),
+                      np.full((1, 4), np.nan), np.zeros((1, 4)), np.empty((1, L.RECORD_SIZE)),
                       np.empty((1, 2), dtype=np.int64), np.empty((1, L.COMMAND_SIZE)), self._scratch())
 
     def _scratch(self) -> np.ndarray:
@@ -194,8 +195,8 @@ class CompiledFollowerCore:
         cmd = np.empty((n, L.COMMAND_SIZE))
         d = self.data
         follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
-                      self.thrust_max, self.lead, self.lead_alpha, measured, thrust, rate, mode, lam, prev, step,
-                      rec, status, cmd, self._scratch())
+                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, measured, thrust, rate, mode, lam,
+                      prev, step, rec, status, cmd, self._scratch())
         modes = mode.copy()
         return FollowerCommand(
             rotor_thrusts=cmd[_ROTORS],

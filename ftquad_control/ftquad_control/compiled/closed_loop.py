@@ -28,7 +28,7 @@ from ftquad_control.tools.metrics import fault_threshold, new_accumulator, windo
 
 from . import layout as L
 from ._numba import jit, kernel
-from .follower_kernel import FollowerData, follower_step_one
+from .follower_kernel import ALLOCATION_CODES, FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
 from .metrics_kernel import accumulate_period_one, desired_speed
 
@@ -218,6 +218,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         thrust_max=float(scenario.rotors.thrust_max),
         lead=lead,
         lead_alpha=alpha,
+        allocation=ALLOCATION_CODES[scenario.allocation],
     )
     return LoopData(
         follower=follower,

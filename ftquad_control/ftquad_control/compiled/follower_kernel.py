@@ -2,8 +2,9 @@
 
 Per vehicle: the law of its mode at the extended state (measured 12-state, τf, τ̇f), the
 period-average thrust τf + τ̇f T/2 + u_d T²/6 with the torques realized by the mode's mixing,
-the exact integration of τ̈f = u_d over the period, and the rotor commands made finite and clipped
-to the rotor limits. Follower state, law and command records are rows of flat arrays (:mod:`.layout`).
+the exact integration of τ̈f = u_d over the period, and the rotor commands made finite and allocated
+within the rotor limits (allocate_priority, or clipped). Follower state, law and command records are rows of
+flat arrays (:mod:`.layout`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,15 @@ from . import layout as L
 from ._numba import kernel
 from .law_kernel import LawData, law_state
 
-__all__ = ["FollowerData", "follower_step_one", "follower_step", "law_batch"]
+__all__ = ["FollowerData", "allocate_priority", "follower_step_one", "follower_step", "law_batch", "ALLOCATION_CODES"]
+
+#: controller.allocation → FollowerData.allocation
+ALLOCATION_CODES = {"clip": 0, "priority": 1}
+# Per failed rotor (index 1..4): the opposite rotor and the adjacent pair (a, b), 1-based
+# (laws.allocation.OPPOSITE_ROTOR, ADJACENT_ROTORS).
+_OPPOSITE = (0, 3, 4, 1, 2)
+_ADJACENT_A = (0, 2, 1, 2, 1)
+_ADJACENT_B = (0, 4, 3, 4, 3)
 
 
 class FollowerData(NamedTuple):
@@ -27,6 +36,33 @@ class FollowerData(NamedTuple):
     thrust_max: float
     lead: float  # τ_m / T of the motor-lag lead (0: none), PathFollower.lead
     lead_alpha: float  # 1 − exp(−ω_f T) of the lead's low-pass, PathFollower.lead_alpha
+    allocation: int  # ALLOCATION_CODES[PathFollower.allocation]
+
+
+@kernel
+def allocate_priority(mode, wanted, lo, hi, out):
+    """laws.allocation.allocate(method="priority") for one vehicle: wanted thrusts (4,) → out (4,), N.
+
+    Each rotor clipped to [lo, hi]; in a three-rotor mode with a limit binding, the opposite rotor
+    clipped, the total thrust kept by the adjacent pair, their difference kept before their sum.
+    """
+    binding = False
+    for a in range(4):
+        c = min(max(wanted[a], lo), hi)
+        out[a] = c
+        if c != wanted[a]:
+            binding = True
+    if mode == 0 or not binding:
+        return
+    o, ra, rb = _OPPOSITE[mode] - 1, _ADJACENT_A[mode] - 1, _ADJACENT_B[mode] - 1
+    f_opp = min(max(wanted[o], lo), hi)
+    pair_sum = wanted[ra] + wanted[rb] + (wanted[o] - f_opp)
+    span = hi - lo
+    diff = min(max(wanted[ra] - wanted[rb], -span), span)
+    pair_sum = min(max(pair_sum, 2.0 * lo + abs(diff)), 2.0 * hi - abs(diff))
+    out[o] = f_opp
+    out[ra] = min(max(0.5 * (pair_sum + diff), lo), hi)
+    out[rb] = min(max(0.5 * (pair_sum - diff), lo), hi)
 
 
 @kernel
@@ -52,6 +88,7 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
     thrust_avg = thrust + rate * T / 2 + u_d * T * T / 6
     md = law.modes[mode]
     n_w = int(md[L.M_K])
+    wanted = W[L.W_WANTED]
     cmd[L.C_WRENCH] = thrust_avg
     for a in range(3):
         acc = thrust_avg * md[L.M_C + a]
@@ -75,10 +112,18 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
                 step = fstate[L.F_STEP + a] + fd.lead_alpha * ((acc - prev) - fstate[L.F_STEP + a])
                 fstate[L.F_STEP + a] = step
                 acc = acc + fd.lead * step
-        clipped = min(max(acc, fd.thrust_min), fd.thrust_max)
-        cmd[L.C_SATURATED + a] = 1.0 if clipped != acc else 0.0
-        cmd[L.C_ROTORS + a] = clipped
+        wanted[a] = acc
         cmd[L.C_INPUTS + a] = u[a]
+    # Commands within the rotor limits (laws.allocation): clipped, or allocated by priority.
+    allocated = W[L.W_ALLOCATED]
+    if fd.allocation == 1:
+        allocate_priority(mode, wanted, fd.thrust_min, fd.thrust_max, allocated)
+    else:
+        for a in range(4):
+            allocated[a] = min(max(wanted[a], fd.thrust_min), fd.thrust_max)
+    for a in range(4):
+        cmd[L.C_SATURATED + a] = 1.0 if allocated[a] != wanted[a] else 0.0
+        cmd[L.C_ROTORS + a] = allocated[a]
     cmd[L.C_DIST] = rec[L.R_DIST]
     cmd[L.C_SPEED] = rec[L.R_ETA + 1]
     cmd[L.C_ARC] = rec[L.R_ETA]
@@ -93,7 +138,7 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
 
 @kernel
 def follower_step(params, info, code, value, modes, arc, guess, period, thrust_min, thrust_max, lead, lead_alpha,
-                  measured, thrust, thrust_rate, mode, lam, prev, step, rec, status, cmd, W):
+                  allocation, measured, thrust, thrust_rate, mode, lam, prev, step, rec, status, cmd, W):
     """PathFollower.step for N vehicles: measured (N, 12); the follower's state arrays thrust,
     thrust_rate, lam (N,) float, mode (N,) int, prev and step (N, 4) (the lag lead's previous thrusts
     and low-passed step) are advanced in place; records (N, ·) out.
@@ -101,7 +146,7 @@ def follower_step(params, info, code, value, modes, arc, guess, period, thrust_m
     Flat arguments (not a FollowerData tuple) and the caller's scratch W, as law_batch.
     """
     fd = FollowerData(LawData(params, info, code, value, modes, arc, guess), period, thrust_min, thrust_max, lead,
-                      lead_alpha)
+                      lead_alpha, allocation)
     fstate = W[L.W_FSTATE]
     for i in range(measured.shape[0]):
         fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_MODE], fstate[L.F_LAM] = (

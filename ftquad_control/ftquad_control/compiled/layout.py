@@ -115,4 +115,6 @@ W_XE = 90  # (14 columns) extended state handed to the law
 W_MEASURED = 91  # (12 columns)
 W_COMMAND = 92  # (4 columns)
 W_FSTATE = 93  # (FSTATE_SIZE columns) one vehicle's follower state (F_*)
-W_TAPE = 94  # tape work rows start here (one per tape node)
+W_WANTED = 94  # (4 columns) the rotor thrusts the law wants, before the allocation
+W_ALLOCATED = 95  # (4 columns) the rotor commands the allocation gives
+W_TAPE = 96  # tape work rows start here (one per tape node)

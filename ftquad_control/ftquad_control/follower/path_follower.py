@@ -12,13 +12,14 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from ftquad_sim.rotors import RotorParams, saturate
+from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import VehicleParams
 
 from ftquad_control.compiled import EngineError, resolve_engine
 from ftquad_control.follower.command import NOMINAL, FollowerCommand, lag_lead
 from ftquad_control.geometry.paths import Path
 from ftquad_control.geometry.speed_profile import SpeedProfile
+from ftquad_control.laws.allocation import allocate, check_allocation
 from ftquad_control.laws.coning import ConingSettings
 from ftquad_control.laws.gains import Gains
 from ftquad_control.laws.nominal_law import NominalLaw
@@ -42,9 +43,13 @@ class PathFollower:
         coning: the coning reference of the three-rotor laws (None: the seed's law exactly).
         lag_compensation: command f + (τ_m/T)·Δ̄ instead of f, with τ_m the rotors' motor time constant
             and Δ̄ the thrust step per period f − f_prev low-passed at ``lag_bandwidth``: the lead that
-            cancels a first-order lag for commands smooth over T (then clipped to the limits like any
-            command). False: the laws' thrusts as they are.
+            cancels a first-order lag for commands smooth over T (then allocated within the limits like
+            any command). False: the laws' thrusts as they are.
         lag_bandwidth: ω_f of that low-pass, rad/s (it bounds the lead's gain on measurement noise).
+        allocation: how wanted thrusts become commands within the rotor limits
+            (:mod:`ftquad_control.laws.allocation`): "priority" (keep the total thrust, then the
+            two-sided torque, in the three-rotor modes) or "clip" (each rotor on its own). Equal where
+            no limit binds.
         engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
             reference code); default compiled when numba imports. Both give the same commands.
     """
@@ -65,6 +70,7 @@ class PathFollower:
         coning: ConingSettings | None = None,
         lag_compensation: bool = False,
         lag_bandwidth: float = 100.0,
+        allocation: str = "priority",
     ):
         self.vehicle = vehicle
         self.path = path
@@ -72,6 +78,7 @@ class PathFollower:
         self.period = float(control_period)
         self.fault_tolerant = fault_tolerant
         self.coning = coning or ConingSettings()
+        self.allocation = check_allocation(allocation)
         self.lead, self.lead_alpha = lag_lead(rotors.time_constant, self.period, lag_compensation, lag_bandwidth)
         self.thrust_prev = np.full((size, 4), np.nan)  # the lead's previous period thrusts, N (NaN: none)
         self.thrust_step = np.zeros((size, 4))  # its low-passed step per period, N
@@ -164,7 +171,8 @@ class PathFollower:
             step = self.thrust_step + self.lead_alpha * ((thrusts - previous) - self.thrust_step)
             self.thrust_step = np.where(known, step, self.thrust_step)
             thrusts = np.where(known, thrusts + self.lead * self.thrust_step, thrusts)
-        thrusts, saturated = saturate(thrusts, self.rotors)
+        thrusts, saturated = allocate(thrusts, self.mode, self.rotors.thrust_min, self.rotors.thrust_max,
+                                      self.allocation)
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
         with np.errstate(invalid="ignore", divide="ignore"):  # non-finite states: the status says so
             yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
