@@ -133,3 +133,31 @@ def test_numpy_engine_rows_equal_their_single_runs_to_rounding():
                 assert np.allclose(got, want, rtol=1e-9, atol=1e-12), (key, got, want)
             else:
                 assert got == want, key
+
+
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
+def test_with_sensor_noise_each_vehicle_has_its_own_stream(engine):
+    """diagnosed_fault.yaml (sensor noise, the diagnoser in the loop): each row equals its single run with the
+    drawn noise.seed, in any chunking; the vehicles' noise differs."""
+    params = str(CONFIG_DIR / "diagnosed_fault.yaml")
+    duration = 12.0 if engine == "compiled" else 0.3
+    overrides = {"fault.time": 10.0 if engine == "compiled" else 0.1}
+    vary = [parse_variation(v) for v in ("fault.rotor=1,2,3,4", "initial.position=±0.1")]
+    runs = [run_sweep(params, 4, vary, seed=3, overrides=overrides, duration=duration, chunk=chunk, engine=engine)
+            for chunk in (4, 1)]
+    rows = runs[0]["per_vehicle"]
+    seeds = [r["drawn"]["noise.seed"] for r in rows]
+    assert len(set(seeds)) == 4 and all(isinstance(s, int) and 0 <= s < 2**31 for s in seeds)
+    for row in rows:
+        scenario = Scenario.from_file(params, {**overrides, **row["drawn"]})
+        alone = result_metrics(simulate(scenario, duration=duration, engine=engine))
+        for key in METRIC_KEYS:
+            if engine == "compiled":
+                assert row[key] == alone[key], (row["vehicle"], key)
+            elif isinstance(alone[key], (float, list)):
+                assert np.allclose(row[key], alone[key], rtol=1e-9, atol=1e-12), key
+            else:
+                assert row[key] == alone[key], key
+    if engine == "compiled":
+        assert runs[1]["per_vehicle"] == rows
+        assert rows[0]["detected_rotor"] == rows[0]["fault_rotor"]  # the diagnoser works through the noise

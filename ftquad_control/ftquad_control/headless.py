@@ -191,6 +191,7 @@ def simulate(
     plant_values: dict[str, Any] | None = None,
     keep_history: bool = True,
     threads: int | None = None,
+    noise_seeds: np.ndarray | None = None,
 ) -> RunResult:
     """Run the closed loop for N = ``size`` vehicles.
 
@@ -211,12 +212,20 @@ def simulate(
             (``RunResult.metrics_accumulator``, :func:`ftquad_control.run_report.result_metrics`).
         threads: the compiled engine's worker threads (default one per core); the results do not
             depend on it.
+        noise_seeds: (N,) integers: each vehicle's own sensor-noise stream, the one of a one-vehicle
+            run with ``noise.seed`` = that seed (so a vehicle's noise does not depend on the batch);
+            None: one stream from ``noise.seed`` for the batch.
     """
     duration = scenario.duration if duration is None else float(duration)
     x0 = np.broadcast_to(scenario.initial_state if initial_states is None else initial_states, (size, 12))
     own_models = per_vehicle_plant_models(scenario, plant_values, size) if plant_values else None
     models = None if own_models is None else PlantModels(*own_models)
-    plant = Plant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise, models=models)
+    if noise_seeds is not None:
+        noise_seeds = np.broadcast_to(np.asarray(noise_seeds, dtype=np.int64), (size,))
+        if np.any((noise_seeds < 0) | (noise_seeds > 2**31 - 1)):
+            raise ParameterError("noise_seeds: each must be an integer in [0, 2147483647] (as noise.seed)")
+    plant = Plant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise, models=models,
+                  noise_seeds=noise_seeds)
     f_rotor = _per_vehicle(fault_rotor, scenario.fault.rotor, size, np.int64)
     f_time = _per_vehicle(fault_time, scenario.fault.time, size)
     f_health = _per_vehicle(fault_health, scenario.fault.health, size)
@@ -232,7 +241,7 @@ def simulate(
 
             plants = np.stack([plant_constants(v, r) for v, r in zip(*own_models, strict=True)])
         result = _simulate_compiled(scenario, plant.state, f_rotor, f_time, f_health, f_delay, steps, diagnosed,
-                                    dparams, plants, keep_history, threads)
+                                    dparams, plants, keep_history, threads, noise_seeds)
         result.plant_vehicles = None if own_models is None else own_models[0]
         return result
     follower = build_follower(scenario, size, engine="numpy")
@@ -385,7 +394,8 @@ def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
 
 def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_delay, steps: int, diagnosed: bool,
                        dparams: DiagnoserParams, plants: np.ndarray | None = None,
-                       keep_history: bool = True, threads: int | None = None) -> RunResult:
+                       keep_history: bool = True, threads: int | None = None,
+                       noise_seeds: np.ndarray | None = None) -> RunResult:
     """The same run as the numpy loop above, by :func:`ftquad_control.compiled.closed_loop.run_loop`."""
     from .compiled.closed_loop import END_CODES, run_loop
 
@@ -396,7 +406,7 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
         raise ParameterError(f"health: each rotor's health must be in [0, 1], got {f_health[faulty].tolist()}")
     history, switch_time, end_codes, detection, end_step, accumulator = run_loop(
         scenario, x0, f_rotor, f_time, f_health, f_delay, steps, diagnosed=diagnosed, diagnoser=dparams,
-        plants=plants, keep_history=keep_history, threads=threads)
+        plants=plants, keep_history=keep_history, threads=threads, noise_seeds=noise_seeds)
     time = np.arange(steps + 1) * scenario.control_period
     if history is None:
         history = dict.fromkeys(("state", "rotor_command", "rotor_thrust", "wrench", "mode", "status", "distance",

@@ -96,6 +96,8 @@ class Plant:
             default hover (m g / 4 each).
         models: one plant model per vehicle (model mismatch sweeps); when given, it replaces
             ``vehicle`` and ``rotors`` in the dynamics, limits and lag.
+        noise_seeds: (N,) each vehicle's noise seed: vehicle i's noise is then that of a one-vehicle
+            plant with ``noise.seed = noise_seeds[i]``; None: one generator (``noise.seed``) for all.
 
     Attributes:
         state: (N, 12) true state.
@@ -113,6 +115,7 @@ class Plant:
         noise: NoiseParams | None = None,
         initial_thrusts: np.ndarray | None = None,
         models: PlantModels | None = None,
+        noise_seeds: np.ndarray | None = None,
     ):
         self.vehicle = vehicle
         self.rotors = rotors
@@ -135,6 +138,9 @@ class Plant:
         self.steps = 0
         self._mixer_t = mixer_matrix(vehicle).T
         self._rng = np.random.default_rng(self.noise.seed)
+        if noise_seeds is not None and len(noise_seeds) != n:
+            raise ParameterError(f"noise_seeds: {len(noise_seeds)} seeds for {n} vehicles")
+        self._own_rngs = None if noise_seeds is None else [np.random.default_rng(int(s)) for s in noise_seeds]
 
     @property
     def size(self) -> int:
@@ -216,4 +222,8 @@ class Plant:
         """The state as a sensor reports it (true state plus the configured noise), (N, 12)."""
         if not self.noise.enabled:
             return self.state.copy()
-        return self.state + self._rng.standard_normal(self.state.shape) * self.noise.std_vector()
+        if self._own_rngs is not None:
+            draws = np.stack([g.standard_normal(12) for g in self._own_rngs])
+        else:
+            draws = self._rng.standard_normal(self.state.shape)
+        return self.state + draws * self.noise.std_vector()

@@ -248,7 +248,7 @@ def _cores() -> int:
 
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
              threads: int | None = None, diagnosed: bool = False, diagnoser=None, plants: np.ndarray | None = None,
-             keep_history: bool = True):
+             keep_history: bool = True, noise_seeds: np.ndarray | None = None):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
     detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool,
     end_step (N,): each vehicle's last period).
@@ -258,6 +258,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     diagnosed, diagnoser: see loop_data.
     plants: (N, PLANT_CONSTANTS_SIZE) each vehicle's plant model (compiled_plant.plant_constants); default
         the scenario's plant for every vehicle.
+    noise_seeds: (N,) each vehicle's sensor-noise seed (its own stream, as a one-vehicle run with that
+        noise.seed); None: one stream for the batch from noise.seed.
     keep_history: False: no per-period history (a two-row ring), the history dict is None; the streaming
         metrics (the returned accumulators, (N, ACC_SIZE)) are computed either way.
     Returns (history, switch_time, end codes, detection, end_step, accumulators).
@@ -308,7 +310,9 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     )
     # The reference draws (N, 12) standard normals per period from default_rng(seed); drawing a
     # chunk's periods at once continues the same stream.
-    rng = np.random.default_rng(scenario.noise.seed) if scenario.noise.enabled else None
+    rng = np.random.default_rng(scenario.noise.seed) if scenario.noise.enabled and noise_seeds is None else None
+    own_rngs = [np.random.default_rng(int(s)) for s in noise_seeds] \
+        if scenario.noise.enabled and noise_seeds is not None else None
     no_noise = np.zeros((0, size, 12))
     last = steps
     threads = max(1, min(size, _cores() if threads is None else int(threads)))
@@ -316,6 +320,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         for k0 in range(0, steps + 1, CHUNK):
             k1 = min(k0 + CHUNK, steps + 1)
             noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
+            if own_rngs is not None:  # vehicle i's periods from its own stream, as its one-vehicle run draws them
+                noise = np.ascontiguousarray(np.stack([g.standard_normal((k1 - k0, 12)) for g in own_rngs], axis=1))
             jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, first, threads) for first in range(threads)]
             for job in jobs:
                 job.result()

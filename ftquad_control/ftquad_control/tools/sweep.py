@@ -9,9 +9,9 @@ A vehicle's row (its drawn values and metrics) depends only on the params, the s
   last-third windows, event times), per vehicle, so they equal its single headless run with the same
   values bit for bit on the compiled engine, whatever the chunk it flies in, the other vehicles of
   that chunk, the number of chunks or workers (the numpy engine's batched linear algebra rounds
-  differently for different batch sizes: equal to ~1e-12 there). Sensor noise is drawn for the whole
-  batch (``noise.*``), so with noise a vehicle's run depends on its chunk: set ``noise.*`` to 0 for
-  exact rows.
+  differently for different batch sizes: equal to ~1e-12 there). With sensor noise (``noise.*``)
+  each vehicle draws its noise from its own stream, whose seed is drawn like a ``--vary`` key and
+  reported as its ``noise.seed``: its single run is the one with ``--set noise.seed=`` that value.
 
 :func:`run_sweep` cuts the vehicles into chunks (:func:`chunk_bounds`), flies each with
 :func:`fly_chunk` (in this process, or as a Dask task: ``dask="tcp://HOST:8786"`` or ``"local:N"``)
@@ -169,19 +169,22 @@ class Draws:
         initial_states: (n, 12) initial plant states.
         fault: simulate() fault arguments (fault_rotor, fault_time, ...) → (n,).
         plant: plant model keys → (n,) (simulate's plant_values).
-        drawn: each --vary key → its values, (n,) or (n, 3).
+        drawn: each --vary key → its values, (n,) or (n, 3); with sensor noise also ``noise.seed``.
+        noise_seeds: (n,) each vehicle's own sensor-noise seed (None without noise).
     """
 
     initial_states: np.ndarray
     fault: dict[str, np.ndarray] = field(default_factory=dict)
     plant: dict[str, np.ndarray] = field(default_factory=dict)
     drawn: dict[str, np.ndarray] = field(default_factory=dict)
+    noise_seeds: np.ndarray | None = None
 
     def part(self, start: int, stop: int) -> Draws:
         """Vehicles start ≤ i < stop."""
         sl = slice(start, stop)
         return Draws(self.initial_states[sl].copy(), {k: v[sl].copy() for k, v in self.fault.items()},
-                     {k: v[sl].copy() for k, v in self.plant.items()}, {k: v[sl].copy() for k, v in self.drawn.items()})
+                     {k: v[sl].copy() for k, v in self.plant.items()}, {k: v[sl].copy() for k, v in self.drawn.items()},
+                     None if self.noise_seeds is None else self.noise_seeds[sl].copy())
 
 
 def draw(scenario: Scenario, variations: Sequence[Variation], n: int, seed: int) -> Draws:
@@ -213,6 +216,9 @@ def draw(scenario: Scenario, variations: Sequence[Variation], n: int, seed: int)
             _check(v, samples)
             out.fault[FAULT_KEYS[v.key]] = samples.astype(np.int64) if v.key == "fault.rotor" else samples
             out.drawn[v.key] = out.fault[FAULT_KEYS[v.key]]
+    if scenario.noise.enabled:  # each vehicle its own noise stream, drawn like a --vary key
+        out.noise_seeds = _generator(seed, "noise.seed").integers(0, 2**31, n, dtype=np.int64)
+        out.drawn["noise.seed"] = out.noise_seeds
     if out.plant:  # the combination (e.g. the inertia triangle inequality), vehicle by vehicle
         try:
             per_vehicle_plant_models(scenario, out.plant, n)
@@ -268,7 +274,7 @@ def fly_chunk(task: ChunkTask) -> ChunkResult:
     begin = time.perf_counter()
     result = simulate(scenario, size=size, initial_states=d.initial_states, duration=task.duration,
                       engine=task.engine, plant_values=d.plant or None, keep_history=task.history_folder is not None,
-                      threads=task.threads, **d.fault)
+                      threads=task.threads, noise_seeds=d.noise_seeds, **d.fault)
     wall = time.perf_counter() - begin
     rows = []
     for i in range(size):
