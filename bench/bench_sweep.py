@@ -1,9 +1,14 @@
-"""Figure 3: batched Monte Carlo, 256 vehicles through the headless runner in one call.
+"""Figure 3: batched Monte Carlo, 256 vehicles through the headless runner, streamed metrics; Dask scaling.
 
 ``ftquad_sweep config/midflight_fault.yaml --vehicles 256 --vary initial.position=±0.5
 --vary fault.time=5:15 --duration 60`` (the user feature; one ``headless.simulate`` call, the
 compiled engine running the vehicles on one thread per core). Figure: simulated vehicle-seconds per
-wall-second. Target ≥ 5000.
+wall-second. Target ≥ 5000 (chunks of 256: one simulate call here).
+
+The sweep streams every vehicle's metrics (no per-period history); the gain of dropping the histories
+is measured on one simulate call. On a Dask LocalCluster (127.0.0.1): the throughput with 1 and 2
+single-threaded workers and the cost of one chunk beyond its simulation, from which the wall time of
+10⁶ vehicles on 100 workers and the chunk size keeping the overhead under 5 % are estimated.
 
 The same run also measures what one vehicle-period (2 ms: two 1 ms RK4 plant steps and one
 follower step) costs inside the kernels, which bounds the throughput: with C µs per vehicle-period
@@ -82,8 +87,43 @@ def _timed(fn) -> float:
     return time.perf_counter() - start
 
 
+def _history_gain(scenario: Scenario) -> tuple[float, float]:
+    """Throughput (vehicle-s per s) of 256 vehicles × 20 s with and without per-period histories."""
+    rates = []
+    for keep in (True, False):
+        begin = time.perf_counter()
+        result = simulate(scenario, size=256, duration=20.0, fault_time=10.0, keep_history=keep)
+        wall = time.perf_counter() - begin
+        rates.append(256 * float(result.time[-1]) / wall)
+    return rates[0], rates[1]
+
+
+def _dask_figures(variations) -> dict[str, float]:
+    """On a LocalCluster (127.0.0.1): throughput with 1 and 2 single-threaded workers, and the cost of one
+    chunk beyond its simulation (scheduling, transfer, the worker's bookkeeping), s."""
+    from distributed import Client, LocalCluster
+
+    out: dict[str, float] = {}
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, silence_logs=40) as cluster, Client(cluster):
+            address = cluster.scheduler_address
+            run_sweep(str(PARAMS), 2 * workers, variations, seed=1, duration=0.1, chunk=1, dask=address)  # warm up
+            report = run_sweep(str(PARAMS), 64, variations, seed=0, duration=20.0, chunk=8, dask=address)
+            out[f"rate_{workers}"] = report["vehicle_seconds_per_second"]
+            if workers == 1:
+                tiny = run_sweep(str(PARAMS), 200, variations, seed=0, duration=0.002, chunk=1, dask=address)
+                out["chunk_overhead_s"] = (tiny["wall_time_s"] - tiny["simulate_wall_time_s"]) / tiny["chunks"]
+                out["chunk_simulate_s"] = tiny["simulate_wall_time_s"] / tiny["chunks"]
+                # one worker: vehicle-s per worker-second of a 60 s vehicle
+                out["worker_s_per_vehicle_60s"] = 60.0 / report["vehicle_seconds_per_second"]
+    local = run_sweep(str(PARAMS), 200, variations, seed=0, duration=0.002, chunk=1)
+    out["local_chunk_overhead_s"] = (local["wall_time_s"] - local["simulate_wall_time_s"]) / local["chunks"]
+    return out
+
+
 def main() -> None:
-    header("Figure 3: batched Monte Carlo, 256 vehicles, one headless call")
+    header("Figure 3: batched Monte Carlo, 256 vehicles × 60 s, streamed metrics (no histories)")
     cores = len(os.sched_getaffinity(0))
     scenario = Scenario.from_file(PARAMS)
     simulate(scenario, size=2, duration=0.01)  # load the kernels
@@ -95,6 +135,9 @@ def main() -> None:
            "simulated vehicle-s per wall-s", f"≥ {TARGET:g}", rate >= TARGET,
            f"ftquad_sweep {PARAMS.relative_to(CONFIG_DIR.parent)} --vehicles 256 --vary {VARY[0]} --vary {VARY[1]} "
            f"--duration 60 --seed 0   (or {command('bench_sweep.py')})")
+    with_history, without = _history_gain(scenario)
+    print(f"  step: per-period histories dropped (256 × 20 s, one simulate call): {with_history:.0f} → {without:.0f} "
+          f"vehicle-s per s ({without / with_history:.2f}×)")
     small = run_sweep(str(PARAMS), 4, variations, seed=0, duration=2.0, engine="numpy")
     print(f"  numpy engine, same sweep on 4 vehicles × 2 s: {small['vehicle_seconds_per_second']:.1f} vehicle-s per s "
           f"(compiled / numpy = {rate / small['vehicle_seconds_per_second']:.0f})")
@@ -108,8 +151,34 @@ def main() -> None:
     print(f"    => ≈ {per_period:.2f} µs per vehicle-period: at most {bound:.0f} vehicle-s per s on {cores} cores "
           f"(the plant alone: {plant_bound:.0f})")
     figure("throughput bound from the kernel costs", bound, "vehicle-s per s",
-           note=f"{cores} cores × 1e6 / (500 periods/s × {per_period:.2f} µs); the recorded histories and the "
-           f"per-vehicle bookkeeping come on top", reproduce=command("bench_sweep.py"))
+           note=f"{cores} cores × 1e6 / (500 periods/s × {per_period:.2f} µs); measured {100 * rate / bound:.0f} % "
+           f"of it; 5000 needs ≤ {cores * 1e6 / (500 * TARGET):.2f} µs per vehicle-period",
+           reproduce=command("bench_sweep.py"))
+
+    print("\n# Dask LocalCluster on 127.0.0.1 (single-threaded workers), 64 vehicles × 20 s, chunks of 8")
+    try:
+        d = _dask_figures(variations)
+    except ImportError:
+        print("  distributed is not installed: pip install -r requirements.txt")
+        return
+    figure("Dask scaling, 2 workers / 1 worker", d["rate_2"] / d["rate_1"], "×",
+           note=f"1 worker {d['rate_1']:.0f}, 2 workers {d['rate_2']:.0f} vehicle-s per s (2 cores, one shared "
+           f"with the scheduler and this process)", reproduce=command("bench_sweep.py"))
+    figure("Dask overhead per chunk (scheduling, transfer, bookkeeping; 200 one-vehicle chunks)",
+           d["chunk_overhead_s"] * 1e3, "ms",
+           note=f"in-process, without Dask: {d['local_chunk_overhead_s'] * 1e3:.2f} ms; simulating one vehicle-period "
+           f"in a chunk: {d['chunk_simulate_s'] * 1e3:.2f} ms", reproduce=command("bench_sweep.py"))
+    per_vehicle = d["worker_s_per_vehicle_60s"]
+    overhead = d["chunk_overhead_s"] + d["chunk_simulate_s"]
+    chunk_5 = 20.0 * overhead / per_vehicle  # overhead ≤ 5 % of a chunk's work
+    workers, vehicles = 100, 1e6
+    wall = vehicles * per_vehicle / workers
+    chunk = max(64, int(np.ceil(chunk_5)))
+    tasks = vehicles / chunk
+    print(f"  estimate: 10^6 vehicles × 60 s on {workers} such workers: {vehicles:.0e} × {per_vehicle:.3f} worker-s "
+          f"/ {workers} = {wall / 3600:.2f} h of compute; chunks of ≥ {chunk_5:.1f} vehicles keep the per-chunk "
+          f"overhead under 5 %; with chunks of {chunk}: {100 * overhead / (chunk * per_vehicle):.2f} % overhead, "
+          f"{tasks:.0f} tasks, {tasks / wall:.2f} tasks/s at the scheduler")
 
 
 if __name__ == "__main__":
