@@ -100,6 +100,8 @@ def test_cli_prints_the_distribution_and_writes_json(tmp_path, capsys):
     (["--vary", "plant.vehicle.mass=-1:5"], "plant.vehicle.mass: must be > 0, got -1.0"),
     (["--vary", "plant.vehicle.inertia_z=±20%"], "inertia_z must be ≤ the sum of the other two, 0.354 kg·m²"),
     (["--vary", "plant.rotors.time_constant=-0.01:0.05"], "plant.rotors.time_constant: must be in [0, inf) s"),
+    (["--vary", "plant.vehicle.inertia_x=±10%", "--vary", "plant.vehicle.inertia_z=0.3:0.35"],
+     "draws an invalid plant: plant.vehicle.inertia_*"),
     (["--vary", "fault.time=1:2", "--vary", "fault.time=3:4"], "--vary fault.time: given more than once"),
     (["--chunk", "0"], "--chunk: need at least 1 vehicle per chunk, got 0"),
     (["--dask", "tcp://127.0.0.1"], "--dask tcp://127.0.0.1: expected tcp://HOST:PORT (PORT 1..65535)"),
@@ -182,3 +184,16 @@ def test_keep_history_writes_each_chunk_and_streams_the_same_metrics(tmp_path):
         assert int(data["first_vehicle"]) == 2 and data["distance"].shape[1] == 1
         row = kept["per_vehicle"][2]
         assert data["distance"][int(data["end_step"][0]), 0] == row["transversal_error_final_m"]
+
+
+def test_inertias_varied_together_are_checked_per_draw():
+    """I_x ±10 % alone would break the triangle inequality at I_z = 0.344; with I_z drawn in 0.28-0.31 every
+    draw is a rigid body, so the sweep runs."""
+    vary = [parse_variation(v) for v in ("plant.vehicle.inertia_x=±10%", "plant.vehicle.inertia_y=±10%",
+                                          "plant.vehicle.inertia_z=0.28:0.31")]
+    with pytest.raises(SweepError, match=r"plant.vehicle.inertia_x=±10%: its range \[0.1593, 0.1947\]"):
+        run_sweep(PARAMS, 2, vary[:1], duration=0.01)
+    report = run_sweep(PARAMS, 3, vary, duration=0.01)
+    for row in report["per_vehicle"]:
+        ix, iy, iz = (row["drawn"][f"plant.vehicle.inertia_{a}"] for a in "xyz")
+        assert 0.28 <= iz <= 0.31 and iz <= ix + iy

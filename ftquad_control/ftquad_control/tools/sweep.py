@@ -56,6 +56,8 @@ FAULT_KEYS = {"fault.rotor": "fault_rotor", "fault.time": "fault_time", "fault.h
               "fault.detection_delay": "detection_delay"}
 #: plant.vehicle.* / plant.rotors.*: the simulated vehicle's model apart from the controller's (model mismatch).
 VARIABLE_KEYS = tuple(STATE_SLICES) + tuple(FAULT_KEYS) + PLANT_KEYS
+#: The plant keys bound together (the triangle inequality of a rigid body's principal moments).
+INERTIA_KEYS = ("plant.vehicle.inertia_x", "plant.vehicle.inertia_y", "plant.vehicle.inertia_z")
 #: Default vehicles per chunk (one simulate call; the compiled engine runs a chunk's vehicles on every core).
 DEFAULT_CHUNK = 256
 
@@ -204,8 +206,10 @@ def draw(scenario: Scenario, variations: Sequence[Variation], n: int, seed: int)
             out.drawn[v.key] = out.initial_states[:, sl].copy()
         elif v.key in PLANT_KEYS:
             ends = _range_ends(v, plant_base(scenario, v.key))  # the range on its own, whatever is drawn
+            coupled = v.key in INERTIA_KEYS and sum(k in INERTIA_KEYS for k in keys) > 1
             try:
-                per_vehicle_plant_models(scenario, {v.key: ends}, 2)
+                if not coupled:  # inertias varied together: their triangle inequality is checked per draw below
+                    per_vehicle_plant_models(scenario, {v.key: ends}, 2)
             except ScenarioError as exc:
                 reason = str(exc).split(" (vehicle ")[0]
                 raise SweepError(f"--vary {v.key}={v.text}: its range [{ends[0]:.6g}, {ends[1]:.6g}] makes the "
