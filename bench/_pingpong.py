@@ -173,6 +173,49 @@ class PingFollower(_Base):
                 self.send(key, ns)
 
 
+class MinPlant(_Base):
+    """The cheapest lockstep exchange (figure 4's limit): one odometry out per tick, the next tick
+    once the rotor command with its stamp is back. Nothing else on the wire."""
+
+    def __init__(self, ticks: int, lean: bool = True):
+        super().__init__("plant_simulator", sim_time=False, lean=lean)
+        self.publisher("odom")
+        self.subscribe("rotor_cmd", self._on_cmd)
+        self.ticks, self.tick = ticks, -1
+        self.start = self.end = None
+
+    def ready(self) -> bool:
+        return bool(self.count_subscribers(TOPICS["odom"].name) and self.count_publishers(TOPICS["rotor_cmd"].name))
+
+    def begin(self) -> None:
+        self.start = time.perf_counter()
+        self.tick = 0
+        self.send("odom", 0)
+
+    def _on_cmd(self, msg) -> None:
+        if cv.ns_from_time(msg.header.stamp) != self.tick * PERIOD_NS:
+            return
+        if self.tick + 1 >= self.ticks:
+            if self.end is None:
+                self.end = time.perf_counter()
+            return
+        self.tick += 1
+        self.send("odom", self.tick * PERIOD_NS)
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None
+
+
+class MinFollower(_Base):
+    """Answers each odometry with a rotor command of its stamp."""
+
+    def __init__(self, lean: bool = True):
+        super().__init__("path_follower", sim_time=False, lean=lean)
+        self.publisher("rotor_cmd")
+        self.subscribe("odom", lambda msg: self.send("rotor_cmd", cv.ns_from_time(msg.header.stamp)))
+
+
 class PingCollector(_Base):
     """Subscribes to the topics the runner's collector does (and does nothing with them)."""
 
@@ -232,7 +275,8 @@ def _role_main(argv: list[str]) -> int:
     import rclpy
 
     parser = argparse.ArgumentParser()
-    parser.add_argument("--role", choices=("plant", "fault", "follower", "recorder"), required=True)
+    parser.add_argument("--role", choices=("plant", "fault", "follower", "recorder", "min-plant", "min-follower"),
+                        required=True)
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--out", default=None, help="plant: write {'ticks_per_s': ...} here")
     parser.add_argument("--executor", default=None)
@@ -241,10 +285,12 @@ def _role_main(argv: list[str]) -> int:
     executor = make_executor(args.executor)
     # Separate processes keep their parameter services, as the real nodes run by ftquad_run do.
     node = {"plant": lambda: PingPlant(args.ticks, lean=False), "fault": lambda: PingFault(lean=False),
-            "follower": lambda: PingFollower(lean=False), "recorder": lambda: NullRecorder(lean=False)}[args.role]()
+            "follower": lambda: PingFollower(lean=False), "recorder": lambda: NullRecorder(lean=False),
+            "min-plant": lambda: MinPlant(args.ticks, lean=False),
+            "min-follower": lambda: MinFollower(lean=False)}[args.role]()
     executor.add_node(node)
     try:
-        if args.role == "plant":
+        if args.role in ("plant", "min-plant"):
             deadline = time.monotonic() + 60.0
             while not node.ready():
                 executor.spin_once(timeout_sec=0.05)

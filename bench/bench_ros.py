@@ -1,10 +1,12 @@
 """Figure 4: the ROS pipeline in lockstep against the messaging limit, in-process and as processes.
 
 The pipeline: ``ftquad_run config/paper.yaml`` (plant simulator, fault manager and path follower,
-lockstep, 2 ms ticks), its real-time factor as the runner reports it. The limit: a plain rclpy
-ping-pong of the same message types between the same nodes with the same per-tick dependencies
-(bench/_pingpong.py), as a real-time factor (ticks per second × 2 ms). Both are measured in this
-run, interleaved, in each mode; the figure is pipeline / limit. Target ≥ 70 % in-process.
+lockstep, 2 ms ticks), its real-time factor as the runner reports it. The limit (issue 13): the
+cheapest lockstep exchange rclpy can do here, one Odometry out and one JointState back per tick
+between two processes (bench/_pingpong.py MinPlant / MinFollower), as a real-time factor (ticks
+per second × 2 ms). Also printed: a ping-pong of the pipeline's own messages between the same
+nodes with the same per-tick dependencies and no computation (what the protocol costs). All are
+measured in this run, interleaved, in each mode; the figure is pipeline / minimal. Target ≥ 70 %.
 
 A profile of one in-process pipeline run then splits the wall time between rclpy/middleware and
 ftquad's own code (node callbacks, message conversions, the plant and the follower).
@@ -73,6 +75,29 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False)
             return json.load(fh)["ticks_per_s"] * PERIOD
 
 
+def pingpong_minimal(ticks: int, executor: str | None) -> float:
+    """The cheapest lockstep exchange rclpy can do here: one state (Odometry) out, one command
+    (JointState) back per tick, between two processes (bench/_pingpong.py MinPlant, MinFollower)."""
+    script = str(Path(__file__).with_name("_pingpong.py"))
+    extra = ["--executor", executor] if executor else []
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "plant.json")
+        follower = subprocess.Popen([sys.executable, script, "--role", "min-follower", *extra])
+        try:
+            plant = subprocess.run([sys.executable, script, "--role", "min-plant", "--ticks", str(ticks), "--out", out,
+                                    *extra], timeout=300)
+        finally:
+            follower.send_signal(2)
+            try:
+                follower.wait(10)
+            except subprocess.TimeoutExpired:
+                follower.kill()
+        if plant.returncode != 0:
+            raise RuntimeError("minimal ping-pong plant process failed")
+        with open(out) as fh:
+            return json.load(fh)["ticks_per_s"] * PERIOD
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--duration", type=float, default=4.0, help="sim time of each pipeline run, s")
@@ -88,22 +113,28 @@ def main() -> None:
     rclpy.init(args=[])
     try:
         for mode, in_process in (("in-process", True), ("separate processes", False)):
-            ratios, limits, rtfs = [], [], []
+            ratios, flow_ratios, limits, flows, rtfs = [], [], [], [], []
             for _ in range(args.repeats):
-                limit = (pingpong_in_process if in_process else pingpong_processes)(ticks, args.executor)
+                limit = pingpong_minimal(ticks, args.executor)
+                flow = (pingpong_in_process if in_process else pingpong_processes)(ticks, args.executor)
                 rtf = run_pipeline(args.duration, in_process, executor=args.executor)
                 limits.append(limit)
+                flows.append(flow)
                 rtfs.append(rtf)
                 ratios.append(rtf / limit)
-                print(f"  {mode}: ping-pong limit {limit:.3f}×, pipeline {rtf:.3f}× real time "
-                      f"→ {100 * rtf / limit:.0f} %")
+                flow_ratios.append(rtf / flow)
+                print(f"  {mode} (load {os.getloadavg()[0]:.1f}): minimal exchange {limit:.3f}×, ping-pong of the "
+                      f"pipeline's messages {flow:.3f}×, pipeline {rtf:.3f}× real time → {100 * rtf / limit:.0f} % "
+                      f"of the minimal exchange, {100 * rtf / flow:.0f} % of the same-messages ping-pong")
             ratio = statistics.median(ratios)
             opts = f"--duration {args.duration:g}" + (f" --executor {args.executor}" if args.executor else "")
-            figure(f"ROS pipeline {mode}, fraction of the messaging limit", 100 * ratio, "%",
-                   f"≥ {100 * TARGET:.0f} %" if in_process else None, ratio >= TARGET if in_process else None,
-                   command("bench_ros.py", opts),
-                   note=f"pipeline {statistics.median(rtfs):.3f}× real time, ping-pong {statistics.median(limits):.3f}×"
-                        f" (medians of {args.repeats}, interleaved)")
+            figure(f"ROS pipeline {mode}, fraction of the minimal lockstep exchange", 100 * ratio, "%",
+                   f"≥ {100 * TARGET:.0f} %", ratio >= TARGET, command("bench_ros.py", opts),
+                   note=f"pipeline {statistics.median(rtfs):.3f}× real time, minimal exchange (one Odometry out, one "
+                        f"JointState back, two processes) {statistics.median(limits):.3f}×; ping-pong of the "
+                        f"pipeline's own messages {statistics.median(flows):.3f}× "
+                        f"({100 * statistics.median(flow_ratios):.0f} % of it); medians of {args.repeats}, "
+                        f"interleaved, load average {os.getloadavg()[0]:.1f}")
         if not args.no_profile:
             profile_in_process(min(args.duration, 2.0), args.executor)
     finally:

@@ -268,3 +268,38 @@ def test_sim_status_carries_late_commands_and_older_messages_still_count():
     assert "repeated" in cv.record_problem(doubled, cv.record_from_message(doubled, SimStatusRecord))
     msg.status[0].values = [kv for kv in msg.status[0].values if kv.key != "tick"]
     assert "missing" in cv.record_problem(msg, cv.record_from_message(msg, SimStatusRecord))
+
+
+def test_a_late_pace_callback_steps_every_overdue_tick_so_sim_time_follows_the_wall_clock(context, tmp_path,
+                                                                                          monkeypatch):
+    """Issue 13: a paced plant whose timer fires late (descheduled, a slow step) used to take one
+    tick per callback, so the run fell behind the wall clock (real-time factor 0.6 with three
+    processes). Now each callback steps the ticks whose deadlines have passed (at most
+    MAX_CATCH_UP at once), each counted late when its command is not in. The wall clock is
+    patched: nothing here depends on the machine's speed."""
+    from ftquad_sim.nodes import plant_simulator_node as psn
+
+    params = rs.write_params(tmp_path, {"sim.lockstep": False, "sim.real_time_factor": 1.0, "sim.duration": 1.0})
+    plant = PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False), start_parameter_services=False)
+    now = [1000.0]
+    monkeypatch.setattr(psn.time, "monotonic", lambda: now[0])
+    try:
+        plant._start()  # tick 0 sent, the pace counts from now
+        plant._pace_timer.cancel()  # the test calls the deadline itself
+        assert plant.tick == 0 and plant._pace_origin == (1000.0, 0)
+        now[0] += 0.5 * T
+        plant._on_pace()  # early: no deadline passed yet
+        assert plant.tick == 0
+        now[0] = 1000.0 + 3 * T
+        plant._on_pace()  # three deadlines passed: three steps, none with its command
+        assert plant.tick == 3 and plant.late_commands == 3
+        now[0] = 1000.0 + 40 * T
+        plant._on_pace()
+        assert plant.tick == 3 + psn.MAX_CATCH_UP  # bounded per callback; the rest at the next ones
+        for _ in range(5):
+            plant._on_pace()
+        assert plant.tick == 40 and plant.late_commands == 40
+        plant._on_pace()  # caught up: nothing more is due
+        assert plant.tick == 40
+    finally:
+        plant.destroy_node()

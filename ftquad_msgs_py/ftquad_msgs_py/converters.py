@@ -15,6 +15,7 @@ from __future__ import annotations
 import array
 import dataclasses
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -32,6 +33,7 @@ __all__ = [
     "ConversionError",
     "time_from_ns",
     "ns_from_time",
+    "stamp_from_cdr",
     "clock_message",
     "quaternion_from_euler",
     "euler_from_quaternion",
@@ -68,6 +70,17 @@ def time_from_ns(ns: int) -> Time:
 def ns_from_time(stamp: Time) -> int:
     """Integer nanoseconds of a builtin_interfaces/Time."""
     return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+def stamp_from_cdr(data: bytes) -> int:
+    """Integer nanoseconds of the header stamp of a serialized (CDR) message that begins with a
+    ``std_msgs/Header`` (Odometry, JointState, WrenchStamped, DiagnosticArray...), read without
+    deserializing: after the 4-byte encapsulation header come int32 sec and uint32 nanosec.
+    -1 for bytes too short to hold one."""
+    if len(data) < 12:
+        return -1
+    sec, nanosec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+    return sec * _NS + nanosec
 
 
 def clock_message(ns: int) -> Clock:

@@ -1,9 +1,9 @@
 """The ``main`` shared by the ftquad nodes: init, build the node, spin, clean up.
 
-Every node executable accepts, before ``--ros-args``, ``--executor single`` (default: rclpy's
-``SingleThreadedExecutor``) or ``--executor events`` (rclpy's experimental C++
-``EventsExecutor``, about twice as fast per callback; the environment variable
-``FTQUAD_EXECUTOR`` sets the default). A node whose parameters are invalid prints the reason
+Every node executable accepts, before ``--ros-args``, ``--executor events`` (default: rclpy's
+C++ ``EventsExecutor``, two to three times faster per callback than the Python one: a lockstep run
+is mostly callbacks) or ``--executor single`` (rclpy's ``SingleThreadedExecutor``); the
+environment variable ``FTQUAD_EXECUTOR`` sets the default. A node whose parameters are invalid prints the reason
 and exits with status 2.
 """
 
@@ -27,8 +27,8 @@ SHUTDOWN_GRACE = 5.0
 
 
 def make_executor(kind: str | None = None, context=None):
-    """An executor by name ("single" or "events"; None: ``$FTQUAD_EXECUTOR`` or "single")."""
-    kind = kind or os.environ.get("FTQUAD_EXECUTOR") or "single"
+    """An executor by name ("events" or "single"; None: ``$FTQUAD_EXECUTOR`` or "events")."""
+    kind = kind or os.environ.get("FTQUAD_EXECUTOR") or "events"
     if kind not in EXECUTORS:
         raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
     if kind == "events":
@@ -71,7 +71,7 @@ def run_node(name: str, factory: Callable[[], object],
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog=name, description=f"ftquad {name} node (ROS 2 arguments after --ros-args)")
     parser.add_argument("--executor", choices=EXECUTORS, default=None,
-                        help="single (SingleThreadedExecutor, default) or events (EventsExecutor)")
+                        help="events (EventsExecutor, default) or single (SingleThreadedExecutor)")
     own = parser.parse_args(remove_ros_args(args=argv)[1:])
     # `kill -USR1 <pid>` prints every thread's stack: the runner does it to a node that does not
     # stop when asked, so its log says where it hung.

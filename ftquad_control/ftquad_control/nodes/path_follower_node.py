@@ -107,7 +107,7 @@ class PathFollowerNode(Node):
         self.run_ended = False
 
         self._yaw_reference = float(sc.initial_state[2])
-        self._pending: dict[int, object] = {}  # stamp → odometry message
+        self._pending: dict[int, np.ndarray] = {}  # stamp → state of the odometry (checked, finite)
         self._diagnoses: dict[int, DiagnosisRecord] = {}
         self._latest_diagnosis: DiagnosisRecord | None = None
         self._last_stamp = -1
@@ -235,15 +235,16 @@ class PathFollowerNode(Node):
             self._try_step()
         return True
 
-    def _check_odometry(self, msg) -> str:
-        """Why the odometry cannot be stepped ("" if it can)."""
+    def _check_odometry(self, msg) -> tuple[np.ndarray | None, str]:
+        """The state of an odometry message and "", or None and why it cannot be stepped. Decoded
+        once per message: the state is what _step uses."""
         try:
             state = cv.state_from_odometry(msg, self._yaw_reference)
         except cv.ConversionError as exc:
-            return f"odometry breaks the contract: {exc}"
+            return None, f"odometry breaks the contract: {exc}"
         if not np.all(np.isfinite(state)):
-            return "non-finite odometry"
-        return ""
+            return None, "non-finite odometry"
+        return state, ""
 
     def _on_odom(self, msg) -> None:
         if not self.paced:
@@ -258,7 +259,7 @@ class PathFollowerNode(Node):
         stamp = cv.ns_from_time(msg.header.stamp)
         # A bad message is refused before it can claim its stamp: a valid state with the same
         # stamp (the plant's own, or its resend) is still answered.
-        problem = self._check_odometry(msg)
+        state, problem = self._check_odometry(msg)
         if problem:
             self.refused += 1
             self._refuse(stamp, problem)
@@ -283,7 +284,7 @@ class PathFollowerNode(Node):
                                       f"({stamp * 1e-9:.6g} s < {self._last_stamp * 1e-9:.6g} s)",
                                       throttle_duration_sec=1.0)
             return False
-        self._pending[stamp] = msg
+        self._pending[stamp] = state
         self._try_step()
         return True
 
@@ -336,7 +337,7 @@ class PathFollowerNode(Node):
         while self._pending:
             if not self.wait_diagnosis:
                 stamp = max(self._pending)  # answer the newest state; older ones are stale
-                msg = self._pending[stamp]
+                state = self._pending[stamp]
                 self._pending.clear()
                 latest = self._latest_diagnosis
                 if latest is not None and latest.stamp_ns - stamp > MAX_STAMP_JUMP_NS:
@@ -344,14 +345,14 @@ class PathFollowerNode(Node):
                     self._ignore(TOPICS["diagnosis"].name, f"stamped {latest.stamp_ns * 1e-9:.6g} s, far ahead of "
                                                            f"the first state answered ({stamp * 1e-9:.6g} s)")
                     self._latest_diagnosis = latest = None
-                self._step(stamp, msg, latest)
+                self._step(stamp, state, latest)
                 return
             stamp = min(self._pending)
             diagnosis = self._diagnoses.get(stamp)
             if diagnosis is None:
                 return  # wait for the fault manager's word on this tick
-            msg = self._pending.pop(stamp)
-            self._step(stamp, msg, diagnosis)
+            state = self._pending.pop(stamp)
+            self._step(stamp, state, diagnosis)
             # Done with, or (received before the first state) ahead of any state the plant can send.
             for old in [k for k in self._diagnoses if k <= stamp or k > stamp + self._period_ns]:
                 del self._diagnoses[old]
@@ -366,20 +367,13 @@ class PathFollowerNode(Node):
             what = f"three-rotor law for failed M{rotor}" if rotor else "nominal law (recovery announced)"
             self.get_logger().warning(f"switching to the {what} at t = {stamp * 1e-9:.6g} s")
 
-    def _step(self, stamp: int, msg, diagnosis: DiagnosisRecord | None) -> None:
+    def _step(self, stamp: int, state: np.ndarray, diagnosis: DiagnosisRecord | None) -> None:
+        """Step the follower on ``state`` (decoded and checked finite by _receive_odom)."""
         self._last_stamp = stamp
         if self._fault_status_sub is not None:
             self.destroy_subscription(self._fault_status_sub)
             self._fault_status_sub = None
         self._apply_announcement(diagnosis, stamp)
-        try:
-            state = cv.state_from_odometry(msg, self._yaw_reference)
-        except cv.ConversionError as exc:
-            self._refuse(stamp, f"odometry breaks the contract: {exc}")
-            return
-        if not np.all(np.isfinite(state)):
-            self._refuse(stamp, "non-finite odometry")
-            return
         start = time.perf_counter()
         if self.paced:
             self._catch_up(stamp)
@@ -426,7 +420,14 @@ class PathFollowerNode(Node):
         )
         out = (cv.record_message(record), cv.wrench_message(wrench, stamp), cv.rotor_message(thrusts, stamp))
         self._cache = out
-        # Status first: the plant checks divergence on it; the command releases the next tick.
+        if self.paced:
+            # The command first: the plant's deadline is running (the status and wrench are for
+            # observers and the divergence check, which a paced plant makes a tick later anyway).
+            self._pub["rotor_cmd"].publish(out[2])
+            self._pub["controller_status"].publish(out[0])
+            self._pub["wrench_cmd"].publish(out[1])
+            return
+        # Lockstep: status first: the plant checks divergence on it; the command releases the next tick.
         for key, message in zip(("controller_status", "wrench_cmd", "rotor_cmd"), out, strict=True):
             self._pub[key].publish(message)
 

@@ -113,10 +113,17 @@ def _make_collector():
     from ftquad_msgs_py import converters as cv
 
     class Collector(Node):
-        """Subscribes to the run's topics and keeps every sample by stamp."""
+        """Subscribes to the run's topics and keeps every sample by stamp.
+
+        The per-tick streams are taken raw (the CDR bytes, stamp read from the header's fixed
+        offset) and decoded once the run is over (:meth:`finish`): during a lockstep run every
+        callback anywhere delays the tick, and building a Python message (Odometry: a dozen
+        nested objects) per sample is most of a callback. The rare status topics are decoded
+        as they come (the runner acts on them)."""
 
         TOPIC_KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status",
                       "fault_status", "sim_status")
+        RAW_KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status")
 
         def __init__(self):
             super().__init__("ftquad_run", parameter_overrides=[], start_parameter_services=False)
@@ -130,21 +137,91 @@ def _make_collector():
             self.bad: list[str] = []
             self.latest_stamp = -1  # newest ground-truth stamp, ns
             self.latest_command_stamp = -1  # newest rotor command stamp, ns
-            handlers = {
-                "ground_truth": self._on_truth,
-                "rotor_cmd": self._on_command,
-                "rotor_thrust": lambda m: self.thrusts.__setitem__(cv.ns_from_time(m.header.stamp),
-                                                                   cv.rotors_from_message(m)),
-                "wrench_cmd": lambda m: self.wrenches.__setitem__(cv.ns_from_time(m.header.stamp),
-                                                                  cv.wrench_from_message(m)),
-                "controller_status": self._on_status,
-                "fault_status": self._on_fault,
-                "sim_status": self._on_sim,
-            }
-            for key in self.TOPIC_KEYS:
+            # raw samples: stamp → bytes (the newest for a stamp; controller status: every one, in order)
+            self.raw: dict[str, dict[int, bytes | list[bytes]]] = {key: {} for key in self.RAW_KEYS}
+            self._finished = False
+            for key in self.RAW_KEYS:
                 spec = TOPICS[key]
-                self.create_subscription(spec.msg_type, spec.name, self._guard(key, handlers[key]), spec.qos)
+                self.create_subscription(spec.msg_type, spec.name, self._raw_callback(key), spec.qos, raw=True)
+            for key, handler in (("fault_status", self._on_fault), ("sim_status", self._on_sim)):
+                spec = TOPICS[key]
+                self.create_subscription(spec.msg_type, spec.name, self._guard(key, handler), spec.qos)
             self.start_client = None
+
+        def _raw_callback(self, key):
+            store = self.raw[key]
+            if key == "controller_status":
+                def callback(data):
+                    store.setdefault(cv.stamp_from_cdr(data), []).append(data)
+            elif key == "ground_truth":
+                def callback(data):
+                    stamp = cv.stamp_from_cdr(data)
+                    store[stamp] = data
+                    if stamp > self.latest_stamp:
+                        self.latest_stamp = stamp
+            elif key == "rotor_cmd":
+                def callback(data):
+                    stamp = cv.stamp_from_cdr(data)
+                    store[stamp] = data
+                    if stamp > self.latest_command_stamp:
+                        self.latest_command_stamp = stamp
+            else:
+                def callback(data):
+                    store[cv.stamp_from_cdr(data)] = data
+            return callback
+
+        def has_tick(self, stamp: int) -> bool:
+            """Every per-tick sample the runner needs for this stamp has arrived (raw)."""
+            return all(stamp in self.raw[k] for k in ("controller_status", "rotor_thrust", "ground_truth"))
+
+        def finish(self) -> None:
+            """Decode the raw samples (once, after the run) into the arrays the metrics use."""
+            if self._finished:
+                return
+            self._finished = True
+            from rclpy.serialization import deserialize_message
+
+            def decode(key, data):
+                try:
+                    return deserialize_message(data, TOPICS[key].msg_type)
+                except Exception as exc:  # noqa: BLE001 - undecodable bytes break the contract
+                    self.bad.append(f"{TOPICS[key].name}: undecodable ({exc})")
+                    return None
+
+            def each(key, convert, target):
+                for stamp in sorted(self.raw[key]):
+                    msg = decode(key, self.raw[key][stamp])
+                    if msg is None:
+                        continue
+                    try:
+                        target[stamp] = convert(msg)
+                    except cv.ConversionError as exc:
+                        self.bad.append(f"{TOPICS[key].name}: {exc}")
+
+            ref: list[float | None] = [None]
+
+            def truth(msg):  # in tick order: unwrap yaw against the tick before
+                state = cv.state_from_odometry(msg, ref[0])
+                ref[0] = float(state[2])
+                return state
+
+            each("ground_truth", truth, self.truth)
+            each("rotor_cmd", cv.rotors_from_message, self.commands)
+            each("rotor_thrust", cv.rotors_from_message, self.thrusts)
+            each("wrench_cmd", cv.wrench_from_message, self.wrenches)
+            for stamp in sorted(self.raw["controller_status"]):
+                for data in self.raw["controller_status"][stamp]:
+                    msg = decode("controller_status", data)
+                    if msg is None:
+                        continue
+                    try:
+                        record = cv.record_from_message(msg, ControllerStatusRecord)
+                    except cv.ConversionError as exc:
+                        self.bad.append(f"{TOPICS['controller_status'].name}: {exc}")
+                        continue
+                    if not record.holding:
+                        self.status[record.stamp_ns] = record
+                        break
 
         def _guard(self, key, handler):
             def callback(msg):
@@ -153,24 +230,6 @@ def _make_collector():
                 except cv.ConversionError as exc:
                     self.bad.append(f"{TOPICS[key].name}: {exc}")
             return callback
-
-        def _on_truth(self, msg):
-            # The ground truth arrives in tick order; unwrap yaw against the latest tick.
-            stamp = cv.ns_from_time(msg.header.stamp)
-            previous = self.truth.get(self.latest_stamp)
-            ref = None if previous is None else float(previous[2])
-            self.truth[stamp] = cv.state_from_odometry(msg, ref)
-            self.latest_stamp = max(self.latest_stamp, stamp)
-
-        def _on_command(self, msg):
-            stamp = cv.ns_from_time(msg.header.stamp)
-            self.commands[stamp] = cv.rotors_from_message(msg)
-            self.latest_command_stamp = max(self.latest_command_stamp, stamp)
-
-        def _on_status(self, msg):
-            record = cv.record_from_message(msg, ControllerStatusRecord)
-            if not record.holding and record.stamp_ns not in self.status:
-                self.status[record.stamp_ns] = record
 
         def _on_fault(self, msg):
             self.fault_status = cv.record_from_message(msg, FaultStatusRecord)
@@ -480,8 +539,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         # 3. let the last tick's messages arrive
         last = st.tick * period_ns
         grace = time.monotonic() + 5.0
-        while time.monotonic() < grace and not (last in collector.status and last in collector.thrusts
-                                                and last in collector.truth and collector.fault_status):
+        while time.monotonic() < grace and not (collector.has_tick(last) and collector.fault_status):
             executor.spin_once(timeout_sec=0.05)
         if record:
             # The recorder is another subscriber: give it the same chance to get the last tick.
@@ -511,6 +569,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 tail = _tail(logs / f"{name}.log", lines=40 if codes.get(name) not in (0, None) else 15)
                 if tail:
                     problems.append(f"{name} log ({logs / (name + '.log')}):\n{tail}")
+    collector.finish()
     if collector.bad:
         problems.append(f"{len(collector.bad)} message(s) broke the contract, first: {collector.bad[0]}")
     result, metrics, more = _assemble(collector, scenario, validated, exit_status, period_ns)
@@ -706,8 +765,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=None, help="wall-time limit, s (default 120 + 50 ms/tick)")
     parser.add_argument("--log-dir", default=None, help="folder for the node processes' output")
     parser.add_argument("--executor", choices=("single", "events"), default=None,
-                        help="rclpy executor of every node: single (SingleThreadedExecutor, default) or events "
-                             "(the experimental EventsExecutor, about twice as fast); default $FTQUAD_EXECUTOR")
+                        help="rclpy executor of every node: events (EventsExecutor, the default, 2-3x faster) or "
+                             "single (SingleThreadedExecutor); default $FTQUAD_EXECUTOR, else events")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
     args = parser.parse_args(argv)
     try:

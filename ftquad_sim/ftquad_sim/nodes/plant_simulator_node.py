@@ -19,7 +19,10 @@ Modes (``sim.lockstep``):
   counts the step in ``late_commands`` (``/ftquad/sim_status``, the runner's metrics). Commands
   and health that piled up while the plant was busy are taken at once and only the newest is
   kept (:func:`ftquad_msgs_py.take_pending`): a backlog is stale work, and working through it
-  one message per executor wait would delay every later command by its length.
+  one message per executor wait would delay every later command by its length. Sim time follows
+  the wall clock: a timer callback that comes late (the process was descheduled, a step took
+  longer than T) steps every tick whose deadline has passed (up to ``MAX_CATCH_UP`` per
+  callback), each without a new command (late), instead of letting the run fall behind.
 
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
@@ -60,6 +63,9 @@ __all__ = ["PlantSimulatorNode", "main"]
 
 STATUS_PERIOD = 1.0  # s of wall time between /ftquad/sim_status updates while running
 WATCHDOG_PERIOD = 0.05  # s of wall time
+#: Paced: at most this many overdue ticks are stepped in one timer callback (the rest at the next
+#: ones), so a stalled process catches up without starving its own subscriptions for long.
+MAX_CATCH_UP = 10
 
 
 class PlantSimulatorNode(Node):
@@ -113,6 +119,7 @@ class PlantSimulatorNode(Node):
         self.create_service(Trigger, "~/start", self._srv_start)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, clock=steady)
         self._pace_timer = None
+        self._pace_origin = (0.0, 0)  # paced: (wall time, tick) the pace counts from
         self._created = time.monotonic()
         self._publish_status()
         mode = "lockstep" if self.lockstep else f"paced at {st.real_time_factor}× real time"
@@ -360,6 +367,8 @@ class PlantSimulatorNode(Node):
             self._pace_timer = self._make_pace_timer()
 
     def _make_pace_timer(self):
+        # The pace counts from here: tick k + n is due n·T/real_time_factor after now.
+        self._pace_origin = (time.monotonic(), self.tick)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = self.scenario.control_period / self.settings.real_time_factor
         return self.create_timer(period, self._on_pace, clock=steady)
@@ -381,9 +390,10 @@ class PlantSimulatorNode(Node):
             log(f"tick {self.tick} (t = {self.sim_time:.6g} s) unanswered "
                 f"(missing {', '.join(self._missing_answers())}); sending it again")
         clock, odom, truth = self._tick_msgs
+        # The odometry is what the peers answer: out before the observers' ground truth.
         self._pub["clock"].publish(clock)
-        self._pub["ground_truth"].publish(truth)
         self._pub["odom"].publish(odom)
+        self._pub["ground_truth"].publish(truth)
         self._sent_at = time.monotonic()
 
     def _try_advance(self) -> None:
@@ -400,16 +410,23 @@ class PlantSimulatorNode(Node):
                     del store[old]
 
     def _on_pace(self) -> None:
-        """Paced: the deadline of tick k. Step with tick k's command if it is in, else hold the newest."""
-        if self.state != "running":
-            return
-        # What arrived before the deadline counts even if the executor has not delivered it yet
-        # (it runs timers before subscriptions within one wait).
-        self._take_commands()
-        self._take_healths()
-        late = self._latest_command_stamp != self.stamp(self.tick)
-        command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
-        self._advance(command, self._latest_health, late=late)
+        """Paced: the deadline of tick k. Step with tick k's command if it is in, else hold the
+        newest; then every further tick whose deadline has passed too (catching up with the wall
+        clock, each of those steps late unless its command is somehow in)."""
+        wall0, tick0 = self._pace_origin
+        rate = self.settings.real_time_factor / self.scenario.control_period  # ticks per wall second
+        # (a timer firing a hair before its deadline still counts it: 1 % of a period of slack)
+        due = tick0 + int((time.monotonic() - wall0) * rate + 0.01)
+        for _ in range(MAX_CATCH_UP):
+            if self.state != "running" or self.tick >= due:
+                return
+            # What arrived before the deadline counts even if the executor has not delivered it
+            # yet (it runs timers before subscriptions within one wait).
+            self._take_commands()
+            self._take_healths()
+            late = self._latest_command_stamp != self.stamp(self.tick)
+            command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
+            self._advance(command, self._latest_health, late=late)
 
     def _advance(self, command: np.ndarray, health: np.ndarray | None, late: bool = False) -> None:
         """Apply tick k's health and command over one period; publish tick k+1. ``late``: the
@@ -418,13 +435,17 @@ class PlantSimulatorNode(Node):
         if health is not None and not np.array_equal(health, self.plant.health[0]):
             self.plant.set_health(health)
             self.get_logger().info(f"rotor health from t = {self.sim_time:.6g} s: {health.tolist()}")
-        self._pub["rotor_thrust"].publish(cv.rotor_message(self.plant.applied_thrusts()[0], s))
+        # Tick k's applied thrusts, published once tick k+1 is out (an observers' topic: it need
+        # not delay the next state), or before the run ends.
+        thrust_msg = cv.rotor_message(self.plant.applied_thrusts()[0], s)
         rate = float(np.max(np.abs(self.plant.state[0, 3:6])))
         if rate > self.scenario.max_body_rate:
+            self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("tumbling", f"a body rate of {rate:.4g} rad/s exceeds sim.max_body_rate = "
                                   f"{self.scenario.max_body_rate} rad/s at t = {self.sim_time:.6g} s")
             return
         if self.tick >= self.steps:
+            self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("completed", f"ran the whole scenario ({self.scenario.duration} s)")
             return
         if late:
@@ -433,13 +454,16 @@ class PlantSimulatorNode(Node):
             for _ in range(self.substeps):
                 self.plant.step(command, self.scenario.plant_step)
         except ValueError as exc:
+            self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("invalid_command", f"at t = {self.sim_time:.6g} s: {exc}")
             return
         self.tick += 1
         if not np.all(np.isfinite(self.plant.state)):
+            self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("non_finite", f"the plant state became non-finite at t = {self.sim_time:.6g} s")
             return
         self._send_tick()
+        self._pub["rotor_thrust"].publish(thrust_msg)
 
     def _end(self, reason: str, detail: str) -> None:
         if self.done:
