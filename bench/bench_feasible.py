@@ -4,7 +4,9 @@ Each row is one Monte Carlo sweep (``ftquad_sweep``'s engine, same seed so both 
 draws): failed rotor, fault time 5–15 s, initial offset ±0.5 m, initial attitude ±0.2 rad, health
 0–0.3 on ``config/realistic.yaml`` (thrust in [0, 30] N, 30 ms motor lag), the fault announced 50 ms after it
 happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + lead"
-the coning law (δ = 0.5 N) with the motor-lag lead.
+the coning law (δ = 0.5 N) with the motor-lag lead, clipped (session 3's controller); "feasible" the same with the
+priority allocation (laws/allocation.py) and the 2 rad/s position filter (follower/command.position_filter_gain), as
+config/realistic.yaml ships.
 "Recovered" = completed and ≤ 5 mm from the path at the end; "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
@@ -33,9 +35,11 @@ CASES = (
     ("realistic, diagnosed, f_max 25 N", {"diagnoser.announce": "diagnosed", "rotors.thrust_max": 25.0}, "1,2,3,4"),
     ("no lag, announced 50 ms late", {"rotors.time_constant": 0.0}, "1,2,3,4"),
 )
-SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False}
-FEASIBLE = {"controller.coning_bias": 0.5, "controller.lag_compensation": True}
-LAWS = (("seed (clipped)", SEED), ("coning + lead", FEASIBLE))
+SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip",
+        "controller.position_filter_bandwidth": 0.0}
+CONING = {**SEED, "controller.coning_bias": 0.5, "controller.lag_compensation": True}
+FEASIBLE = {**CONING, "controller.allocation": "priority", "controller.position_filter_bandwidth": 2.0}
+LAWS = (("seed (clipped)", SEED), ("coning + lead", CONING), ("feasible", FEASIBLE))
 
 
 def outcome(report: dict) -> tuple[float, float, float, float, bool]:
@@ -48,6 +52,15 @@ def outcome(report: dict) -> tuple[float, float, float, float, bool]:
     return float(recovered), float(completed), float(np.median(excursion)), float(np.quantile(excursion, 0.95)), limits
 
 
+def by_failed_rotor(report: dict, rotor: int) -> str:
+    """Recovered fraction of the vehicles whose drawn failed rotor is ``rotor`` ("-" if none drew it)."""
+    rows = [r for r in report["per_vehicle"] if int(r["drawn"]["fault.rotor"]) == rotor]
+    if not rows:
+        return "-"
+    ok = [r["exit_status"] == "completed" and r["transversal_error_final_m"] <= 5e-3 for r in rows]
+    return f"{np.mean(ok):.0%}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, default=256)
@@ -56,7 +69,7 @@ def main() -> None:
     params = str(CONFIG_DIR / "realistic.yaml")
     print(f"\n{args.vehicles} vehicles per row; draws {', '.join(DRAWS)}; seed 0\n")
     columns = f"{'recovered':>9s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
-    print(f"  {'case':36s} {'law':15s} {columns}")
+    print(f"  {'case':36s} {'law':15s} {columns}  recovered M1/M2/M3/M4")
     for name, overrides, rotors in CASES:
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
         for law, settings in LAWS:
@@ -64,18 +77,21 @@ def main() -> None:
                                batch=64)
             recovered, completed, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
-            print(f"  {name:36s} {law:15s} {recovered:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}",
-                  flush=True)
+            by_rotor = "/".join(by_failed_rotor(report, rotor) for rotor in (1, 2, 3, 4))
+            print(f"  {name:36s} {law:15s} {recovered:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}  "
+                  f"{by_rotor}", flush=True)
             if settings is FEASIBLE:
                 figure(f"recovered, {name}", 100 * recovered, "%", reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
+                            ("realistic.yaml", {"diagnoser.announce": "diagnosed", **CONING}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
                             ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED)):
         sc = Scenario.from_file(CONFIG_DIR / file, overrides)
         m = result_metrics(simulate(sc))
-        print(f"  {file:20s} {str(overrides):62s} {m['exit_status']:9s} final {m['transversal_error_final_m']:.3g} m, "
-              f"excursion {m['transversal_error_max_after_fault_m']:.3g} m, "
+        excursion = m["transversal_error_max_after_fault_m"]  # None when the rotor fails at t = 0
+        print(f"  {file:20s} {str(overrides):100s} {m['exit_status']:9s} final {m['transversal_error_final_m']:.3g} m, "
+              f"excursion {'-' if excursion is None else f'{excursion:.3g} m'}, "
               f"speed {m['speed_mean_last_third_mps']:.5f} m/s")
 
 

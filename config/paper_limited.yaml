@@ -74,6 +74,7 @@
       yaw_reference: 0.0
       coning_bias: 0.5            # N on the rotor opposite the failed one (0: the seed's law exactly)
       coning_spin: 4.0            # rad/s: full bias above this spin rate
+      allocation: priority        # commands within the rotor limits: keep τf, then the two-sided torque (clip: each rotor on its own)
     sim:
       step: 0.001                 # s, RK4
       duration: 60.0              # s

@@ -1,8 +1,9 @@
 # Realistic actuators: the mid-flight fault of midflight_fault.yaml with rotor thrust limited to
-# [0, f_max] and first-order motor lag, flown by the coning law with the motor-lag lead. With the
-# fault announced 50 ms after it happens (fault.detection_delay below) the vehicle is still lost;
-# announced by the residual diagnoser (--set diagnoser.announce=diagnosed, 14 ms) it recovers.
-# The seed's law (coning_bias: 0, lag_compensation: false) is lost either way. See
+# [0, f_max] and first-order motor lag, flown by the coning law with the motor-lag lead and the
+# priority allocation. With the fault announced 50 ms after it happens (fault.detection_delay
+# below) this run (M2 at 10 s) is still lost; announced by the residual diagnoser
+# (--set diagnoser.announce=diagnosed, 14 ms) it recovers (0.31 m excursion). The seed's law
+# (coning_bias: 0, lag_compensation: false, allocation: clip) is lost either way. See
 # docs/feasible_control.md.
 #
 # A standard ROS 2 params file: every ftquad node takes it with
@@ -69,6 +70,8 @@
       coning_spin: 4.0            # rad/s: full bias above this spin rate
       lag_compensation: true      # lead the rotor commands by rotors.time_constant
       lag_lead_bandwidth: 100.0   # rad/s: low-pass of the lead (its gain on measurement noise)
+      allocation: priority        # commands within the rotor limits: keep τf, then the two-sided torque (clip: each rotor on its own)
+      position_filter_bandwidth: 2.0   # rad/s: the laws see measured velocity carried, measured position correcting
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s

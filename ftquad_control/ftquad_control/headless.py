@@ -155,6 +155,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         lag_compensation=scenario.lag_compensation,
         lag_bandwidth=scenario.lag_lead_bandwidth,
         allocation=scenario.allocation,
+        position_filter_bandwidth=scenario.position_filter_bandwidth,
     )
 
 

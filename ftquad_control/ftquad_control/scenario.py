@@ -96,6 +96,7 @@ class Scenario:
     lag_compensation: bool = False
     lag_lead_bandwidth: float = 100.0
     allocation: str = "priority"
+    position_filter_bandwidth: float = 0.0
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -146,6 +147,7 @@ class Scenario:
         allocation = params.get("controller.allocation", "priority")
         if allocation not in ALLOCATIONS:
             raise ScenarioError(f"controller.allocation: expected one of {', '.join(ALLOCATIONS)}, got {allocation!r}")
+        position_filter_bandwidth = read_number(params, "controller.position_filter_bandwidth", 0.0, 0.0, 100.0)
         return cls(
             vehicle=world.vehicle,
             rotors=world.rotors,
@@ -158,6 +160,7 @@ class Scenario:
             lag_compensation=lag_compensation,
             lag_lead_bandwidth=lag_lead_bandwidth,
             allocation=allocation,
+            position_filter_bandwidth=position_filter_bandwidth,
             initial_state=world.initial_state,
             initial_thrust=world.initial_thrust,
             fault=world.fault,

@@ -207,6 +207,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("controller.allocation", _S, None, "How wanted rotor thrusts become commands within the rotor limits: "
        "priority (three-rotor modes: keep the total thrust, then the two-sided torque) or clip (each rotor on its "
        "own). Equal where no limit binds (default priority).", constraints="priority, clip"),
+    _p("controller.position_filter_bandwidth", _D, None, "Bandwidth of the complementary filter (measured "
+       "velocity carried, measured position correcting) whose position the laws see, rad/s (default 0: the "
+       "measured position, the seed's law).", 0.0, 100.0, "in [0, 100]"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -143,6 +143,7 @@ class CompiledFollowerCore:
         self.lead = float(follower.lead)
         self.lead_alpha = float(follower.lead_alpha)
         self.allocation = ALLOCATION_CODES[follower.allocation]
+        self.position_gain = float(follower.position_gain)
         self.input_names = {mode: law.input_names for mode, law in follower.laws.items()}
         self._local = threading.local()
         self._compile()
@@ -153,10 +154,11 @@ class CompiledFollowerCore:
         d = self.data
         one = np.zeros(1)
         follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
-                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, np.zeros((1, 12)),
-                      one + d.params[L.HOVER], one.copy(), np.zeros(1, dtype=np.int64), np.full(1, np.nan),
-                      np.full((1, 4), np.nan), np.zeros((1, 4)), np.empty((1, L.RECORD_SIZE)),
-                      np.empty((1, 2), dtype=np.int64), np.empty((1, L.COMMAND_SIZE)), self._scratch())
+                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, self.position_gain,
+                      np.zeros((1, 12)), one + d.params[L.HOVER], one.copy(), np.zeros(1, dtype=np.int64),
+                      np.full(1, np.nan), np.full((1, 4), np.nan), np.zeros((1, 4)), np.full((1, 3), np.nan),
+                      np.zeros((1, 3)), np.empty((1, L.RECORD_SIZE)), np.empty((1, 2), dtype=np.int64),
+                      np.empty((1, L.COMMAND_SIZE)), self._scratch())
 
     def _scratch(self) -> np.ndarray:
         W = getattr(self._local, "W", None)
@@ -190,13 +192,15 @@ class CompiledFollowerCore:
         mode, lam = self._own(follower, "mode", np.int64), self._own(follower, "lam", np.float64)
         prev = self._own(follower, "thrust_prev", np.float64)
         step = self._own(follower, "thrust_step", np.float64)
+        position = self._own(follower, "position_estimate", np.float64)
+        velocity = self._own(follower, "velocity_previous", np.float64)
         rec = np.empty((n, L.RECORD_SIZE))
         status = np.empty((n, 2), dtype=np.int64)
         cmd = np.empty((n, L.COMMAND_SIZE))
         d = self.data
         follower_step(d.params, d.info, d.code, d.value, d.modes, d.arc, d.guess, self.period, self.thrust_min,
-                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, measured, thrust, rate, mode, lam,
-                      prev, step, rec, status, cmd, self._scratch())
+                      self.thrust_max, self.lead, self.lead_alpha, self.allocation, self.position_gain, measured,
+                      thrust, rate, mode, lam, prev, step, position, velocity, rec, status, cmd, self._scratch())
         modes = mode.copy()
         return FollowerCommand(
             rotor_thrusts=cmd[_ROTORS],

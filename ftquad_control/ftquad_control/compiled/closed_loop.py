@@ -23,7 +23,7 @@ import numpy as np
 from ftquad_sim.compiled_diagnosis import diagnoser_constants, diagnoser_update, new_diagnoser_state
 from ftquad_sim.compiled_plant import PC_GRAVITY, PC_MASS, new_plant_scratch, plant_constants, plant_step
 
-from ftquad_control.follower.command import lag_lead
+from ftquad_control.follower.command import lag_lead, position_filter_gain
 from ftquad_control.tools.metrics import fault_threshold, new_accumulator, window_threshold
 
 from . import layout as L
@@ -219,6 +219,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         lead=lead,
         lead_alpha=alpha,
         allocation=ALLOCATION_CODES[scenario.allocation],
+        position_gain=position_filter_gain(scenario.position_filter_bandwidth, scenario.control_period),
     )
     return LoopData(
         follower=follower,
@@ -272,6 +273,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     follower[:, L.F_LAM] = np.nan
     follower[:, L.F_PREV:L.F_PREV + 4] = np.nan
     follower[:, L.F_STEP:L.F_STEP + 4] = 0.0
+    follower[:, L.F_POSITION:L.F_POSITION + 3] = np.nan
+    follower[:, L.F_VELOCITY:L.F_VELOCITY + 3] = 0.0
     fault = np.stack([fault_rotor, fault_time, fault_health, fault_delay], axis=1).astype(float)
     flags = np.zeros((size, 5), dtype=np.int64)
     flags[:, ALIVE] = 1

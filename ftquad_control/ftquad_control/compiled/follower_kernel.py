@@ -37,6 +37,28 @@ class FollowerData(NamedTuple):
     lead: float  # τ_m / T of the motor-lag lead (0: none), PathFollower.lead
     lead_alpha: float  # 1 − exp(−ω_f T) of the lead's low-pass, PathFollower.lead_alpha
     allocation: int  # ALLOCATION_CODES[PathFollower.allocation]
+    position_gain: float  # g of the position filter (0: off), PathFollower.position_gain
+
+
+@kernel
+def filter_position(fd, x, fstate):
+    """PathFollower.filter_position for one vehicle: x[6:9] (measured position) replaced by p̂, the filter
+    (fstate F_POSITION, F_VELOCITY) advanced with the measured velocity x[9:12]."""
+    T, g = fd.period, fd.position_gain
+    fresh = False
+    for j in range(3):
+        if not math.isfinite(fstate[L.F_POSITION + j]):
+            fresh = True
+    for j in range(3):
+        velocity = x[9 + j]
+        if fresh:
+            estimate = x[6 + j]
+        else:
+            predicted = fstate[L.F_POSITION + j] + 0.5 * T * (fstate[L.F_VELOCITY + j] + velocity)
+            estimate = predicted + g * (x[6 + j] - predicted)
+        fstate[L.F_POSITION + j] = estimate
+        fstate[L.F_VELOCITY + j] = velocity
+        x[6 + j] = estimate
 
 
 @kernel
@@ -77,6 +99,8 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
     x = W[L.W_XE]
     for j in range(12):
         x[j] = measured[j]
+    if fd.position_gain > 0.0:
+        filter_position(fd, x, fstate)
     thrust, rate = fstate[L.F_THRUST], fstate[L.F_RATE]
     x[12] = thrust
     x[13] = rate
@@ -138,7 +162,8 @@ def follower_step_one(fd, measured, fstate, rec, status, cmd, W):
 
 @kernel
 def follower_step(params, info, code, value, modes, arc, guess, period, thrust_min, thrust_max, lead, lead_alpha,
-                  allocation, measured, thrust, thrust_rate, mode, lam, prev, step, rec, status, cmd, W):
+                  allocation, position_gain, measured, thrust, thrust_rate, mode, lam, prev, step, position, velocity,
+                  rec, status, cmd, W):
     """PathFollower.step for N vehicles: measured (N, 12); the follower's state arrays thrust,
     thrust_rate, lam (N,) float, mode (N,) int, prev and step (N, 4) (the lag lead's previous thrusts
     and low-passed step) are advanced in place; records (N, ·) out.
@@ -146,7 +171,7 @@ def follower_step(params, info, code, value, modes, arc, guess, period, thrust_m
     Flat arguments (not a FollowerData tuple) and the caller's scratch W, as law_batch.
     """
     fd = FollowerData(LawData(params, info, code, value, modes, arc, guess), period, thrust_min, thrust_max, lead,
-                      lead_alpha, allocation)
+                      lead_alpha, allocation, position_gain)
     fstate = W[L.W_FSTATE]
     for i in range(measured.shape[0]):
         fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_MODE], fstate[L.F_LAM] = (
@@ -154,11 +179,17 @@ def follower_step(params, info, code, value, modes, arc, guess, period, thrust_m
         for a in range(4):
             fstate[L.F_PREV + a] = prev[i, a]
             fstate[L.F_STEP + a] = step[i, a]
+        for j in range(3):
+            fstate[L.F_POSITION + j] = position[i, j]
+            fstate[L.F_VELOCITY + j] = velocity[i, j]
         follower_step_one(fd, measured[i], fstate, rec[i], status[i], cmd[i], W)
         thrust[i], thrust_rate[i], lam[i] = fstate[L.F_THRUST], fstate[L.F_RATE], fstate[L.F_LAM]
         for a in range(4):
             prev[i, a] = fstate[L.F_PREV + a]
             step[i, a] = fstate[L.F_STEP + a]
+        for j in range(3):
+            position[i, j] = fstate[L.F_POSITION + j]
+            velocity[i, j] = fstate[L.F_VELOCITY + j]
 
 
 @kernel

@@ -69,7 +69,9 @@ ST_STATUS, ST_LINEARIZED = 0, 1  # after the solve (control) / before it (linear
 F_THRUST, F_RATE, F_MODE, F_LAM = 0, 1, 2, 3
 F_PREV = 4  # 4: the previous period's rotor thrusts before the lag lead (NaN: none yet)
 F_STEP = 8  # 4: the lead's low-passed thrust step per period, N
-FSTATE_SIZE = 12
+F_POSITION = 12  # 3: the position filter's estimate p̂, m (NaN: none yet)
+F_VELOCITY = 15  # 3: the previous period's measured velocity, m/s
+FSTATE_SIZE = 18
 C_ROTORS = 0  # 4: commanded rotor thrusts
 C_WRENCH = 4  # 4
 C_INPUTS = 8  # 4
@@ -78,7 +80,7 @@ C_DIST, C_SPEED, C_ARC, C_YAW_RATE, C_DET = 16, 17, 18, 19, 20
 COMMAND_SIZE = 21
 
 # --- scratch W (rows, SCRATCH_WIDTH), one per thread ---------------------------------------------
-SCRATCH_WIDTH = 16  # ≥ 14 (an extended state fits a row); jets use the first MAX_COEFFS columns
+SCRATCH_WIDTH = 18  # ≥ FSTATE_SIZE and ≥ 14 (an extended state fits a row); jets use the first MAX_COEFFS columns
 # tape.py: temporaries of the composite opcodes (tan, tanh, atan, small integer powers, x**y)
 T_J = 0  # 2 rows
 # law_kernel.py coning reference: η − ρ_π and the orbit offsets δy⁽ᵏ⁾ (rows 2..9 are otherwise free)

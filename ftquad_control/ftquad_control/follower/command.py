@@ -23,6 +23,22 @@ def lag_lead(time_constant: float, period: float, enabled: bool, bandwidth: floa
     return (time_constant / period if enabled else 0.0), float(-np.expm1(-bandwidth * period))
 
 
+def position_filter_gain(bandwidth: float, period: float) -> float:
+    """g = 1 − exp(−ω_c T) of the follower's position filter (0: off) for its bandwidth ω_c (rad/s) and
+    the control period T (s).
+
+    The filter is complementary: the measured velocity carries the position from one period to the next
+    (trapezoid), the measured position corrects it with gain g,
+
+        p̃_k = p̂_{k−1} + T (v_{k−1} + v_k)/2,    p̂_k = p̃_k + g (p_k − p̃_k).
+
+    Unbiased velocity keeps p̂ on the true motion with no lag; white position noise σ_p is cut to
+    σ_p·√(g/(2 − g)) (0.04 σ_p at ω_c = 2 rad/s, T = 2 ms) and the velocity noise enters integrated, as
+    σ_v T/√(g(2 − g)) (0.05 s · σ_v). It assumes one period per step, like the lag lead.
+    """
+    return float(-np.expm1(-bandwidth * period)) if bandwidth > 0.0 else 0.0
+
+
 @dataclass
 class FollowerCommand:
     """One control period's output for N vehicles.

@@ -16,7 +16,7 @@ from ftquad_sim.rotors import RotorParams
 from ftquad_sim.vehicle import VehicleParams
 
 from ftquad_control.compiled import EngineError, resolve_engine
-from ftquad_control.follower.command import NOMINAL, FollowerCommand, lag_lead
+from ftquad_control.follower.command import NOMINAL, FollowerCommand, lag_lead, position_filter_gain
 from ftquad_control.geometry.paths import Path
 from ftquad_control.geometry.speed_profile import SpeedProfile
 from ftquad_control.laws.allocation import allocate, check_allocation
@@ -46,6 +46,9 @@ class PathFollower:
             cancels a first-order lag for commands smooth over T (then allocated within the limits like
             any command). False: the laws' thrusts as they are.
         lag_bandwidth: ω_f of that low-pass, rad/s (it bounds the lead's gain on measurement noise).
+        position_filter_bandwidth: ω_c of the complementary position filter the laws see instead of the
+            measured position (:func:`~ftquad_control.follower.command.position_filter_gain`), rad/s;
+            0: the measured position as it is (the seed's law).
         allocation: how wanted thrusts become commands within the rotor limits
             (:mod:`ftquad_control.laws.allocation`): "priority" (keep the total thrust, then the
             two-sided torque, in the three-rotor modes) or "clip" (each rotor on its own). Equal where
@@ -71,6 +74,7 @@ class PathFollower:
         lag_compensation: bool = False,
         lag_bandwidth: float = 100.0,
         allocation: str = "priority",
+        position_filter_bandwidth: float = 0.0,
     ):
         self.vehicle = vehicle
         self.path = path
@@ -82,6 +86,9 @@ class PathFollower:
         self.lead, self.lead_alpha = lag_lead(rotors.time_constant, self.period, lag_compensation, lag_bandwidth)
         self.thrust_prev = np.full((size, 4), np.nan)  # the lead's previous period thrusts, N (NaN: none)
         self.thrust_step = np.zeros((size, 4))  # its low-passed step per period, N
+        self.position_gain = position_filter_gain(position_filter_bandwidth, self.period)
+        self.position_estimate = np.full((size, 3), np.nan)  # the filter's p̂, m (NaN: start from the measurement)
+        self.velocity_previous = np.zeros((size, 3))  # the previous period's measured velocity, m/s
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
         for rotor in (1, 2, 3, 4):
             self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits, self.coning)
@@ -116,6 +123,19 @@ class PathFollower:
         sel = slice(None) if which is None else which
         self.mode[sel] = rotor
 
+    def filter_position(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """The complementary filter's p̂ (N, 3), m, from measured position (m) and velocity (m/s); advances it.
+        A vehicle without an estimate (first period, or a non-finite one) starts from its measurement."""
+        T, g = self.period, self.position_gain
+        with np.errstate(invalid="ignore", over="ignore"):  # non-finite measurements restart the filter
+            predicted = self.position_estimate + 0.5 * T * (self.velocity_previous + velocity)
+            estimate = predicted + g * (position - predicted)
+        fresh = ~np.all(np.isfinite(self.position_estimate), axis=1)
+        estimate[fresh] = position[fresh]
+        self.position_estimate = estimate.copy()
+        self.velocity_previous = np.array(velocity, dtype=float)
+        return estimate
+
     def extended_state(self, state: np.ndarray) -> np.ndarray:
         """(N, 14): measured 12-state with the compensator's τf, τ̇f appended."""
         return np.concatenate([np.atleast_2d(state), self.thrust[:, None], self.thrust_rate[:, None]], axis=1)
@@ -125,6 +145,8 @@ class PathFollower:
         if self._compiled is not None:
             return self._compiled.step(self, state)
         x = self.extended_state(state)
+        if self.position_gain > 0.0:
+            x[:, 6:9] = self.filter_position(x[:, 6:9], x[:, 9:12])
         n = self.size
         inputs = np.zeros((n, 4))
         wrench = np.zeros((n, 4))
