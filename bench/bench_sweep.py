@@ -87,15 +87,17 @@ def _timed(fn) -> float:
     return time.perf_counter() - start
 
 
-def _history_gain(scenario: Scenario) -> tuple[float, float]:
-    """Throughput (vehicle-s per s) of 256 vehicles × 20 s with and without per-period histories."""
-    rates = []
-    for keep in (True, False):
-        begin = time.perf_counter()
-        result = simulate(scenario, size=256, duration=20.0, fault_time=10.0, keep_history=keep)
-        wall = time.perf_counter() - begin
-        rates.append(256 * float(result.time[-1]) / wall)
-    return rates[0], rates[1]
+def _history_gain(scenario: Scenario, fault_rotor=None, fault_time: float = 10.0) -> tuple[float, float]:
+    """Throughput (scheduled vehicle-s per s) of 256 vehicles × 20 s (fault at ``fault_time`` s) with and without
+    per-period histories, the best of 2 interleaved runs each."""
+    best = {True: 0.0, False: 0.0}
+    for _ in range(2):
+        for keep in (True, False):
+            begin = time.perf_counter()
+            simulate(scenario, size=256, duration=20.0, fault_time=fault_time, fault_rotor=fault_rotor,
+                     keep_history=keep)
+            best[keep] = max(best[keep], 256 * 20.0 / (time.perf_counter() - begin))
+    return best[True], best[False]
 
 
 def _dask_figures(variations) -> dict[str, float]:
@@ -138,6 +140,13 @@ def main() -> None:
     with_history, without = _history_gain(scenario)
     print(f"  step: per-period histories dropped (256 × 20 s, one simulate call): {with_history:.0f} → {without:.0f} "
           f"vehicle-s per s ({without / with_history:.2f}×)")
+    seed_law = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip"}
+    failing = Scenario.from_file(CONFIG_DIR / "realistic.yaml", seed_law)
+    kept, bare = _history_gain(failing, fault_rotor=np.tile([0, 2, 4, 2], 64), fault_time=5.0)
+    print(f"  step: the same on realistic.yaml with the seed's law, M2/M4 failing at 5 s in 3 of 4 vehicles (they "
+          f"diverge at ~10 s, the others fly 20 s; without histories the vehicles that ended are skipped): "
+          f"{kept:.0f} → {bare:.0f} vehicle-s per s "
+          f"({bare / kept:.2f}×, scheduled vehicle-s)")
     small = run_sweep(str(PARAMS), 4, variations, seed=0, duration=2.0, engine="numpy")
     print(f"  numpy engine, same sweep on 4 vehicles × 2 s: {small['vehicle_seconds_per_second']:.1f} vehicle-s per s "
           f"(compiled / numpy = {rate / small['vehicle_seconds_per_second']:.0f})")

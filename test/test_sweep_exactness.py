@@ -106,6 +106,11 @@ def test_streamed_metrics_equal_the_metrics_of_the_histories(engine):
                     keep_history=False)
     assert bare.state is None and bare.distance is None
     assert np.array_equal(kept.metrics_accumulator, bare.metrics_accumulator)
+    # Without histories the compiled engine skips vehicles whose run ended: the same events and ends.
+    for name in ("switch_time", "detection_time", "detected_rotor", "false_alarm", "end_step", "time"):
+        assert np.array_equal(getattr(kept, name), getattr(bare, name), equal_nan=name != "detected_rotor"
+                              and name != "false_alarm" and name != "end_step"), name
+    assert kept.end == bare.end
     window_from = window_threshold(round(duration / sc.control_period) * sc.control_period)
     for i in range(3):
         rows = kept.vehicle_rows(i)

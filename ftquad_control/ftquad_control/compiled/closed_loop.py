@@ -53,6 +53,7 @@ class LoopData(NamedTuple):
     diagnosed: bool  # diagnoser.announce: diagnosed (else injected: announce after the detection delay)
     window_from: float  # s: periods from here on are in the last third of the scheduled run (metrics)
     speed_constant: float  # m/s: the constant desired speed, NaN for a speed expression (metrics)
+    keep_history: bool  # False: a two-row ring, and vehicles whose run ended are skipped
 
 
 # Per-vehicle flags (LoopState.flags columns) and fault columns.
@@ -123,6 +124,8 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     measured, command = W[L.W_MEASURED], W[L.W_COMMAND]
     state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
     fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
+    if not ld.keep_history and flags[ALIVE] == 0 and k > flags[END_STEP]:
+        return  # its run has ended and nothing records its frozen state: no more work for it
     rotor = int(fault[FAULT_ROTOR])
     t = k * T
     # History rows: row k of a full history, or a two-row ring without one (keep_history=False).
@@ -205,7 +208,7 @@ def _announce(ld, st, fstate, flags, i, rotor, t):
     flags[ANNOUNCED] = 1
 
 
-def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> LoopData:
+def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None, keep_history: bool = True) -> LoopData:
     """The loop's constants; ``diagnosed``: announce what the diagnoser (tuning ``diagnoser``,
     a DiagnoserParams, default the defaults) detects instead of the injected fault."""
     lead, alpha = lag_lead(scenario.rotors.time_constant, scenario.control_period, scenario.lag_compensation,
@@ -237,6 +240,7 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None) -> 
         diagnosed=bool(diagnosed),
         window_from=float(window_threshold(steps * float(scenario.control_period))),
         speed_constant=float("nan") if scenario.speed.constant is None else float(scenario.speed.constant),
+        keep_history=bool(keep_history),
     )
 
 
@@ -266,7 +270,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     Returns (history, switch_time, end codes, detection, end_step, accumulators).
     """
     size = x0.shape[0]
-    ld = loop_data(scenario, steps, diagnosed, diagnoser)
+    ld = loop_data(scenario, steps, diagnosed, diagnoser, keep_history)
     plants = np.tile(ld.plant, (size, 1)) if plants is None else np.ascontiguousarray(plants, dtype=float)
     follower = np.zeros((size, L.FSTATE_SIZE))
     follower[:, L.F_THRUST] = scenario.initial_thrust
