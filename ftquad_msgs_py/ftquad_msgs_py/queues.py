@@ -23,14 +23,17 @@ from rclpy.exceptions import InvalidHandle
 __all__ = ["take_pending", "handle_newest"]
 
 
-def take_pending(subscription: Any, limit: int = 10_000) -> list[Any]:
+def take_pending(subscription: Any, limit: int = 10_000,
+                 convert: Callable[[Any], Any] | None = None) -> list[Any]:
     """The messages waiting in ``subscription``'s queue, oldest first (taken: the executor will not
     deliver them again). Empty if none is waiting or the subscription was destroyed.
 
     Args:
-        subscription: an ``rclpy.subscription.Subscription`` (not a raw one).
+        subscription: an ``rclpy.subscription.Subscription`` (a raw one gives bytes).
         limit: at most this many messages (a bound on the time spent here, never reached with a
             finite queue depth).
+        convert: applied to each message taken (e.g. a raw subscription's bytes to a view); a
+            message it maps to None is dropped.
     """
     taken: list[Any] = []
     try:
@@ -39,19 +42,23 @@ def take_pending(subscription: Any, limit: int = 10_000) -> list[Any]:
                 info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
                 if info is None:
                     break
-                taken.append(info[0])
+                item = info[0] if convert is None else convert(info[0])
+                if item is not None:
+                    taken.append(item)
     except InvalidHandle:
         pass
     return taken
 
 
-def handle_newest(first: Any, subscription: Any, handle: Callable[[Any], bool]) -> int:
+def handle_newest(first: Any, subscription: Any, handle: Callable[[Any], bool],
+                  convert: Callable[[Any], Any] | None = None) -> int:
     """Offer ``first`` and the messages waiting behind it to ``handle``, newest first, until one is
     taken (``handle`` returns True): a refused newest message falls back on the one before it.
+    ``convert``: as for :func:`take_pending`, for the messages waiting (``first`` is given converted).
 
     Returns how many older messages were skipped behind the one taken (0 if none was taken).
     """
-    batch = [first, *take_pending(subscription)]
+    batch = [first, *take_pending(subscription, convert=convert)]
     for i in range(len(batch) - 1, -1, -1):
         if handle(batch[i]):
             return i

@@ -58,6 +58,7 @@ from ftquad_msgs_py import (
     DiagnosisRecord,
     FaultStatusRecord,
     SimStatusRecord,
+    cdr,
     handle_newest,
     run_node,
     take_pending,
@@ -93,10 +94,11 @@ class PathFollowerNode(Node):
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_cmd", "wrench_cmd", "controller_status", "path")}
         self.paced = not self.settings.lockstep
+        # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
-                                                  TOPICS["odom"].live_qos)
+                                                  TOPICS["odom"].live_qos, raw=True)
         self._diagnosis_sub = self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name,
-                                                       self._on_diagnosis, TOPICS["diagnosis"].live_qos)
+                                                       self._on_diagnosis, TOPICS["diagnosis"].live_qos, raw=True)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         # Only until the first step (see _on_fault_status): one entity fewer for the executor after.
@@ -165,6 +167,8 @@ class PathFollowerNode(Node):
         (``finite``: the float fields that must be finite, default all)."""
         topic = TOPICS[{DiagnosisRecord: "diagnosis", FaultStatusRecord: "fault_status"}.get(cls, "sim_status")].name
         try:
+            if isinstance(msg, bytes):  # a raw subscription's sample (the diagnosis)
+                msg = cdr.diagnostic_view(msg)
             record = cv.record_from_message(msg, cls)
         except cv.ConversionError as exc:
             self._ignore(topic, str(exc))
@@ -246,13 +250,27 @@ class PathFollowerNode(Node):
             return None, "non-finite odometry"
         return state, ""
 
-    def _on_odom(self, msg) -> None:
+    def _odom_view(self, data: bytes):
+        """The odometry of a raw sample (a view with the message's fields), or None (refused)."""
+        if not isinstance(data, bytes):
+            return data  # a message object handed in directly
+        try:
+            return cdr.odometry_view(data)
+        except cv.ConversionError as exc:
+            self.refused += 1
+            self.get_logger().warning(f"ignoring odometry: {exc}", throttle_duration_sec=1.0)
+            return None
+
+    def _on_odom(self, data: bytes) -> None:
+        msg = self._odom_view(data)
+        if msg is None:
+            return
         if not self.paced:
             self._receive_odom(msg)
             return
         # Paced: answer the newest state waiting; the older ones are stale work (a newest state that
         # cannot be answered falls back on the one before it).
-        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom)
+        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom, convert=self._odom_view)
 
     def _receive_odom(self, msg) -> bool:
         """Handle one odometry message; True if it was answered (stepped, or from the cache)."""
@@ -418,7 +436,7 @@ class PathFollowerNode(Node):
             holding=False,
             note=note,
         )
-        out = (cv.record_message(record), cv.wrench_message(wrench, stamp), cv.rotor_message(thrusts, stamp))
+        out = (cdr.record_bytes(record), cv.wrench_message(wrench, stamp), cdr.rotor_bytes(thrusts, stamp))
         self._cache = out
         if self.paced:
             # The command first: the plant's deadline is running (the status and wrench are for

@@ -55,6 +55,7 @@ from ftquad_msgs_py import (
     FaultStatusRecord,
     RotorHealthRecord,
     SimStatusRecord,
+    cdr,
     handle_newest,
     run_node,
     take_pending,
@@ -86,8 +87,9 @@ class FaultManagerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_health", "diagnosis", "fault_status")}
+        # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
-                                                  TOPICS["odom"].live_qos)
+                                                  TOPICS["odom"].live_qos, raw=True)
         self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                      self._on_command, TOPICS["rotor_cmd"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
@@ -210,13 +212,27 @@ class FaultManagerNode(Node):
             self.get_logger().warning(f"no odometry for {age:.3g} s (limit {limit:.3g} s): the plant is silent; "
                                       f"diagnosis paused at {self._last_stamp * 1e-9:.6g} s")
 
-    def _on_odom(self, msg) -> None:
+    def _odom_view(self, data: bytes):
+        """The odometry of a raw sample (a view with the message's fields), or None (dropped)."""
+        if not isinstance(data, bytes):
+            return data  # a message object handed in directly
+        try:
+            return cdr.odometry_view(data)
+        except cv.ConversionError as exc:
+            self.dropped += 1
+            self.get_logger().warning(f"ignoring odometry: {exc}", throttle_duration_sec=1.0)
+            return None
+
+    def _on_odom(self, data: bytes) -> None:
+        msg = self._odom_view(data)
+        if msg is None:
+            return
         if self.lockstep:
             self._receive_odom(msg)
             return
         # Paced: the newest state waiting is the one to process (a refused one falls back on the
         # state before it).
-        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom)
+        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom, convert=self._odom_view)
 
     def _receive_odom(self, msg) -> bool:
         """Handle one odometry message; True if it was taken (processed or answered from the cache)."""
@@ -293,7 +309,7 @@ class FaultManagerNode(Node):
         if self._pending_recover:
             self._pending_recover = False
             self._recover(t)
-        health_msg = cv.record_message(RotorHealthRecord(stamp_ns=stamp, health=tuple(float(h) for h in self.health)))
+        health_msg = cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=tuple(float(h) for h in self.health)))
         # diagnosis (no truth)
         step = self.diagnoser.update(omega, previous_command)
         if step.detected_now:
@@ -321,7 +337,7 @@ class FaultManagerNode(Node):
                 self._announce(0, t)
         elif step.detected_now and self.announced_rotor == 0:
             self._announce(self.detected_rotor, t)
-        diag_msg = cv.record_message(DiagnosisRecord(
+        diag_msg = cdr.record_bytes(DiagnosisRecord(
             stamp_ns=stamp,
             announced_rotor=self.announced_rotor,
             announced_time=self.announced_time,

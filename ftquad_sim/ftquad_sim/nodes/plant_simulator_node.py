@@ -53,7 +53,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from ftquad_msgs_py import TOPICS, ControllerStatusRecord, RotorHealthRecord, SimStatusRecord, run_node, take_pending
+from ftquad_msgs_py import (
+    TOPICS,
+    ControllerStatusRecord,
+    RotorHealthRecord,
+    SimStatusRecord,
+    cdr,
+    run_node,
+    take_pending,
+)
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.engine import resolve_engine
 from ftquad_sim.plant import Plant
@@ -92,10 +100,11 @@ class PlantSimulatorNode(Node):
                      for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
         self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                      self._on_command, TOPICS["rotor_cmd"].live_qos)
+        # Raw: the status records are read from their CDR bytes (ftquad_msgs_py.cdr).
         self._health_sub = self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
-                                                    self._on_health, TOPICS["rotor_health"].live_qos)
+                                                    self._on_health, TOPICS["rotor_health"].live_qos, raw=True)
         self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
-                                 self._on_controller_status, TOPICS["controller_status"].live_qos)
+                                 self._on_controller_status, TOPICS["controller_status"].live_qos, raw=True)
 
         self.tick = 0
         self.state = "waiting"
@@ -221,10 +230,11 @@ class PlantSimulatorNode(Node):
             if stamp >= self._latest_command_stamp:
                 self._latest_command, self._latest_command_stamp = thrusts, stamp
 
-    def _valid_health(self, msg) -> tuple[RotorHealthRecord, np.ndarray] | None:
+    def _valid_health(self, msg: bytes) -> tuple[RotorHealthRecord, np.ndarray] | None:
         """The record and health vector (4 values in [0, 1]) of a rotor health message, or None."""
         try:
-            record = cv.record_from_message(msg, RotorHealthRecord)
+            view = cdr.diagnostic_view(msg) if isinstance(msg, bytes) else msg
+            record = cv.record_from_message(view, RotorHealthRecord)
             health = np.asarray(record.health, dtype=float)
             if health.shape != (4,) or not np.all((health >= 0) & (health <= 1)):
                 raise cv.ConversionError(f"health: expected 4 values in [0, 1], got {record.health}")
@@ -257,10 +267,12 @@ class PlantSimulatorNode(Node):
             if valid is not None and valid[0].stamp_ns >= self._latest_health_stamp:
                 self._latest_health, self._latest_health_stamp = valid[1], valid[0].stamp_ns
 
-    def _on_controller_status(self, msg) -> None:
+    def _on_controller_status(self, data: bytes) -> None:
         if self.done:
             return
         try:
+            # raw bytes from the subscription (a message object handed in directly is taken too)
+            msg = cdr.diagnostic_view(data) if isinstance(data, bytes) else data
             record = cv.record_from_message(msg, ControllerStatusRecord)
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["controller_status"].name, exc)
@@ -378,10 +390,11 @@ class PlantSimulatorNode(Node):
         s = self.stamp(self.tick)
         if not resend or self._tick_msgs is None:
             measured = self.plant.measure()[0]
+            # CDR bytes written directly (ftquad_msgs_py.cdr): the same messages, no Python objects.
             self._tick_msgs = (
                 cv.clock_message(s),
-                cv.odometry_from_state(measured, s),
-                cv.odometry_from_state(self.plant.state[0], s),
+                cdr.odometry_bytes(measured, s),
+                cdr.odometry_bytes(self.plant.state[0], s),
             )
             self._tick_started = time.monotonic()
         else:
@@ -437,7 +450,7 @@ class PlantSimulatorNode(Node):
             self.get_logger().info(f"rotor health from t = {self.sim_time:.6g} s: {health.tolist()}")
         # Tick k's applied thrusts, published once tick k+1 is out (an observers' topic: it need
         # not delay the next state), or before the run ends.
-        thrust_msg = cv.rotor_message(self.plant.applied_thrusts()[0], s)
+        thrust_msg = cdr.rotor_bytes(self.plant.applied_thrusts()[0], s)
         rate = float(np.max(np.abs(self.plant.state[0, 3:6])))
         if rate > self.scenario.max_body_rate:
             self._pub["rotor_thrust"].publish(thrust_msg)

@@ -1,0 +1,230 @@
+"""The per-tick messages as CDR bytes, without building ROS Python messages (issue 13).
+
+A lockstep tick is mostly message handling, and most of that is Python-object churn: an
+``nav_msgs/Odometry`` built by :func:`ftquad_msgs_py.converters.odometry_from_state` and then
+serialized is a dozen nested message objects and two 36-element covariance arrays (≈ 60 µs), and
+deserializing one on the other side builds them all again (≈ 55 µs). The hot path of the loop
+(odometry out of the plant into the follower and the fault manager, rotor commands back, applied
+thrusts out) instead writes and reads the CDR bytes directly:
+
+* :func:`odometry_bytes`, :func:`rotor_bytes`, :func:`record_bytes` (the status records'
+  ``diagnostic_msgs/DiagnosticArray``): the message the converters build, as CDR bytes
+  (deserialized, it is that message: tested; padding bytes are zero), published raw
+  (``Publisher.publish(bytes)``): the wire format, and every subscriber, are unchanged.
+* :func:`odometry_view`, :func:`joint_state_view`, :func:`diagnostic_view`: read a raw
+  subscription's bytes into a light object with the message's attribute paths
+  (``msg.header.stamp.sec``, ``msg.pose.pose.orientation.w``, ``msg.effort``,
+  ``msg.status[0].values``...), which the converters and the nodes' checks take as they take the
+  message itself. Malformed bytes raise ``ConversionError``.
+
+Little-endian plain CDR (XCDR1, what rmw_fastrtps writes); big-endian input is read too.
+"""
+
+from __future__ import annotations
+
+import array
+import struct
+from collections.abc import Sequence
+from types import SimpleNamespace
+
+import numpy as np
+
+from .converters import ConversionError, _encode, _rotation, quaternion_from_euler
+from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
+
+__all__ = ["odometry_bytes", "rotor_bytes", "record_bytes", "odometry_view", "joint_state_view", "diagnostic_view"]
+
+_NS = 1_000_000_000
+_HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
+_ZERO_COV = bytes(36 * 8)
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    """Pad to ``align`` relative to the payload start (after the 4-byte encapsulation)."""
+    buf.extend(bytes(-(len(buf) - 4) % align))
+
+
+def _string(buf: bytearray, s: str) -> None:
+    raw = s.encode()
+    _pad(buf, 4)
+    buf.extend(struct.pack("<I", len(raw) + 1))
+    buf.extend(raw)
+    buf.append(0)
+
+
+def _stamp(buf: bytearray, stamp_ns: int, frame_id: str) -> None:
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    buf.extend(struct.pack("<iI", sec, nanosec))
+    _string(buf, frame_id)
+
+
+def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_FRAME,
+                   child_frame_id: str = BODY_FRAME) -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.odometry_from_state` (same arguments)."""
+    x = np.asarray(state, dtype=float).reshape(-1)
+    if x.shape != (12,):
+        raise ConversionError(
+            f"state: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
+    q = quaternion_from_euler(x[0], x[1], x[2])
+    v_body = _rotation(x[0], x[1], x[2]).T @ x[9:12]
+    buf = bytearray(_HEADER_LE)
+    _stamp(buf, stamp_ns, frame_id)
+    _string(buf, child_frame_id)
+    _pad(buf, 8)
+    buf.extend(struct.pack("<7d", float(x[6]), float(x[7]), float(x[8]), *(float(c) for c in q)))
+    buf.extend(_ZERO_COV)
+    buf.extend(struct.pack("<6d", *(float(v) for v in v_body), float(x[3]), float(x[4]), float(x[5])))
+    buf.extend(_ZERO_COV)
+    return bytes(buf)
+
+
+def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
+    f = np.asarray(thrusts, dtype=float).reshape(-1)
+    if f.shape != (4,):
+        raise ConversionError(f"rotor thrusts: expected 4 values (m1..m4), got shape {f.shape}")
+    buf = bytearray(_HEADER_LE)
+    _stamp(buf, stamp_ns, frame_id)
+    _pad(buf, 4)
+    buf.extend(struct.pack("<I", len(ROTOR_NAMES)))
+    for name in ROTOR_NAMES:
+        _string(buf, name)
+    _pad(buf, 4)
+    buf.extend(struct.pack("<II", 0, 0))  # position[], velocity[]: empty
+    buf.extend(struct.pack("<I", 4))
+    _pad(buf, 8)
+    buf.extend(f.astype("<f8").tobytes())
+    return bytes(buf)
+
+
+def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
+    import dataclasses
+
+    buf = bytearray(_HEADER_LE)
+    _stamp(buf, record.stamp_ns, "")
+    _pad(buf, 4)
+    buf.extend(struct.pack("<I", 1))
+    buf.append(record.level())
+    _string(buf, record.NAME)
+    _string(buf, record.summary())
+    _string(buf, hardware_id)
+    fields = [f.name for f in dataclasses.fields(record) if f.name != "stamp_ns"]
+    _pad(buf, 4)
+    buf.extend(struct.pack("<I", len(fields)))
+    for name in fields:
+        _string(buf, name)
+        _string(buf, _encode(getattr(record, name)))
+    return bytes(buf)
+
+
+class _Reader:
+    __slots__ = ("data", "off", "end")
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise ConversionError("not a plain CDR message (encapsulation header)")
+        self.data = data
+        self.off = 4
+        self.end = "<" if data[1] else ">"
+
+    def align(self, n: int) -> None:
+        self.off += -(self.off - 4) % n
+
+    def take(self, fmt: str, size: int, align: int):
+        self.align(align)
+        values = struct.unpack_from(self.end + fmt, self.data, self.off)
+        self.off += size
+        return values
+
+    def string(self) -> str:
+        (n,) = self.take("I", 4, 4)
+        if n == 0 or self.off + n > len(self.data):
+            raise ConversionError("malformed CDR string")
+        raw = self.data[self.off:self.off + n - 1]
+        self.off += n
+        return raw.decode()
+
+    def header(self) -> SimpleNamespace:
+        sec, nanosec = self.take("iI", 8, 4)
+        return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=self.string())
+
+    def doubles(self) -> array.array:
+        (n,) = self.take("I", 4, 4)
+        if n:
+            self.align(8)
+        if self.off + 8 * n > len(self.data):
+            raise ConversionError("malformed CDR sequence")
+        values = array.array("d", self.data[self.off:self.off + 8 * n])
+        if self.end == ">":
+            values.byteswap()
+        self.off += 8 * n
+        return values
+
+
+def _vec(values) -> SimpleNamespace:
+    return SimpleNamespace(x=values[0], y=values[1], z=values[2])
+
+
+def odometry_view(data: bytes) -> SimpleNamespace:
+    """A raw ``nav_msgs/Odometry``'s header, frames, pose and twist (covariances skipped) with the
+    message's attribute paths. Raises ConversionError for bytes that are not one."""
+    try:
+        r = _Reader(data)
+        header = r.header()
+        child = r.string()
+        pose = r.take("7d", 56, 8)
+        r.off += 36 * 8
+        twist = r.take("6d", 48, 8)
+        r.off += 36 * 8
+        if r.off > len(data):
+            raise ConversionError("truncated Odometry")
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f"malformed Odometry bytes: {exc}") from None
+    q = SimpleNamespace(x=pose[3], y=pose[4], z=pose[5], w=pose[6])
+    return SimpleNamespace(
+        header=header, child_frame_id=child,
+        pose=SimpleNamespace(pose=SimpleNamespace(position=_vec(pose[0:3]), orientation=q)),
+        twist=SimpleNamespace(twist=SimpleNamespace(linear=_vec(twist[0:3]), angular=_vec(twist[3:6]))))
+
+
+def joint_state_view(data: bytes) -> SimpleNamespace:
+    """A raw ``sensor_msgs/JointState``'s header, names, positions, velocities and efforts with the
+    message's attribute paths. Raises ConversionError for bytes that are not one."""
+    try:
+        r = _Reader(data)
+        header = r.header()
+        (count,) = r.take("I", 4, 4)
+        if count > len(data):
+            raise ConversionError("malformed JointState names")
+        names = [r.string() for _ in range(count)]
+        position, velocity, effort = r.doubles(), r.doubles(), r.doubles()
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f"malformed JointState bytes: {exc}") from None
+    return SimpleNamespace(header=header, name=names, position=position, velocity=velocity, effort=effort)
+
+
+def diagnostic_view(data: bytes) -> SimpleNamespace:
+    """A raw ``diagnostic_msgs/DiagnosticArray`` (header, every status with its level, name,
+    message, hardware id and key-values) with the message's attribute paths, for
+    :func:`~ftquad_msgs_py.converters.record_from_message`. Raises ConversionError for bytes that
+    are not one."""
+    try:
+        r = _Reader(data)
+        header = r.header()
+        (count,) = r.take("I", 4, 4)
+        if count > len(data):
+            raise ConversionError("malformed DiagnosticArray")
+        statuses = []
+        for _ in range(count):
+            (level,) = r.take("B", 1, 1)
+            name, message, hardware_id = r.string(), r.string(), r.string()
+            (n,) = r.take("I", 4, 4)
+            if n > len(data):
+                raise ConversionError("malformed DiagnosticStatus values")
+            values = [SimpleNamespace(key=r.string(), value=r.string()) for _ in range(n)]
+            statuses.append(SimpleNamespace(level=bytes([level]), name=name, message=message,
+                                            hardware_id=hardware_id, values=values))
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ConversionError(f"malformed DiagnosticArray bytes: {exc}") from None
+    return SimpleNamespace(header=header, status=statuses)

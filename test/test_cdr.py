@@ -1,0 +1,76 @@
+"""ftquad_msgs_py.cdr: the per-tick messages written and read as CDR bytes (issue 13) are the
+messages the converters build, and read back to the same numbers, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+
+from ftquad_msgs_py import cdr
+from ftquad_msgs_py import converters as cv
+
+
+def _states(n: int = 300):
+    rng = np.random.default_rng(13)
+    for _ in range(n):
+        yield rng.normal(size=12) * rng.choice([1e-6, 1.0, 1e3]), int(rng.integers(0, 10**13))
+
+
+def test_odometry_bytes_are_the_converters_message_and_read_back_bit_for_bit():
+    for state, ns in _states():
+        msg = cv.odometry_from_state(state, ns)
+        assert deserialize_message(cdr.odometry_bytes(state, ns), Odometry) == msg
+        view = cdr.odometry_view(serialize_message(msg))
+        assert cv.ns_from_time(view.header.stamp) == ns
+        for ref in (None, 0.3, 7.0):
+            assert cv.state_from_odometry(view, ref).tobytes() == cv.state_from_odometry(msg, ref).tobytes()
+        assert view.twist.twist.angular.x == msg.twist.twist.angular.x
+
+
+def test_rotor_bytes_are_the_converters_message_and_any_joint_state_reads_back():
+    for state, ns in _states():
+        thrusts = state[:4]
+        msg = cv.rotor_message(thrusts, ns)
+        assert deserialize_message(cdr.rotor_bytes(thrusts, ns), JointState) == msg
+        view = cdr.joint_state_view(serialize_message(msg))
+        assert cv.rotors_from_message(view).tobytes() == cv.rotors_from_message(msg).tobytes()
+    other = JointState(name=["m2", "m1", "m3", "m4", "extra"], position=[1.0, 2.0], effort=[1.0, 2.0, 3.0, 4.0, 5.0])
+    other.header.frame_id = "frame"
+    view = cdr.joint_state_view(serialize_message(other))
+    assert view.name == list(other.name) and list(view.position) == [1.0, 2.0] and list(view.velocity) == []
+    assert list(view.effort) == [1.0, 2.0, 3.0, 4.0, 5.0] and view.header.frame_id == "frame"
+    with pytest.raises(cv.ConversionError, match="unexpected or repeated"):
+        cv.rotors_from_message(view)  # the same checks as on a message
+
+
+def test_a_wrong_frame_or_quaternion_is_refused_as_on_the_message():
+    msg = cv.odometry_from_state(np.zeros(12), 0)
+    msg.header.frame_id = "map"
+    with pytest.raises(cv.ConversionError, match="frames"):
+        cv.state_from_odometry(cdr.odometry_view(serialize_message(msg)))
+    msg = cv.odometry_from_state(np.zeros(12), 0)
+    msg.pose.pose.orientation.w = 3.0
+    with pytest.raises(cv.ConversionError):
+        cv.state_from_odometry(cdr.odometry_view(serialize_message(msg)))
+
+
+@pytest.mark.parametrize("data", [b"", b"\x00\x01\x00\x00", b"\x07\x07\x00\x00" + bytes(100),
+                                  b"\x00\x01\x00\x00" + b"\xff" * 40])
+def test_malformed_bytes_raise_conversion_error(data):
+    for view in (cdr.odometry_view, cdr.joint_state_view):
+        with pytest.raises(cv.ConversionError):
+            view(data)
+    truncated = serialize_message(cv.odometry_from_state(np.zeros(12), 0))[:200]
+    with pytest.raises(cv.ConversionError):
+        cdr.odometry_view(truncated)
+
+
+def test_stamp_from_cdr_reads_the_header_stamp_of_any_stamped_message():
+    ns = 1_234_567_890_123
+    for msg in (cv.odometry_from_state(np.zeros(12), ns), cv.rotor_message([1.0] * 4, ns),
+                cv.wrench_message([1.0] * 4, ns)):
+        assert cv.stamp_from_cdr(serialize_message(msg)) == ns
+    assert cv.stamp_from_cdr(b"\x00\x01") == -1
