@@ -5,7 +5,7 @@ realistic.yaml ([0, 30] N rotors, 30 ms motor lag in the model) with the residua
 both controllers (same seed), and varies the plant apart from the controller's model
 (``--vary plant.*``); a vehicle is *recovered* when it completes within 5 mm of the path
 (ftquad_control.tools.sweep_report.outcome). The seed's law: ``controller.coning_bias: 0``, no lag
-lead, per-rotor clipping; the feasible controller: the file's coning bias, lag lead and allocation.
+lead, per-rotor clipping, no position filter; the feasible controller: the file's settings.
 
     .venv/bin/python bench/bench_mismatch.py [--vehicles 64] [--duration 40]
 """
@@ -35,7 +35,7 @@ CONDITIONS = {
 }
 CONTROLLERS = {
     "seed's law": {"controller.coning_bias": 0.0, "controller.lag_compensation": False,
-                   "controller.allocation": "clip"},
+                   "controller.allocation": "clip", "controller.position_filter_bandwidth": 0.0},
     "feasible controller": {},
 }
 
