@@ -61,16 +61,23 @@ def by_failed_rotor(report: dict, rotor: int) -> str:
     return f"{np.mean(ok):.0%}"
 
 
+def _value(metrics: dict, key: str, spec: str = ".3g") -> str:
+    """A metric formatted, "-" where the run has none (no mid-flight fault, or it ended early)."""
+    value = metrics.get(key)
+    return "-" if value is None else format(value, spec)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, default=256)
+    parser.add_argument("--singles-only", action="store_true", help="only the single scenarios, not the sweeps")
     args = parser.parse_args()
     header("Issue 9: the seed's law (clipped) vs the coning law, real rotors")
     params = str(CONFIG_DIR / "realistic.yaml")
     print(f"\n{args.vehicles} vehicles per row; draws {', '.join(DRAWS)}; seed 0\n")
     columns = f"{'recovered':>9s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
     print(f"  {'case':36s} {'law':15s} {columns}  recovered M1/M2/M3/M4")
-    for name, overrides, rotors in CASES:
+    for name, overrides, rotors in ([] if args.singles_only else CASES):
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
         for law, settings in LAWS:
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
@@ -86,13 +93,14 @@ def main() -> None:
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **CONING}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
-                            ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED)):
+                            ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED),
+                            ("diagnosed_fault.yaml", {}),
+                            ("diagnosed_fault.yaml", {"controller.position_filter_bandwidth": 0.0})):
         sc = Scenario.from_file(CONFIG_DIR / file, overrides)
         m = result_metrics(simulate(sc))
-        excursion = m["transversal_error_max_after_fault_m"]  # None when the rotor fails at t = 0
-        print(f"  {file:20s} {str(overrides):100s} {m['exit_status']:9s} final {m['transversal_error_final_m']:.3g} m, "
-              f"excursion {'-' if excursion is None else f'{excursion:.3g} m'}, "
-              f"speed {m['speed_mean_last_third_mps']:.5f} m/s")
+        final, excursion = _value(m, "transversal_error_final_m"), _value(m, "transversal_error_max_after_fault_m")
+        print(f"  {file:20s} {str(overrides):100s} {m['exit_status']:9s} final {final} m, excursion {excursion} m, "
+              f"speed {_value(m, 'speed_mean_last_third_mps', '.5f')} m/s", flush=True)
 
 
 if __name__ == "__main__":
