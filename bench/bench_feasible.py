@@ -5,8 +5,7 @@ draws): failed rotor, fault time 5–15 s, initial offset ±0.5 m, initial attit
 0–0.3 on ``config/realistic.yaml`` (thrust in [0, 30] N, 30 ms motor lag), the fault announced 50 ms after it
 happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + lead"
 the coning law (δ = 0.5 N) with the motor-lag lead, clipped (session 3's controller); "feasible" the same with the
-priority allocation (laws/allocation.py) and the 2 rad/s position filter (follower/command.position_filter_gain), as
-config/realistic.yaml ships.
+priority allocation (laws/allocation.py), as config/realistic.yaml ships.
 "Recovered" = completed and ≤ 5 mm from the path at the end; "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
@@ -38,7 +37,7 @@ CASES = (
 SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip",
         "controller.position_filter_bandwidth": 0.0}
 CONING = {**SEED, "controller.coning_bias": 0.5, "controller.lag_compensation": True}
-FEASIBLE = {**CONING, "controller.allocation": "priority", "controller.position_filter_bandwidth": 2.0}
+FEASIBLE = {**CONING, "controller.allocation": "priority"}
 LAWS = (("seed (clipped)", SEED), ("coning + lead", CONING), ("feasible", FEASIBLE))
 
 
@@ -95,7 +94,7 @@ def main() -> None:
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
                             ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED),
                             ("diagnosed_fault.yaml", {}),
-                            ("diagnosed_fault.yaml", {"controller.position_filter_bandwidth": 0.0})):
+                            ("diagnosed_fault.yaml", {"controller.position_filter_bandwidth": 2.0})):
         sc = Scenario.from_file(CONFIG_DIR / file, overrides)
         m = result_metrics(simulate(sc))
         final, excursion = _value(m, "transversal_error_final_m"), _value(m, "transversal_error_max_after_fault_m")

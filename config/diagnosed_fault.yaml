@@ -62,9 +62,6 @@
       tangential_poles: [-1.5, -2.0, -2.5]
       yaw_poles: [-2.0, -3.0]
       yaw_reference: 0.0
-      # The laws see a complementary filter of measured position and velocity, not the raw 5 mm
-      # position noise: 0.4 mm at 40 s instead of 7.6 mm (0: the measured position, the seed's law).
-      position_filter_bandwidth: 2.0   # rad/s
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s

@@ -71,7 +71,6 @@
       lag_compensation: true      # lead the rotor commands by rotors.time_constant
       lag_lead_bandwidth: 100.0   # rad/s: low-pass of the lead (its gain on measurement noise)
       allocation: priority        # commands within the rotor limits: keep τf, then the two-sided torque (clip: each rotor on its own)
-      position_filter_bandwidth: 2.0   # rad/s: the laws see measured velocity carried, measured position correcting
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s

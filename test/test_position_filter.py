@@ -1,5 +1,6 @@
 """The follower's complementary position filter (controller.position_filter_bandwidth): exact on smooth motion,
-the noise reduction its formula promises, both engines alike, and the noise floor it removes in closed loop."""
+the noise reduction its formula promises, both engines alike, and in closed loop what it changes (the law's view
+of the error) and what it does not (the true error)."""
 
 from __future__ import annotations
 
@@ -86,19 +87,31 @@ def test_off_is_the_measured_position_bit_for_bit():
     assert not np.array_equal(simulate(sc).rotor_command, simulate(on).rotor_command)
 
 
-def test_in_closed_loop_the_filter_removes_the_position_noise_floor():
-    """realistic + diagnoser + diagnosed_fault.yaml's sensor noise: the last third's largest error is set by
-    differentiating 5 mm position noise (≈ 2.5 cm); with the filter at 2 rad/s it drops below 5 mm."""
-    results = {}
+def _true_distance(scenario: Scenario, position: np.ndarray, lam: float) -> float:
+    """Distance of the true position to the path, by dense sampling near the law's λ* (independent of the law)."""
+    grid = lam + np.linspace(-0.05, 0.05, 401)
+    points = np.array(scenario.path.sample(grid)).reshape(len(grid), 3)
+    return float(np.min(np.linalg.norm(points - position, axis=1)))
+
+
+def test_in_closed_loop_the_filter_changes_the_laws_view_not_the_flight():
+    """realistic + diagnoser + diagnosed_fault.yaml's sensor noise. The transversal error the law reports is
+    measured through the 5 mm position noise (≈ 2 cm at worst in the last third); with the filter at 2 rad/s
+    the law's own view drops below 5 mm. The true vehicle is within 2 mm of the path either way: the filter
+    does not make it fly closer (docs/feasible_control.md §5)."""
+    reported, true = {}, {}
     for bandwidth in (0.0, 2.0):
         sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml",
                                 {**NOISE, "diagnoser.announce": "diagnosed", "sim.duration": 30.0,
                                  "controller.position_filter_bandwidth": bandwidth})
         run = simulate(sc)
         third = run.time >= 20.0
-        results[bandwidth] = float(np.max(run.distance[third, 0]))
-    assert results[0.0] > 0.01
-    assert results[2.0] < 0.005
+        reported[bandwidth] = float(np.max(run.distance[third, 0]))
+        true[bandwidth] = max(_true_distance(sc, run.state[k, 0, 6:9], run.lam[k, 0])
+                              for k in np.flatnonzero(third)[::50])
+    assert reported[0.0] > 0.01
+    assert reported[2.0] < 0.005
+    assert true[0.0] < 0.002 and true[2.0] < 0.002
 
 
 def test_a_negative_bandwidth_is_refused_naming_the_range():
