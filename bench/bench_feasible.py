@@ -41,14 +41,20 @@ FEASIBLE = {**CONING, "controller.allocation": "priority"}
 LAWS = (("seed (clipped)", SEED), ("coning + lead", CONING), ("feasible", FEASIBLE))
 
 
+def recovered(row: dict) -> bool:
+    """Completed and ≤ 5 mm from the path at the end."""
+    return row["exit_status"] == "completed" and row["transversal_error_final_m"] <= 5e-3
+
+
 def outcome(report: dict) -> tuple[float, float, float, float, bool]:
     """(recovered and completed fractions, median and p95 excursion (m), every command within the limits)."""
     rows = report["per_vehicle"]
     completed = np.mean([r["exit_status"] == "completed" for r in rows])
-    recovered = np.mean([r["exit_status"] == "completed" and r["transversal_error_final_m"] <= 5e-3 for r in rows])
+    recovered_fraction = np.mean([recovered(r) for r in rows])
     excursion = np.array([r["transversal_error_max_after_fault_m"] for r in rows], dtype=float)
     limits = all(min(r["rotor_thrust_min_N"]) >= 0.0 and max(r["rotor_thrust_max_N"]) <= 30.0 for r in rows)
-    return float(recovered), float(completed), float(np.median(excursion)), float(np.quantile(excursion, 0.95)), limits
+    median, p95 = float(np.median(excursion)), float(np.quantile(excursion, 0.95))
+    return float(recovered_fraction), float(completed), median, p95, limits
 
 
 def by_failed_rotor(report: dict, rotor: int) -> str:
@@ -56,8 +62,7 @@ def by_failed_rotor(report: dict, rotor: int) -> str:
     rows = [r for r in report["per_vehicle"] if int(r["drawn"]["fault.rotor"]) == rotor]
     if not rows:
         return "-"
-    ok = [r["exit_status"] == "completed" and r["transversal_error_final_m"] <= 5e-3 for r in rows]
-    return f"{np.mean(ok):.0%}"
+    return f"{np.mean([recovered(r) for r in rows]):.0%}"
 
 
 def _value(metrics: dict, key: str, spec: str = ".3g") -> str:
@@ -81,13 +86,13 @@ def main() -> None:
         for law, settings in LAWS:
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
                                batch=64)
-            recovered, completed, median, p95, limits = outcome(report)
+            rate, completed, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
             by_rotor = "/".join(by_failed_rotor(report, rotor) for rotor in (1, 2, 3, 4))
-            print(f"  {name:36s} {law:15s} {recovered:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}  "
+            print(f"  {name:36s} {law:15s} {rate:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}  "
                   f"{by_rotor}", flush=True)
             if settings is FEASIBLE:
-                figure(f"recovered, {name}", 100 * recovered, "%", reproduce=command("bench_feasible.py"))
+                figure(f"recovered, {name}", 100 * rate, "%", reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **CONING}),

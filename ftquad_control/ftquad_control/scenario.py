@@ -46,7 +46,7 @@ from ftquad_sim.world import (
 
 from ftquad_control.geometry.paths import Path, PathError, path_from_params
 from ftquad_control.geometry.speed_profile import SpeedProfile, SpeedProfileError
-from ftquad_control.laws.allocation import ALLOCATIONS
+from ftquad_control.laws.allocation import check_allocation
 from ftquad_control.laws.coning import ConingSettings
 from ftquad_control.laws.gains import Gains
 from ftquad_control.laws.transverse_feedback import SingularityLimits
@@ -144,9 +144,10 @@ class Scenario:
         if not isinstance(lag_compensation, bool):
             raise ScenarioError(f"controller.lag_compensation: expected true or false, got {lag_compensation!r}")
         lag_lead_bandwidth = read_number(params, "controller.lag_lead_bandwidth", 100.0, 0.0, 1e4, lo_open=True)
-        allocation = params.get("controller.allocation", "priority")
-        if allocation not in ALLOCATIONS:
-            raise ScenarioError(f"controller.allocation: expected one of {', '.join(ALLOCATIONS)}, got {allocation!r}")
+        try:
+            allocation = check_allocation(params.get("controller.allocation", "priority"))
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
         position_filter_bandwidth = read_number(params, "controller.position_filter_bandwidth", 0.0, 0.0, 100.0)
         return cls(
             vehicle=world.vehicle,

@@ -14,6 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ftquad_control.laws.allocation import ADJACENT_ROTORS
+from ftquad_control.laws.coning import OPPOSITE_ROTOR
+
 from . import layout as L
 from ._numba import kernel
 from .law_kernel import LawData, law_state
@@ -22,11 +25,11 @@ __all__ = ["FollowerData", "allocate_priority", "follower_step_one", "follower_s
 
 #: controller.allocation → FollowerData.allocation
 ALLOCATION_CODES = {"clip": 0, "priority": 1}
-# Per failed rotor (index 1..4): the opposite rotor and the adjacent pair (a, b), 1-based
-# (laws.allocation.OPPOSITE_ROTOR, ADJACENT_ROTORS).
-_OPPOSITE = (0, 3, 4, 1, 2)
-_ADJACENT_A = (0, 2, 1, 2, 1)
-_ADJACENT_B = (0, 4, 3, 4, 3)
+# Per failed rotor (index 1..4): the opposite rotor and the adjacent pair (a, b), 1-based, as tuples
+# numba freezes (from laws.coning.OPPOSITE_ROTOR and laws.allocation.ADJACENT_ROTORS).
+_OPPOSITE = (0,) + tuple(OPPOSITE_ROTOR[r] for r in (1, 2, 3, 4))
+_ADJACENT_A = (0,) + tuple(ADJACENT_ROTORS[r][0] for r in (1, 2, 3, 4))
+_ADJACENT_B = (0,) + tuple(ADJACENT_ROTORS[r][1] for r in (1, 2, 3, 4))
 
 
 class FollowerData(NamedTuple):

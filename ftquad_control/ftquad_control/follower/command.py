@@ -17,10 +17,15 @@ __all__ = ["FollowerCommand", "NOMINAL", "lag_lead"]
 NOMINAL = 0  # mode value for the four-rotor law; modes 1..4 are "rotor i failed"
 
 
+def low_pass_factor(bandwidth: float, period: float) -> float:
+    """1 − exp(−ω T): the per-period gain of a first-order low-pass of bandwidth ω (rad/s) sampled at T (s)."""
+    return float(-np.expm1(-bandwidth * period))
+
+
 def lag_lead(time_constant: float, period: float, enabled: bool, bandwidth: float) -> tuple[float, float]:
     """(τ_m/T, 1 − exp(−ω_f T)): the motor-lag lead's gain (0 when disabled) and its low-pass factor,
     for the motor time constant τ_m (s), the control period T (s) and the low-pass ω_f (rad/s)."""
-    return (time_constant / period if enabled else 0.0), float(-np.expm1(-bandwidth * period))
+    return (time_constant / period if enabled else 0.0), low_pass_factor(bandwidth, period)
 
 
 def position_filter_gain(bandwidth: float, period: float) -> float:
@@ -36,7 +41,7 @@ def position_filter_gain(bandwidth: float, period: float) -> float:
     σ_p·√(g/(2 − g)) (0.04 σ_p at ω_c = 2 rad/s, T = 2 ms) and the velocity noise enters integrated, as
     σ_v T/√(g(2 − g)) (0.05 s · σ_v). It assumes one period per step, like the lag lead.
     """
-    return float(-np.expm1(-bandwidth * period)) if bandwidth > 0.0 else 0.0
+    return low_pass_factor(bandwidth, period) if bandwidth > 0.0 else 0.0
 
 
 @dataclass
