@@ -194,6 +194,10 @@ PARAMS: tuple[ParamSpec, ...] = (
        "(0, 1], a whole multiple of sim.step, a whole number of ns"),
     _p("controller.transversal_poles", _DA, None, "Poles of each transversal chain, 1/s (4 negative numbers)."),
     _p("controller.tangential_poles", _DA, None, "Poles of the speed chain, 1/s (3 negative numbers)."),
+    _p("controller.fault_transversal_poles", _DA, None, "Poles of each transversal chain after a failure (the "
+       "three-rotor laws), 1/s (4 negative numbers; default: transversal_poles, as the seed)."),
+    _p("controller.fault_tangential_poles", _DA, None, "Poles of the speed chain after a failure (the three-rotor "
+       "laws), 1/s (3 negative numbers; default: tangential_poles, as the seed)."),
     _p("controller.yaw_poles", _DA, None, "Poles of the yaw chain (nominal law), 1/s (2 negative numbers)."),
     _p("controller.yaw_reference", _D, None, "ψ reference of the nominal law, rad (default 0)."),
     _p("controller.coning_bias", _D, None, "Thrust the rotor opposite the failed one holds on average (coning "

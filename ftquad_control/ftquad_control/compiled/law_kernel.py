@@ -67,6 +67,8 @@ def law_data(vehicle: VehicleParams, path: Path, speed: SpeedProfile, gains: Gai
     P[L.K_TRANS:L.K_TRANS + 4] = gains.transversal
     P[L.K_TAN:L.K_TAN + 3] = gains.tangential
     P[L.K_YAW:L.K_YAW + 2] = gains.yaw
+    P[L.K_TRANS_FAULT:L.K_TRANS_FAULT + 4] = gains.fault_transversal
+    P[L.K_TAN_FAULT:L.K_TAN_FAULT + 3] = gains.fault_tangential
     P[L.YAW_REF] = gains.yaw_reference
     P[[L.MIN_THRUST, L.MIN_COS, L.MIN_TUBE, L.MIN_DET]] = (limits.min_thrust_fraction, limits.min_cos,
                                                           limits.min_tube_margin, limits.min_normalized_det)
@@ -201,8 +203,9 @@ def lu_det_solve(A, m, b, lu, out, solve):
 
 
 @kernel
-def tangential_input(law, eta, W):
-    """v^η of transverse_feedback.tangential_input: the speed-error chain with its feedforward.
+def tangential_input(law, eta, gains_at, W):
+    """v^η of transverse_feedback.tangential_input: the speed-error chain with its feedforward, with the
+    gains at params[gains_at:gains_at + 3] (K_TAN, or K_TAN_FAULT in the three-rotor modes).
 
     V = (v_d, v_d′, v_d″, v_d‴) at π = η1, from the speed tape on the jet π + h.
     """
@@ -223,7 +226,7 @@ def tangential_input(law, eta, W):
     e2 = eta[2] - V[1] * eta[1]
     e3 = eta[3] - V[2] * eta[1] ** 2 - V[1] * eta[2]
     feedforward = V[3] * eta[1] ** 3 + 3 * V[2] * eta[1] * eta[2] + V[1] * eta[3]
-    k = law.params[L.K_TAN:L.K_TAN + 3]
+    k = law.params[gains_at:gains_at + 3]
     return feedforward - k[0] * e1 - k[1] * e2 - k[2] * e3
 
 
@@ -351,7 +354,8 @@ def law_state(law, mode, raw, lam_guess, rec, status_out, W):
         status |= OUTSIDE_TUBE
     # Auxiliary inputs v (transversal, tangential, yaw) and the right-hand side v − drift.
     rhs = W[L.W_RHS]
-    kt = P[L.K_TRANS:L.K_TRANS + 4]
+    kt = P[L.K_TRANS:L.K_TRANS + 4] if nominal else P[L.K_TRANS_FAULT:L.K_TRANS_FAULT + 4]
+    tangential_gains = L.K_TAN if nominal else L.K_TAN_FAULT
     ref = rec[L.R_REF:L.R_REF + 15]
     if not nominal and P[L.CONE_BIAS] > 0.0:  # the coning orbit as the chains' reference (ThreeRotorLaw.auxiliary)
         coning_reference(law, md, x, grads, ref, W[L.W_CONE_OFFSETS:L.W_CONE_OFFSETS + 5])
@@ -363,14 +367,14 @@ def law_state(law, mode, raw, lam_guess, rec, status_out, W):
         eta_ref = W[L.W_ETA_REF]
         for k in range(4):
             eta_ref[k] = rec[L.R_ETA + k] - ref[10 + k]
-        rhs[2] = ref[14] + tangential_input(law, eta_ref[:4], W)
+        rhs[2] = ref[14] + tangential_input(law, eta_ref[:4], tangential_gains, W)
     else:
         for j in range(15):
             ref[j] = 0.0
         for j in range(2):
             xi = rec[L.R_XI + 4 * j:L.R_XI + 4 * j + 4]
             rhs[j] = -(xi[0] * kt[0] + xi[1] * kt[1] + xi[2] * kt[2] + xi[3] * kt[3])
-        rhs[2] = tangential_input(law, rec[L.R_ETA:L.R_ETA + 4], W)
+        rhs[2] = tangential_input(law, rec[L.R_ETA:L.R_ETA + 4], tangential_gains, W)
     if nominal:
         rhs[3] = -P[L.K_YAW] * wrap_angle(x[2] - P[L.YAW_REF]) - P[L.K_YAW + 1] * psi_dot
     for j in range(m_rows):

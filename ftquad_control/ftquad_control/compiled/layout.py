@@ -24,7 +24,9 @@ ARC_OFFSET = 29
 GL_NODES = 30  # 8: Gauss–Legendre rule on [−1, 1]
 GL_WEIGHTS = 38  # 8
 CONE_BIAS, CONE_SPIN = 46, 47  # ConingSettings: bias (N, 0 = the seed's law), full_spin (rad/s)
-PARAMS_SIZE = 48
+K_TRANS_FAULT = 48  # 4 transversal chain gains of the three-rotor laws (Gains.fault_transversal)
+K_TAN_FAULT = 52  # 3 tangential chain gains of the three-rotor laws (Gains.fault_tangential)
+PARAMS_SIZE = 55
 
 # --- int info I of a law (LawData.info) -----------------------------------------------------------
 SIGMA_START, SIGMA_STOP = 0, 1  # node range of the σ(λ) tape

@@ -33,7 +33,8 @@ class PathFollower:
     """Stateful controller for N vehicles (batched).
 
     Args:
-        vehicle, path, speed, gains, limits: as for the laws.
+        vehicle, path, speed, gains, limits: as for the laws (the three-rotor laws fly
+            ``gains.after_failure()``: the fault poles where they are set).
         rotors: limits applied to the rotor commands (never command beyond them).
         control_period: T, s.
         initial_thrust: τf at start, N (hover: m g).
@@ -91,7 +92,7 @@ class PathFollower:
         self.velocity_previous = np.zeros((size, 3))  # the previous period's measured velocity, m/s
         self.laws: dict[int, NominalLaw | ThreeRotorLaw] = {NOMINAL: NominalLaw(vehicle, path, speed, gains, limits)}
         for rotor in (1, 2, 3, 4):
-            self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains, rotor, limits, self.coning)
+            self.laws[rotor] = ThreeRotorLaw(vehicle, path, speed, gains.after_failure(), rotor, limits, self.coning)
         self.thrust = np.full(size, float(initial_thrust))
         self.thrust_rate = np.zeros(size)
         self.mode = np.zeros(size, dtype=np.int64)

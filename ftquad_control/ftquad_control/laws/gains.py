@@ -37,16 +37,23 @@ class Gains:
         tangential_poles: 3 poles of the speed-error chain (π̇ − v_d and 2 derivatives), 1/s.
         yaw_poles: 2 poles of the ψ chain (nominal law only), 1/s.
         yaw_reference: ψ held by the nominal law, rad.
+        fault_transversal_poles, fault_tangential_poles: the same chains' poles in the three-rotor laws
+            (after a failure), 1/s; None: the same as with four rotors, as in the seed.
     """
 
     transversal_poles: tuple[float, ...] = (-2.0, -2.5, -3.0, -3.5)
     tangential_poles: tuple[float, ...] = (-1.5, -2.0, -2.5)
     yaw_poles: tuple[float, ...] = (-2.0, -3.0)
     yaw_reference: float = 0.0
+    fault_transversal_poles: tuple[float, ...] | None = None
+    fault_tangential_poles: tuple[float, ...] | None = None
 
     def __post_init__(self):
-        for name, n in (("transversal_poles", 4), ("tangential_poles", 3), ("yaw_poles", 2)):
+        for name, n in (("transversal_poles", 4), ("tangential_poles", 3), ("yaw_poles", 2),
+                        ("fault_transversal_poles", 4), ("fault_tangential_poles", 3)):
             value = getattr(self, name)
+            if value is None and name.startswith("fault_"):
+                continue
             if len(value) != n:
                 raise ParameterError(f"controller.{name}: expected {n} poles, got {len(value)}")
             chain_gains(value, f"controller.{name}")
@@ -65,10 +72,32 @@ class Gains:
     def yaw(self) -> np.ndarray:
         return chain_gains(self.yaw_poles, "controller.yaw_poles")
 
+    @functools.cached_property
+    def fault_transversal(self) -> np.ndarray:
+        """The transversal gains of the three-rotor laws (``transversal`` unless fault poles are set)."""
+        poles = self.fault_transversal_poles
+        return self.transversal if poles is None else chain_gains(poles, "controller.fault_transversal_poles")
+
+    @functools.cached_property
+    def fault_tangential(self) -> np.ndarray:
+        """The tangential gains of the three-rotor laws (``tangential`` unless fault poles are set)."""
+        poles = self.fault_tangential_poles
+        return self.tangential if poles is None else chain_gains(poles, "controller.fault_tangential_poles")
+
+    def after_failure(self) -> Gains:
+        """The gains a three-rotor law flies with: the fault poles as its transversal and tangential poles."""
+        return Gains(
+            transversal_poles=self.fault_transversal_poles or self.transversal_poles,
+            tangential_poles=self.fault_tangential_poles or self.tangential_poles,
+            yaw_poles=self.yaw_poles,
+            yaw_reference=self.yaw_reference,
+        )
+
     @classmethod
     def from_params(cls, params: Mapping) -> Gains:
         kwargs = {}
-        for name in ("transversal_poles", "tangential_poles", "yaw_poles"):
+        for name in ("transversal_poles", "tangential_poles", "yaw_poles", "fault_transversal_poles",
+                     "fault_tangential_poles"):
             key = f"controller.{name}"
             if key in params:
                 value = params[key]
