@@ -3,9 +3,10 @@
 Each row is one Monte Carlo sweep (``ftquad_sweep``'s engine, same seed so both laws fly the same
 draws): failed rotor, fault time 5–15 s, initial offset ±0.5 m, initial attitude ±0.2 rad, health
 0–0.3 on ``config/realistic.yaml`` (thrust in [0, 30] N, 30 ms motor lag), the fault announced 50 ms after it
-happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + lead"
-the coning law (δ = 0.5 N) with the motor-lag lead, clipped (session 3's controller); "feasible" the same with the
-priority allocation (laws/allocation.py), as config/realistic.yaml ships.
+happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + prio"
+the coning law (δ = 0.5 N) with the motor-lag lead and the priority allocation (laws/allocation.py), flying the
+four-rotor poles after the failure (session 4's controller); "feasible" the same with the faster fault poles
+(controller.fault_*_poles), as config/realistic.yaml ships.
 "Recovered" = completed and ≤ 5 mm from the path at the end; "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
@@ -34,11 +35,15 @@ CASES = (
     ("realistic, diagnosed, f_max 25 N", {"diagnoser.announce": "diagnosed", "rotors.thrust_max": 25.0}, "1,2,3,4"),
     ("no lag, announced 50 ms late", {"rotors.time_constant": 0.0}, "1,2,3,4"),
 )
+SEED_POLES = {"controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],  # = the four-rotor poles
+              "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]}
 SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip",
-        "controller.position_filter_bandwidth": 0.0}
+        "controller.position_filter_bandwidth": 0.0, **SEED_POLES}
 CONING = {**SEED, "controller.coning_bias": 0.5, "controller.lag_compensation": True}
-FEASIBLE = {**CONING, "controller.allocation": "priority"}
-LAWS = (("seed (clipped)", SEED), ("coning + lead", CONING), ("feasible", FEASIBLE))
+PRIORITY = {**CONING, "controller.allocation": "priority"}
+FEASIBLE = {**PRIORITY, "controller.fault_transversal_poles": [-3.0, -3.5, -4.0, -4.5],
+            "controller.fault_tangential_poles": [-5.0, -5.5, -6.0]}
+LAWS = (("seed (clipped)", SEED), ("coning + prio", PRIORITY), ("feasible", FEASIBLE))
 
 
 def recovered(row: dict) -> bool:
@@ -95,7 +100,8 @@ def main() -> None:
                 figure(f"recovered, {name}", 100 * rate, "%", reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
-                            ("realistic.yaml", {"diagnoser.announce": "diagnosed", **CONING}),
+                            ("realistic.yaml", {**PRIORITY}),
+                            ("realistic.yaml", {"diagnoser.announce": "diagnosed", **PRIORITY}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
                             ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED),
                             ("diagnosed_fault.yaml", {}),

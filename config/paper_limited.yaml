@@ -71,6 +71,11 @@
       transversal_poles: [-2.0, -2.5, -3.0, -3.5]
       tangential_poles: [-1.5, -2.0, -2.5]
       yaw_poles: [-2.0, -3.0]
+      # After the failure (the three-rotor law) faster chains, the speed chain as fast as the transversal:
+      # with the seed's single set the along-path push of the spin-up goes unanswered and M1/M3 failures
+      # are lost (docs/feasible_control.md §6a). Unset: the four-rotor poles, as the seed.
+      fault_transversal_poles: [-3.0, -3.5, -4.0, -4.5]
+      fault_tangential_poles: [-5.0, -5.5, -6.0]
       yaw_reference: 0.0
       coning_bias: 0.5            # N on the rotor opposite the failed one (0: the seed's law exactly)
       coning_spin: 4.0            # rad/s: full bias above this spin rate

@@ -1,10 +1,11 @@
 # Realistic actuators: the mid-flight fault of midflight_fault.yaml with rotor thrust limited to
-# [0, f_max] and first-order motor lag, flown by the coning law with the motor-lag lead and the
-# priority allocation. With the fault announced 50 ms after it happens (fault.detection_delay
-# below) this run (M2 at 10 s) is still lost; announced by the residual diagnoser
-# (--set diagnoser.announce=diagnosed, 14 ms) it recovers (0.31 m excursion). The seed's law
-# (coning_bias: 0, lag_compensation: false, allocation: clip) is lost either way. See
-# docs/feasible_control.md.
+# [0, f_max] and first-order motor lag, flown by the coning law with the motor-lag lead, the
+# priority allocation and faster chain poles after the failure (fault_*_poles). With the fault
+# announced 50 ms after it happens (fault.detection_delay below) this run (M2 at 10 s) completes:
+# 0.85 m largest excursion, within 5 mm from 5.6 s after the failure, 0.35 mm at 40 s; announced by
+# the residual diagnoser (--set diagnoser.announce=diagnosed, 14 ms) 0.45 m. The seed's law
+# (coning_bias: 0, lag_compensation: false, allocation: clip, fault poles = the four-rotor poles)
+# is lost either way. See docs/feasible_control.md.
 #
 # A standard ROS 2 params file: every ftquad node takes it with
 #   --ros-args --params-file config/paper.yaml
@@ -65,6 +66,11 @@
       transversal_poles: [-2.0, -2.5, -3.0, -3.5]
       tangential_poles: [-1.5, -2.0, -2.5]
       yaw_poles: [-2.0, -3.0]
+      # After the failure (the three-rotor law) faster chains, the speed chain as fast as the transversal:
+      # with the seed's single set the along-path push of the spin-up goes unanswered and M1/M3 failures
+      # are lost (docs/feasible_control.md §6a). Unset: the four-rotor poles, as the seed.
+      fault_transversal_poles: [-3.0, -3.5, -4.0, -4.5]
+      fault_tangential_poles: [-5.0, -5.5, -6.0]
       yaw_reference: 0.0
       coning_bias: 0.5            # N: the coning law (0: the seed's law exactly), docs/feasible_control.md
       coning_spin: 4.0            # rad/s: full bias above this spin rate

@@ -54,17 +54,23 @@ def test_the_engines_agree_with_lag_compensation_in_closed_loop():
     assert np.all(a.rotor_command >= 0.0) and np.all(a.rotor_command <= 30.0)
 
 
-def test_realistic_with_the_diagnoser_in_the_loop_recovers_and_with_a_50_ms_delay_it_does_not():
-    """The coning law + lag lead on realistic.yaml (30 ms lag, [0, 30] N): announced by the residual diagnoser
-    (14 ms) it recovers; announced 50 ms after the fault (the injected delay) it diverges (docs/feasible_control.md)."""
-    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"diagnoser.announce": "diagnosed"})
-    run = simulate(sc)
-    assert run.end[0].label == "completed"
-    after = run.time >= sc.fault.time
-    assert run.distance[after, 0].max() <= 0.5
-    assert run.distance[-1, 0] <= 1e-3
-    assert np.all(run.rotor_command >= 0.0) and np.all(run.rotor_command <= 30.0)
-    late = simulate(Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"fault.detection_delay": 0.05}))
+def test_realistic_recovers_announced_by_the_diagnoser_and_50_ms_late_but_not_with_the_seed_poles():
+    """realistic.yaml (30 ms lag, [0, 30] N) as shipped: the fault announced by the residual diagnoser (14 ms) or
+    50 ms late, the run completes and settles within 5 mm well inside 20 s of the failure. Flown with the
+    four-rotor poles after the failure (session 4's controller) the 50 ms run diverges (docs/feasible_control.md
+    §6a)."""
+    for overrides, excursion in (({"diagnoser.announce": "diagnosed"}, 0.5), ({}, 1.0)):
+        sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", overrides)
+        run = simulate(sc)
+        assert run.end[0].label == "completed", overrides
+        after = run.time >= sc.fault.time
+        assert run.distance[after, 0].max() <= excursion, overrides
+        assert run.distance[run.time >= sc.fault.time + 10.0, 0].max() <= 5e-3, overrides
+        assert run.distance[-1, 0] <= 1e-3
+        assert np.all(run.rotor_command >= 0.0) and np.all(run.rotor_command <= 30.0)
+    seed_poles = {"controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],
+                  "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]}
+    late = simulate(Scenario.from_file(CONFIG_DIR / "realistic.yaml", seed_poles))
     assert late.end[0].label == "diverged"
 
 
