@@ -270,36 +270,47 @@ def test_sim_status_carries_late_commands_and_older_messages_still_count():
     assert "missing" in cv.record_problem(msg, cv.record_from_message(msg, SimStatusRecord))
 
 
-def test_a_late_pace_callback_steps_every_overdue_tick_so_sim_time_follows_the_wall_clock(context, tmp_path,
-                                                                                          monkeypatch):
+def test_a_paced_plant_waits_a_bounded_lag_for_the_command_then_holds_and_catches_up(context, tmp_path,
+                                                                                     monkeypatch):
     """Issue 13: a paced plant whose timer fires late (descheduled, a slow step) used to take one
     tick per callback, so the run fell behind the wall clock (real-time factor 0.6 with three
-    processes). Now each callback steps the ticks whose deadlines have passed (at most
-    MAX_CATCH_UP at once), each counted late when its command is not in. The wall clock is
-    patched: nothing here depends on the machine's speed."""
+    processes). Then it stepped every tick whose deadline had passed at once, without its command,
+    so a command only 0.1 ms behind its deadline was lost (71-87 % of the ticks late on this
+    machine). Now a tick whose step is due waits for its own command for up to MAX_LAG of wall
+    time (the command's arrival steps it at once), and only then is stepped with the newest
+    command held, counted late; a plant further behind than MAX_LAG catches up (at most
+    MAX_CATCH_UP steps per callback). The wall clock is patched: nothing here depends on the
+    machine's speed."""
     from ftquad_sim.nodes import plant_simulator_node as psn
 
     params = rs.write_params(tmp_path, {"sim.lockstep": False, "sim.real_time_factor": 1.0, "sim.duration": 1.0})
     plant = PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False), start_parameter_services=False)
     now = [1000.0]
     monkeypatch.setattr(psn.time, "monotonic", lambda: now[0])
+    lag_ticks = int(round(psn.MAX_LAG / T))
     try:
         plant._start()  # tick 0 sent, the pace counts from now
         plant._pace_timer.cancel()  # the test calls the deadline itself
         assert plant.tick == 0 and plant._pace_origin == (1000.0, 0)
         now[0] += 0.5 * T
-        plant._on_pace()  # early: no deadline passed yet
+        plant._on_pace()  # early: no step due yet
         assert plant.tick == 0
         now[0] = 1000.0 + 3 * T
-        plant._on_pace()  # three deadlines passed: three steps, none with its command
-        assert plant.tick == 3 and plant.late_commands == 3
+        plant._on_pace()  # ticks 0..2 due, 4 ms behind at most: within the lag, they wait
+        assert plant.tick == 0 and plant.late_commands == 0
+        plant._on_command(cv.rotor_message([11.0] * 4, 0))  # tick 0's command, 4 ms after its due time
+        assert plant.tick == 1 and plant.late_commands == 0  # applied to its own tick at once
+        assert plant.max_lag == pytest.approx(2 * T)
         now[0] = 1000.0 + 40 * T
-        plant._on_pace()
-        assert plant.tick == 3 + psn.MAX_CATCH_UP  # bounded per callback; the rest at the next ones
+        plant._on_pace()  # 80 ms: ticks up to 40 - lag_ticks cannot wait longer; held, late
+        assert plant.tick == 1 + psn.MAX_CATCH_UP and plant.late_commands == psn.MAX_CATCH_UP
         for _ in range(5):
             plant._on_pace()
-        assert plant.tick == 40 and plant.late_commands == 40
-        plant._on_pace()  # caught up: nothing more is due
-        assert plant.tick == 40
+        overdue = 40 - lag_ticks
+        assert plant.tick == overdue and plant.late_commands == overdue - 1
+        plant._on_pace()  # caught up to the lag: the rest wait for their commands
+        assert plant.tick == overdue
+        assert np.array_equal(plant._latest_command, np.full(4, 11.0))  # the newest command, held
+        assert plant.max_lag >= psn.MAX_LAG - T
     finally:
         plant.destroy_node()

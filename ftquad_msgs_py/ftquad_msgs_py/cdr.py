@@ -32,7 +32,8 @@ import numpy as np
 from .converters import ConversionError, _encode, _rotation, quaternion_from_euler
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
-__all__ = ["odometry_bytes", "rotor_bytes", "record_bytes", "odometry_view", "joint_state_view", "diagnostic_view"]
+__all__ = ["odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view", "joint_state_view",
+           "diagnostic_view"]
 
 _NS = 1_000_000_000
 _HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
@@ -97,10 +98,42 @@ def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FR
     return bytes(buf)
 
 
+def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.wrench_message` (same arguments)."""
+    w = np.asarray(wrench, dtype=float).reshape(-1)
+    if w.shape != (4,):
+        raise ConversionError(f"wrench: expected (τf, τp, τq, τr), got shape {w.shape}")
+    buf = bytearray(_HEADER_LE)
+    _stamp(buf, stamp_ns, frame_id)
+    _pad(buf, 8)
+    buf.extend(struct.pack("<6d", 0.0, 0.0, -float(w[0]), float(w[1]), float(w[2]), float(w[3])))
+    return bytes(buf)
+
+
+_FIELDS: dict[type, tuple[tuple[str, bytes], ...]] = {}
+_PACK_U32 = struct.Struct("<I").pack
+_ZEROS = (b"", b"\0", b"\0\0", b"\0\0\0")
+
+
+def _cdr_string(s: str) -> bytes:
+    """A CDR string without its alignment: length (NUL included), UTF-8 bytes, NUL."""
+    raw = s.encode()
+    return _PACK_U32(len(raw) + 1) + raw + b"\0"
+
+
+def _record_fields(cls) -> tuple[tuple[str, bytes], ...]:
+    """(field name, its key as a CDR string) of a record class, stamp_ns left out; cached."""
+    fields = _FIELDS.get(cls)
+    if fields is None:
+        import dataclasses
+
+        names = [f.name for f in dataclasses.fields(cls) if f.name != "stamp_ns"]
+        fields = _FIELDS[cls] = tuple((n, _cdr_string(n)) for n in names)
+    return fields
+
+
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
-    import dataclasses
-
     buf = bytearray(_HEADER_LE)
     _stamp(buf, record.stamp_ns, "")
     _pad(buf, 4)
@@ -109,13 +142,19 @@ def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     _string(buf, record.NAME)
     _string(buf, record.summary())
     _string(buf, hardware_id)
-    fields = [f.name for f in dataclasses.fields(record) if f.name != "stamp_ns"]
+    fields = _record_fields(type(record))
     _pad(buf, 4)
-    buf.extend(struct.pack("<I", len(fields)))
-    for name in fields:
-        _string(buf, name)
-        _string(buf, _encode(getattr(record, name)))
-    return bytes(buf)
+    buf.extend(_PACK_U32(len(fields)))
+    # Every string starts 4-aligned (relative to the payload, which starts 4-aligned itself).
+    parts = [bytes(buf)]
+    size = len(buf)
+    for name, key in fields:
+        for piece in (key, _cdr_string(_encode(getattr(record, name)))):
+            pad = _ZEROS[-size % 4]
+            parts.append(pad)
+            parts.append(piece)
+            size += len(pad) + len(piece)
+    return b"".join(parts)
 
 
 class _Reader:

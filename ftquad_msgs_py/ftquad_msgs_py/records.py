@@ -214,6 +214,8 @@ class SimStatusRecord:
         lockstep: lockstep (True) or paced (False).
         late_commands: plant steps taken without the rotor command for their tick (the last
             command held instead); always 0 in lockstep, where a tick waits for its command.
+        max_lag: paced: the largest lag of a step behind its due time on the wall clock, s (a
+            tick waits up to the plant's MAX_LAG for its command); 0 in lockstep.
     """
 
     stamp_ns: int
@@ -226,11 +228,12 @@ class SimStatusRecord:
     real_time_factor: float = 0.0
     lockstep: bool = True
     late_commands: int = 0
+    max_lag: float = 0.0
 
     NAME = "ftquad/sim_status"
     #: Keys added after the first release: a message from an older plant (or an older bag) lacks
     #: them and still counts as complete; the field keeps its default.
-    ADDED_KEYS = frozenset({"late_commands"})
+    ADDED_KEYS = frozenset({"late_commands", "max_lag"})
 
     def level(self) -> int:
         if self.state == "ended" and self.reason not in ("completed", ""):

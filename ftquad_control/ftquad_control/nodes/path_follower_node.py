@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
+from ftquad_msgs_py.trace import tracer
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -107,6 +108,7 @@ class PathFollowerNode(Node):
             TOPICS["fault_status"].live_qos)
         self._diagnosis_seen = False
         self.run_ended = False
+        self._trace = tracer("path_follower")
 
         self._yaw_reference = float(sc.initial_state[2])
         self._pending: dict[int, np.ndarray] = {}  # stamp → state of the odometry (checked, finite)
@@ -265,6 +267,7 @@ class PathFollowerNode(Node):
         msg = self._odom_view(data)
         if msg is None:
             return
+        self._trace("odom_in", cv.ns_from_time(msg.header.stamp))
         if not self.paced:
             self._receive_odom(msg)
             return
@@ -392,6 +395,7 @@ class PathFollowerNode(Node):
             self.destroy_subscription(self._fault_status_sub)
             self._fault_status_sub = None
         self._apply_announcement(diagnosis, stamp)
+        self._trace("step_start", stamp)
         start = time.perf_counter()
         if self.paced:
             self._catch_up(stamp)
@@ -421,6 +425,13 @@ class PathFollowerNode(Node):
             self._refuse(stamp, "the law's path coordinates are non-finite (state unboundedly far from the path)",
                          transversal_error=float(np.finfo(float).max))
             return
+        command = cdr.rotor_bytes(thrusts, stamp)
+        if self.paced:
+            # The command first, before the status and wrench are even built: the plant's deadline
+            # is running (they are for observers and the divergence check, which a paced plant
+            # makes a tick later anyway).
+            self._pub["rotor_cmd"].publish(command)
+            self._trace("cmd_sent", stamp)
         wrench = np.nan_to_num(cmd.wrench[0], nan=0.0, posinf=0.0, neginf=0.0)
         record = ControllerStatusRecord(
             stamp_ns=stamp,
@@ -436,12 +447,9 @@ class PathFollowerNode(Node):
             holding=False,
             note=note,
         )
-        out = (cdr.record_bytes(record), cv.wrench_message(wrench, stamp), cdr.rotor_bytes(thrusts, stamp))
+        out = (cdr.record_bytes(record), cdr.wrench_bytes(wrench, stamp), command)
         self._cache = out
         if self.paced:
-            # The command first: the plant's deadline is running (the status and wrench are for
-            # observers and the divergence check, which a paced plant makes a tick later anyway).
-            self._pub["rotor_cmd"].publish(out[2])
             self._pub["controller_status"].publish(out[0])
             self._pub["wrench_cmd"].publish(out[1])
             return

@@ -106,10 +106,15 @@ class RosRun:
 
 # --- the runner's node ------------------------------------------------------------------------
 
+#: Wall time between two batches of stream samples taken by the runner's collector, s.
+DRAIN_PERIOD = 0.05
+
+
 def _make_collector():
+    from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
 
-    from ftquad_msgs_py import TOPICS, ControllerStatusRecord, FaultStatusRecord, SimStatusRecord
+    from ftquad_msgs_py import TOPICS, ControllerStatusRecord, FaultStatusRecord, SimStatusRecord, take_pending
     from ftquad_msgs_py import converters as cv
 
     class Collector(Node):
@@ -140,9 +145,17 @@ def _make_collector():
             # raw samples: stamp → bytes (the newest for a stamp; controller status: every one, in order)
             self.raw: dict[str, dict[int, bytes | list[bytes]]] = {key: {} for key in self.RAW_KEYS}
             self._finished = False
+            # The streams are subscribed on a second node that no executor spins: their samples wait
+            # in the subscriptions' queues (depth 1000, 2 s of ticks) and are taken in batches
+            # (drain(): every DRAIN_PERIOD of wall time and whenever the runner looks), one hot loop
+            # instead of a Python callback (a wake-up of this process) per sample.
+            self._streams = Node("ftquad_run_streams", parameter_overrides=[], start_parameter_services=False)
+            self._drains = []
             for key in self.RAW_KEYS:
                 spec = TOPICS[key]
-                self.create_subscription(spec.msg_type, spec.name, self._raw_callback(key), spec.qos, raw=True)
+                sub = self._streams.create_subscription(spec.msg_type, spec.name, lambda _: None, spec.qos, raw=True)
+                self._drains.append((sub, self._raw_callback(key)))
+            self.create_timer(DRAIN_PERIOD, self.drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
             for key, handler in (("fault_status", self._on_fault), ("sim_status", self._on_sim)):
                 spec = TOPICS[key]
                 self.create_subscription(spec.msg_type, spec.name, self._guard(key, handler), spec.qos)
@@ -170,14 +183,26 @@ def _make_collector():
                     store[cv.stamp_from_cdr(data)] = data
             return callback
 
+        def drain(self) -> None:
+            """Take every stream sample waiting (raw) into ``raw``."""
+            for sub, store in self._drains:
+                for data in take_pending(sub):
+                    store(data)
+
         def has_tick(self, stamp: int) -> bool:
             """Every per-tick sample the runner needs for this stamp has arrived (raw)."""
+            self.drain()
             return all(stamp in self.raw[k] for k in ("controller_status", "rotor_thrust", "ground_truth"))
+
+        def destroy_node(self):
+            self._streams.destroy_node()
+            return super().destroy_node()
 
         def finish(self) -> None:
             """Decode the raw samples (once, after the run) into the arrays the metrics use."""
             if self._finished:
                 return
+            self.drain()
             self._finished = True
             from rclpy.serialization import deserialize_message
 
@@ -251,7 +276,7 @@ def _make_collector():
                     missing.append(spec.name)
                     continue
                 nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(spec.name)}
-                if RECORDER_NODE not in nodes:
+                if RECORDER_NODE not in nodes and f"{RECORDER_NODE}_queues" not in nodes:  # its subscriptions' node
                     missing.append(spec.name)
             return missing
 
@@ -518,6 +543,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         while True:
             executor.spin_once(timeout_sec=0.05)
             if control is not None:
+                collector.drain()
                 control.sim_time = collector.latest_stamp * 1e-9
                 control.command_time = collector.latest_command_stamp * 1e-9
                 supervisor(control)
@@ -592,13 +618,15 @@ def _plant_pace(st, runner_factor: float | None) -> dict[str, Any]:
     (sim time over the plant's wall time from its first tick to the end; the runner's own
     measurement, which adds its start and end latency, when the plant gave none),
     ``late_commands`` (plant steps taken without the command for their tick; 0 in lockstep) and
-    ``late_command_fraction`` (of the steps taken)."""
+    ``late_command_fraction`` (of the steps taken) and ``max_lag_s`` (paced: the largest lag of a
+    step behind the wall clock, s)."""
     if st is None or st.state != "ended":
-        return {"late_commands": None, "late_command_fraction": None}
+        return {"late_commands": None, "late_command_fraction": None, "max_lag_s": None}
     return {
         "real_time_factor": float(st.real_time_factor) if st.wall_time > 0 else runner_factor,
         "late_commands": int(st.late_commands),
         "late_command_fraction": st.late_commands / st.tick if st.tick > 0 else 0.0,
+        "max_lag_s": float(st.max_lag),
     }
 
 
@@ -799,7 +827,7 @@ def main(argv: list[str] | None = None) -> int:
     extra = [("real_time_factor", m.get("real_time_factor")), ("wall_time_s", m.get("wall_time_s"))]
     if not m.get("ros_lockstep", True):
         extra += [("late_commands", m.get("late_commands")), ("late_command_fraction", m.get("late_command_fraction")),
-                  ("unanswered_ticks", m.get("ros_unanswered_ticks"))]
+                  ("max_lag_s", m.get("max_lag_s")), ("unanswered_ticks", m.get("ros_unanswered_ticks"))]
     if run.fault_status is not None and run.fault_status.injected_rotor:
         fs = run.fault_status
         extra += [("announce_mode", fs.announce_mode), ("injected", f"M{fs.injected_rotor} at {fs.injected_time} s"),

@@ -6,6 +6,14 @@ publisher is, transient-local only if every publisher is, so latched topics such
 arrive), and writes each message with its receive time on the node's clock (sim time with
 ``use_sim_time``, the default here) as log time.
 
+The samples are taken in batches, not one callback each (issue 13): the subscriptions live on a
+second node, ``<name>_queues``, that no executor spins, and every ``DRAIN_PERIOD`` of wall time
+the recorder takes what waits in their queues (``queue_depth`` deep) and writes it in receive
+order. A sample's receive time is DDS's (``received_timestamp``, system clock); in sim time it is
+the value of the newest ``/clock`` sample received before it (the recorder records ``/clock``),
+what the node's clock read then. A 500 Hz system then wakes the recorder 50 times a second
+instead of ten thousand.
+
 Topics: the ``topics`` parameter, or (empty, the default) every ``/ftquad/...`` topic plus
 ``/clock``, found by polling the graph every ``discovery_period`` seconds; a topic is subscribed
 as soon as it has a publisher (its offered QoS is needed). Service-event and action topics,
@@ -38,16 +46,18 @@ with ``--params-file config/paper.yaml``) are stored too, as the attachment
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import datetime
 import os
+import struct
 import sys
 from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -58,6 +68,8 @@ from ftquad_msgs_py.params_yaml import dump_params
 
 __all__ = ["BagRecorder", "RecorderConfig", "select_topic", "adapt_request_qos", "import_message_type", "main"]
 
+#: Wall time between two batches taken from the subscriptions' queues, s.
+DRAIN_PERIOD = 0.02
 _ALWAYS_EXCLUDED = ("/rosout", "/parameter_events")
 _EXCLUDED_SUFFIXES = ("/_service_event", "/_action/feedback", "/_action/status")
 
@@ -172,6 +184,11 @@ class BagRecorder(Node):
             custom_data=self.config.custom_data_dict(),
         )
         self._attach_parameters(overrides)
+        # The subscriptions' node: never spun, its queues are drained in batches (drain()).
+        self._queues = Node(f"{node_name}_queues", namespace=self.get_namespace(), context=self.context,
+                            parameter_overrides=[], start_parameter_services=False)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._clock_marks: list[tuple[int, int]] = []  # (received_timestamp, sim time) of /clock, ns
         self._recording: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._received = 0
@@ -181,6 +198,7 @@ class BagRecorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(self.config.discovery_period, self.discover, clock=steady)
         self._flush_timer = self.create_timer(min(self.config.flush_period, 0.5) / 2, self._flush, clock=steady)
+        self._drain_timer = self.create_timer(DRAIN_PERIOD, self.drain, clock=steady)
         self.get_logger().info(
             f"recording to {self.bag.path} ({self.config.compression} chunks; topics: "
             f"{', '.join(self.config.topics) if self.config.topics else self.config.topic_prefix + '* and /clock'})")
@@ -284,19 +302,45 @@ class BagRecorder(Node):
             self._skipped.add(name)
             return
         qos = adapt_request_qos(offers, self.config.queue_depth)
-
-        def on_message(data: bytes, topic: str = name) -> None:
-            self._write(topic, data)
-
-        self._recording[name] = self.create_subscription(msg_type, name, on_message, qos, raw=True)
+        self._recording[name] = self._queues.create_subscription(msg_type, name, _never_called, qos, raw=True)
         self.get_logger().info(
             f"recording {name} [{type_name}] ({qos.reliability.short_key}, {qos.durability.short_key})")
 
-    def _write(self, topic: str, data: bytes) -> None:
+    def drain(self) -> int:
+        """Write every sample waiting in the subscriptions' queues, in receive order; how many."""
+        if self._closed:
+            return 0
+        batch: list[tuple[int, int, str, bytes]] = []
+        for name, sub in self._recording.items():
+            for data, received in _take_all(sub):
+                if name == "/clock":
+                    self._clock_marks.append((received, _clock_ns(data)))
+                batch.append((received, len(batch), name, data))
+        if not batch:
+            return 0
+        batch.sort()
+        marks = self._clock_marks
+        marks.sort()
+        fallback = self.get_clock().now().nanoseconds  # the node's clock, when /clock says nothing
+        for received, _, name, data in batch:
+            if not self._sim_time:
+                log_time = received  # the node's clock is the system clock
+            elif name == "/clock":
+                log_time = _clock_ns(data)
+            else:
+                i = bisect.bisect_right(marks, (received, 1 << 63)) - 1
+                log_time = marks[i][1] if i >= 0 else (fallback if not marks and "/clock" not in self._recording
+                                                       else 0)
+            self._write(name, data, log_time)
+        del marks[:-1]  # the newest /clock stays the reference for the next batch
+        return len(batch)
+
+    def _write(self, topic: str, data: bytes, now: int | None = None) -> None:
         if self._closed:
             return
-        now = self.get_clock().now().nanoseconds
-        if now == 0 and not self._warned_time_zero and self.get_parameter("use_sim_time").value:
+        if now is None:
+            now = self.get_clock().now().nanoseconds
+        if now == 0 and not self._warned_time_zero and self._sim_time:
             self._warned_time_zero = True
             self.get_logger().warning(f"{topic}: message before the first /clock; logged at time 0")
         try:
@@ -315,9 +359,10 @@ class BagRecorder(Node):
         """Stop recording and finalize the bag (idempotent)."""
         if self._closed:
             return
+        self.drain()
         self._closed = True
         for sub in self._recording.values():
-            self.destroy_subscription(sub)
+            self._queues.destroy_subscription(sub)
         try:
             self.bag.close()
         except BagWriterError as exc:  # e.g. the bag directory was removed or the disk is full
@@ -334,7 +379,35 @@ class BagRecorder(Node):
 
     def destroy_node(self) -> None:
         self.close()
+        self._queues.destroy_node()
         super().destroy_node()
+
+
+def _never_called(_data) -> None:
+    """The queue node's subscriptions are never spun (drained by BagRecorder.drain)."""
+
+
+def _take_all(subscription) -> list[tuple[bytes, int]]:
+    """(bytes, received_timestamp ns) of every sample waiting in a raw subscription, oldest first."""
+    taken = []
+    try:
+        with subscription.handle:
+            while True:
+                got = subscription.handle.take_message(subscription.msg_type, True)
+                if got is None:
+                    break
+                taken.append((got[0], int(got[1]["received_timestamp"])))
+    except InvalidHandle:
+        pass
+    return taken
+
+
+def _clock_ns(data: bytes) -> int:
+    """The time of a rosgraph_msgs/Clock sample's CDR bytes, ns (0 if unreadable)."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return 0
+    sec, nanosec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def _number(name: str, value: Any) -> float:

@@ -25,6 +25,15 @@ In lockstep the tick-k outputs wait for tick k's odometry and tick k−1's comma
 stamps), so runs are deterministic; a command still missing when the plant sends the tick again
 is treated as a gap (the residual window restarts).
 
+Health and diagnosis are per-tick streams where someone waits for them: in lockstep with
+``lockstep.wait_for_fault_manager`` (the default) the plant waits for tick k's health and the
+follower for tick k's diagnosis, so both go out every tick (the diagnosis first). Otherwise (paced,
+where the plant takes the newest health and the follower the newest diagnosis) they are events
+(issue 13): the health when it changes, the diagnosis when the announcement or a detection's
+evidence (best rotor, persistence) changes, both refreshed every ``EVENT_REFRESH_TICKS`` ticks
+for observers. That takes two messages per tick, and their wake-ups in the plant, the follower
+and the recorder, off a loaded machine.
+
 Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
 up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
 is processed (older ones are stale work, counted in ``skipped_states``), and a state that does not
@@ -65,6 +74,10 @@ from ftquad_sim.diagnosis import ResidualDiagnoser
 from ftquad_sim.world import validate
 
 __all__ = ["FaultManagerNode", "main"]
+
+#: Paced: health and diagnosis are published on change and at least this often (ticks; 50 ms
+#: at 2 ms ticks), so observers and a restarted plant or follower see them.
+EVENT_REFRESH_TICKS = 25
 
 LIVE_KEYS = {"fault.rotor", "fault.time", "fault.health", "fault.detection_delay", "fault.recovery_time",
              "diagnoser.announce"}
@@ -117,6 +130,12 @@ class FaultManagerNode(Node):
         self._commands: dict[int, np.ndarray] = {}
         self._last_stamp = -1
         self._cache: tuple | None = None
+        # Health and diagnosis every tick only where someone waits for them (lockstep with
+        # lockstep.wait_for_fault_manager); else as events (see _publish_events).
+        self.per_tick = self.lockstep and self.settings.wait_for_fault_manager
+        self._events_tick = -EVENT_REFRESH_TICKS  # tick of the last refresh
+        self._events_health: tuple | None = None
+        self._events_key: tuple | None = None
         self._status_dirty = True
         self.processed = 0
         self.skipped_states = 0  # paced: states never processed because a newer one was waiting (stale)
@@ -309,7 +328,7 @@ class FaultManagerNode(Node):
         if self._pending_recover:
             self._pending_recover = False
             self._recover(t)
-        health_msg = cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=tuple(float(h) for h in self.health)))
+        health = tuple(float(h) for h in self.health)
         # diagnosis (no truth)
         step = self.diagnoser.update(omega, previous_command)
         if step.detected_now:
@@ -337,7 +356,7 @@ class FaultManagerNode(Node):
                 self._announce(0, t)
         elif step.detected_now and self.announced_rotor == 0:
             self._announce(self.detected_rotor, t)
-        diag_msg = cdr.record_bytes(DiagnosisRecord(
+        diagnosis = DiagnosisRecord(
             stamp_ns=stamp,
             announced_rotor=self.announced_rotor,
             announced_time=self.announced_time,
@@ -347,17 +366,39 @@ class FaultManagerNode(Node):
             match=step.match,
             significance=step.significance,
             persistence=step.persistence,
-        ))
-        self._cache = (health_msg, diag_msg)
-        self._pub["rotor_health"].publish(health_msg)
-        self._pub["diagnosis"].publish(diag_msg)
+        )
+        if self.per_tick:
+            # The diagnosis first: the follower waits for it, and the plant waits for the follower's
+            # command after it anyway (the health can follow).
+            diag_msg = cdr.record_bytes(diagnosis)
+            self._pub["diagnosis"].publish(diag_msg)
+            health_msg = cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health))
+            self._pub["rotor_health"].publish(health_msg)
+            self._cache = (health_msg, diag_msg)
+        else:
+            self._publish_events(k, stamp, health, diagnosis)
         if self._status_dirty:
             self._publish_status(stamp)
 
+    def _publish_events(self, k: int, stamp: int, health: tuple, diagnosis: DiagnosisRecord) -> None:
+        """Paced (nobody waits for these per tick): the health when it changes, the diagnosis when
+        what the follower acts on or a detection's evidence changes (announced rotor and time,
+        best rotor, persistence), both at least every ``EVENT_REFRESH_TICKS`` ticks."""
+        refresh = k - self._events_tick >= EVENT_REFRESH_TICKS
+        if refresh or health != self._events_health:
+            self._pub["rotor_health"].publish(cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health)))
+        key = (diagnosis.announced_rotor, diagnosis.announced_time, diagnosis.best_rotor, diagnosis.persistence)
+        if refresh or key != self._events_key:
+            self._pub["diagnosis"].publish(cdr.record_bytes(diagnosis))
+        if refresh:
+            self._events_tick = k
+        self._events_health, self._events_key = health, key
+
     def _republish(self) -> None:
         if self._cache is not None:
-            for key, msg in zip(("rotor_health", "diagnosis"), self._cache, strict=True):
-                self._pub[key].publish(msg)
+            health_msg, diag_msg = self._cache
+            self._pub["diagnosis"].publish(diag_msg)
+            self._pub["rotor_health"].publish(health_msg)
 
     def _inject(self, rotor: int, health: float, when: float, source: str) -> None:
         self.health = np.ones(4)

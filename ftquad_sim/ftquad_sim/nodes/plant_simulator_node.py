@@ -1,7 +1,7 @@
 """``plant_simulator``: the quadrotor plant as a ROS 2 node; it owns sim time and publishes /clock.
 
 A thin adapter around :class:`ftquad_sim.plant.Plant`. At control tick k (t = k·T) it publishes
-/clock, the measured odometry, the ground truth; it then applies the rotor commands answered for
+the measured odometry, /clock, the ground truth; it then applies the rotor commands answered for
 that tick (and the rotor health the fault manager set for it) over T in ``sim.step`` RK4 steps,
 the same sequence as ``ftquad_control.headless.simulate``.
 
@@ -13,16 +13,18 @@ Modes (``sim.lockstep``):
   within ``lockstep.resend_period`` is published again (peers answer a repeated stamp from their
   cache); after ``lockstep.timeout`` (``lockstep.startup_timeout`` for the first tick) the run
   ends with reason ``lockstep_timeout`` and the log says which answers were missing.
-* paced: a wall-clock timer advances one tick every T / ``sim.real_time_factor`` seconds, a
-  real-time loop: at each tick's deadline it steps with the command answered for that tick if it
-  is in, else it holds the newest command received (never one older than the last applied) and
-  counts the step in ``late_commands`` (``/ftquad/sim_status``, the runner's metrics). Commands
-  and health that piled up while the plant was busy are taken at once and only the newest is
-  kept (:func:`ftquad_msgs_py.take_pending`): a backlog is stale work, and working through it
-  one message per executor wait would delay every later command by its length. Sim time follows
-  the wall clock: a timer callback that comes late (the process was descheduled, a step took
-  longer than T) steps every tick whose deadline has passed (up to ``MAX_CATCH_UP`` per
-  callback), each without a new command (late), instead of letting the run fall behind.
+* paced: a real-time loop on the wall clock. Tick k's odometry goes out when the wall clock
+  reaches tick k (k·T / ``sim.real_time_factor`` after the start) and tick k's step is due at
+  tick k + 1. It is taken with tick k's command as soon as that command is in (on its arrival, or
+  at the due time if it came earlier); without it the plant waits, at most ``MAX_LAG`` (10 ms)
+  behind the wall clock, and then steps with the newest command received (never one older than the
+  last applied), counting the step in ``late_commands`` (``/ftquad/sim_status``, the runner's
+  metrics; ``max_lag`` there is the largest lag of a step). Sim time thus never runs ahead of the
+  wall clock and never falls more than ``MAX_LAG`` (plus a period) behind it for long: a plant
+  that was descheduled or slow steps every overdue tick (up to ``MAX_CATCH_UP`` per callback).
+  Commands and health that piled up while the plant was busy are taken at once and only the
+  newest is kept (:func:`ftquad_msgs_py.take_pending`): a backlog is stale work, and working
+  through it one message per executor wait would delay every later command by its length.
 
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
@@ -48,6 +50,7 @@ import time
 
 import numpy as np
 from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
+from ftquad_msgs_py.trace import tracer
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -74,6 +77,12 @@ WATCHDOG_PERIOD = 0.05  # s of wall time
 #: Paced: at most this many overdue ticks are stepped in one timer callback (the rest at the next
 #: ones), so a stalled process catches up without starving its own subscriptions for long.
 MAX_CATCH_UP = 10
+#: Paced: how far behind the wall clock (s, wall time) a tick may wait for its own command before
+#: the plant steps it with the newest command held (a late command). Sim time then lags the wall
+#: clock by at most this (plus a period: the timer's resolution); the run's largest lag is reported
+#: (``max_lag``, ``/ftquad/sim_status``). 10 ms: five 2 ms ticks, invisible to a live viewer, and
+#: it absorbs a descheduled process on a loaded machine without holding a command.
+MAX_LAG = 0.010
 
 
 class PlantSimulatorNode(Node):
@@ -106,6 +115,7 @@ class PlantSimulatorNode(Node):
         self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
                                  self._on_controller_status, TOPICS["controller_status"].live_qos, raw=True)
 
+        self._trace = tracer("plant_simulator")
         self.tick = 0
         self.state = "waiting"
         self.reason = ""
@@ -117,6 +127,7 @@ class PlantSimulatorNode(Node):
         self._latest_health: np.ndarray | None = None
         self._latest_health_stamp = -1  # paced: stamp of the tick _latest_health applies from, ns
         self.late_commands = 0  # paced: steps taken without the command for their tick (held one instead)
+        self.max_lag = 0.0  # paced: largest lag of a step behind its due time on the wall clock, s
         self._tick_msgs: tuple | None = None  # the current tick's messages, for resending
         self._sent_at = 0.0  # wall time of the last (re)send of the current tick
         self._tick_started = 0.0  # wall time the current tick was first sent
@@ -192,6 +203,7 @@ class PlantSimulatorNode(Node):
     def _on_command(self, msg) -> None:
         if not self.lockstep:
             self._take_commands(msg)
+            self._pace_steps()  # the tick waiting for this command steps now (if its time has come)
             return
         thrusts = self._valid_command(msg)
         if thrusts is None:
@@ -227,6 +239,7 @@ class PlantSimulatorNode(Node):
                 self._bad_message(TOPICS["rotor_cmd"].name, f"stamp {stamp * 1e-9:.9g} s answers no tick sent "
                                                             f"(current tick t = {self.sim_time:.9g} s)")
                 continue
+            self._trace("cmd_in", stamp)
             if stamp >= self._latest_command_stamp:
                 self._latest_command, self._latest_command_stamp = thrusts, stamp
 
@@ -403,9 +416,11 @@ class PlantSimulatorNode(Node):
             log(f"tick {self.tick} (t = {self.sim_time:.6g} s) unanswered "
                 f"(missing {', '.join(self._missing_answers())}); sending it again")
         clock, odom, truth = self._tick_msgs
-        # The odometry is what the peers answer: out before the observers' ground truth.
-        self._pub["clock"].publish(clock)
+        # The odometry is what the peers answer: out first (a peer woken by /clock would take a
+        # second wake-up for it), then /clock and the observers' ground truth.
         self._pub["odom"].publish(odom)
+        self._trace("odom_sent", s)
+        self._pub["clock"].publish(clock)
         self._pub["ground_truth"].publish(truth)
         self._sent_at = time.monotonic()
 
@@ -423,21 +438,36 @@ class PlantSimulatorNode(Node):
                     del store[old]
 
     def _on_pace(self) -> None:
-        """Paced: the deadline of tick k. Step with tick k's command if it is in, else hold the
-        newest; then every further tick whose deadline has passed too (catching up with the wall
-        clock, each of those steps late unless its command is somehow in)."""
+        """Paced: the timer, once per period of wall time."""
+        self._pace_steps()
+
+    def _pace_steps(self) -> None:
+        """Paced: step every tick whose time has come. Tick k's step is due when the wall clock
+        reaches tick k + 1 (sim time never runs ahead of it). It is taken with tick k's command as
+        soon as that command is in; without it the plant waits, at most ``MAX_LAG`` s behind the
+        wall clock, and then steps with the newest command held (counted in ``late_commands``).
+        Called by the timer and by every command's arrival, so a command that comes after its
+        tick's due time but within the lag is applied at once, to its own tick."""
         wall0, tick0 = self._pace_origin
         rate = self.settings.real_time_factor / self.scenario.control_period  # ticks per wall second
-        # (a timer firing a hair before its deadline still counts it: 1 % of a period of slack)
-        due = tick0 + int((time.monotonic() - wall0) * rate + 0.01)
+        now = time.monotonic()
+        # (a call a hair before a due time still counts it: 1 % of a period of slack)
+        due = tick0 + int((now - wall0) * rate + 0.01)  # ticks whose step is due: tick < due
+        overdue = tick0 + int((now - wall0 - MAX_LAG) * rate + 0.01)  # ticks that cannot wait longer
         for _ in range(MAX_CATCH_UP):
             if self.state != "running" or self.tick >= due:
                 return
-            # What arrived before the deadline counts even if the executor has not delivered it
-            # yet (it runs timers before subscriptions within one wait).
+            # What arrived counts even if the executor has not delivered it yet (it runs timers
+            # before subscriptions within one wait).
             self._take_commands()
             self._take_healths()
             late = self._latest_command_stamp != self.stamp(self.tick)
+            if late and self.tick >= overdue:
+                return  # wait for this tick's command (its arrival, or a later timer, steps it)
+            self._trace("late" if late else "deadline", self.stamp(self.tick))
+            lag = time.monotonic() - wall0 - (self.tick + 1 - tick0) / rate
+            if lag > self.max_lag:
+                self.max_lag = lag
             command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
             self._advance(command, self._latest_health, late=late)
 
@@ -506,6 +536,7 @@ class PlantSimulatorNode(Node):
             real_time_factor=self.sim_time / wall if wall > 0 else 0.0,
             lockstep=self.lockstep,
             late_commands=self.late_commands,
+            max_lag=self.max_lag,
         )
         self._pub["sim_status"].publish(cv.record_message(record))
         self._last_status = time.monotonic()

@@ -1,0 +1,125 @@
+"""Figure 7: paced real time, three node processes + recorder + runner (issue 13, goal 1).
+
+``ftquad_run CONFIG --set sim.lockstep=false --set sim.duration=D [--record DIR]`` for
+``config/paper.yaml`` and ``config/midflight_fault.yaml``: the plant's real-time factor, its late
+commands (steps taken without their tick's command: the newest one held), its largest lag behind
+the wall clock, and the path error against the same scenario headless (= lockstep, bit for bit).
+
+With ``--trace`` (default on) the nodes record per-tick timestamps (``FTQUAD_TRACE_DIR``,
+:mod:`ftquad_msgs_py.trace`, CLOCK_MONOTONIC shared by the processes) and the script prints where
+a tick's round trip goes: plant odometry out → follower callback → command out → plant has it,
+against the 2 ms period.
+
+    .venv/bin/python bench/bench_paced.py [--duration 60] [--configs paper midflight_fault] [--no-record]
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from _common import ROOT, command, figure, header, ros_environment
+
+LATE_TARGET = 0.001
+RTF_TARGET = 0.99
+ERROR_RATIO_TARGET = 2.0
+
+
+def round_trip(trace_dir: str) -> list[str]:
+    """Lines: percentiles of each leg of the tick's round trip, µs, from the nodes' traces."""
+    from ftquad_msgs_py.trace import EVENTS
+
+    events: dict[tuple[str, str], dict[int, int]] = {}
+    for path in glob.glob(os.path.join(trace_dir, "*.npy")):
+        rows = np.load(path)
+        node = Path(path).stem.rsplit("_", 1)[0]
+        for name, code in EVENTS.items():
+            sel = rows[rows[:, 0] == code]
+            if len(sel):
+                stamps, first = np.unique(sel[:, 1], return_index=True)
+                events[(node, name)] = dict(zip(stamps.tolist(), sel[first, 2].tolist(), strict=True))
+
+    def get(node: str, name: str) -> dict[int, int]:
+        return events.get((node, name), {})
+
+    plant, follower = "plant_simulator", "path_follower"
+    legs = [
+        ("plant odometry out → follower callback", get(plant, "odom_sent"), get(follower, "odom_in")),
+        ("follower callback → law step starts", get("path_follower", "odom_in"), get("path_follower", "step_start")),
+        ("law step starts → command out", get("path_follower", "step_start"), get("path_follower", "cmd_sent")),
+        ("command out → plant has it", get("path_follower", "cmd_sent"), get("plant_simulator", "cmd_in")),
+        ("whole round trip (odometry out → command in)", get("plant_simulator", "odom_sent"),
+         get("plant_simulator", "cmd_in")),
+    ]
+    lines = []
+    for name, a, b in legs:
+        d = np.array([b[k] - a[k] for k in a if k in b], dtype=float) / 1e3
+        if len(d) == 0:
+            lines.append(f"      {name:48s} (no samples)")
+            continue
+        p = np.percentile(d, [50, 90, 99])
+        lines.append(f"      {name:48s} p50 {p[0]:7.0f}  p90 {p[1]:7.0f}  p99 {p[2]:7.0f} µs  ({len(d)} ticks)")
+    sent = get("plant_simulator", "odom_sent")
+    answered = sum(1 for k in sent if k in get("path_follower", "cmd_sent"))
+    lines.append(f"      states the follower answered: {answered} of {len(sent)} "
+                 f"(the others were stale when it woke: a newer state was waiting)")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=60.0, help="sim time of each run, s")
+    parser.add_argument("--configs", nargs="+", default=["paper", "midflight_fault"])
+    parser.add_argument("--no-record", action="store_true", help="leave the recorder out")
+    parser.add_argument("--no-trace", action="store_true", help="no per-tick timestamps")
+    args = parser.parse_args()
+    ros_environment()
+    from ftquad_control.headless import simulate
+    from ftquad_control.scenario import Scenario
+    from ftquad_control.tools.run_report import result_metrics
+    from ftquad_control.tools.scenario_runner import run_scenario
+
+    header("Figure 7: paced real time (three node processes" + ("" if args.no_record else " + recorder")
+           + " + runner)")
+    for name in args.configs:
+        params = str(ROOT / "config" / f"{name}.yaml")
+        overrides = {"sim.lockstep": False, "sim.duration": args.duration}
+        ref = result_metrics(simulate(Scenario.from_file(params, {"sim.duration": args.duration})))
+        with tempfile.TemporaryDirectory() as tmp:
+            trace = os.path.join(tmp, "trace")
+            if not args.no_trace:
+                os.environ["FTQUAD_TRACE_DIR"] = trace
+            try:
+                run = run_scenario(params, overrides, record=None if args.no_record else os.path.join(tmp, "bag"))
+            finally:
+                os.environ.pop("FTQUAD_TRACE_DIR", None)
+            load = os.getloadavg()[0]
+            m = run.metrics
+            if not run.ok:
+                print(f"  {name}: the run failed: {'; '.join(run.problems)[:400]}")
+                continue
+            late = m["late_command_fraction"]
+            rtf = m["real_time_factor"]
+            key = "transversal_error_max_last_third_m"
+            ratio = m[key] / ref[key] if ref.get(key) else float("nan")
+            opts = f"--duration {args.duration:g} --configs {name}" + (" --no-record" if args.no_record else "")
+            held = "met" if rtf >= RTF_TARGET else "NOT met"
+            figure(f"paced {name}.yaml, late commands", 100 * late, "% of ticks", f"≤ {100 * LATE_TARGET:g} %",
+                   late <= LATE_TARGET, command("bench_paced.py", opts),
+                   note=f"real-time factor {rtf:.4f} (target ≥ {RTF_TARGET}: {held}), "
+                        f"largest lag behind the wall clock {1e3 * m['max_lag_s']:.1f} ms, {m['late_commands']} late "
+                        f"of {int(round(args.duration / 0.002))} ticks; last-third error {m[key]:.3g} m vs headless "
+                        f"{ref[key]:.3g} m ({ratio:.2f}×, target ≤ {ERROR_RATIO_TARGET:g}×); status "
+                        f"{m.get('exit_status')}; load average {load:.1f} at the end")
+            if not args.no_trace:
+                print("    where the round trip goes (per tick, wall time):")
+                for line in round_trip(trace):
+                    print(line)
+
+
+if __name__ == "__main__":
+    main()
