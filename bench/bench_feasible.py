@@ -7,7 +7,8 @@ happens or by the residual diagnoser in the loop. "seed" is the seed's law clipp
 the coning law (δ = 0.5 N) with the motor-lag lead and the priority allocation (laws/allocation.py), flying the
 four-rotor poles after the failure (session 4's controller); "feasible" the same with the faster fault poles
 (controller.fault_*_poles), as config/realistic.yaml ships.
-"Recovered" = completed and ≤ 5 mm from the path at the end; "excursion" = the largest transversal
+"Recovered" = completed and ≤ 5 mm from the path at the end, as the law measures it, and "rec.(true)" the same on
+the true state's distance (they differ only with sensor noise); "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
 
@@ -46,20 +47,40 @@ FEASIBLE = {**PRIORITY, "controller.fault_transversal_poles": [-3.0, -3.5, -4.0,
 LAWS = (("seed (clipped)", SEED), ("coning + prio", PRIORITY), ("feasible", FEASIBLE))
 
 
-def recovered(row: dict) -> bool:
-    """Completed and ≤ 5 mm from the path at the end."""
-    return row["exit_status"] == "completed" and row["transversal_error_final_m"] <= 5e-3
+def recovered(row: dict, error: str = "transversal_error_final_m") -> bool:
+    """Completed and ≤ 5 mm from the path at the end (the law's measured distance, or ``error``)."""
+    return row["exit_status"] == "completed" and row[error] is not None and row[error] <= 5e-3
 
 
-def outcome(report: dict) -> tuple[float, float, float, float, bool]:
-    """(recovered and completed fractions, median and p95 excursion (m), every command within the limits)."""
+def recovered_true(row: dict) -> bool:
+    """Completed and ≤ 5 mm from the path at the end, by the true state's distance (equal without noise)."""
+    return recovered(row, "true_transversal_error_final_m")
+
+
+def outcome(report: dict) -> tuple[float, float, float, float, float, bool]:
+    """(recovered as measured, recovered on the true state and completed fractions, median and p95
+    excursion (m), every command within the limits)."""
     rows = report["per_vehicle"]
     completed = np.mean([r["exit_status"] == "completed" for r in rows])
     recovered_fraction = np.mean([recovered(r) for r in rows])
+    true_fraction = np.mean([recovered_true(r) for r in rows])
     excursion = np.array([r["transversal_error_max_after_fault_m"] for r in rows], dtype=float)
     limits = all(min(r["rotor_thrust_min_N"]) >= 0.0 and max(r["rotor_thrust_max_N"]) <= 30.0 for r in rows)
     median, p95 = float(np.median(excursion)), float(np.quantile(excursion, 0.95))
-    return float(recovered_fraction), float(completed), median, p95, limits
+    return float(recovered_fraction), float(true_fraction), float(completed), median, p95, limits
+
+
+def detection_summary(report: dict) -> str:
+    """The residual diagnoser in the loop: its latency (median, p95, max; s) and its false alarms."""
+    rows = report["per_vehicle"]
+    latency = np.array([r["diagnoser_latency_s"] for r in rows if r["diagnoser_latency_s"] is not None])
+    missed = sum(r["detected_rotor"] == 0 for r in rows)
+    false_alarms = sum(bool(r["false_alarm"]) for r in rows)
+    if latency.size == 0:
+        return f"diagnoser: no detection, {false_alarms} false alarms"
+    median, p95 = 1e3 * np.median(latency), 1e3 * np.quantile(latency, 0.95)
+    return (f"diagnoser latency median {median:.0f} ms, p95 {p95:.0f} ms, max {1e3 * latency.max():.0f} ms; "
+            f"{missed} missed, {false_alarms} false alarms of {len(rows)}")
 
 
 def by_failed_rotor(report: dict, rotor: int) -> str:
@@ -84,20 +105,25 @@ def main() -> None:
     header("Issue 9: the seed's law (clipped) vs the coning law, real rotors")
     params = str(CONFIG_DIR / "realistic.yaml")
     print(f"\n{args.vehicles} vehicles per row; draws {', '.join(DRAWS)}; seed 0\n")
-    columns = f"{'recovered':>9s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
+    columns = f"{'recovered':>9s} {'rec.(true)':>10s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
     print(f"  {'case':36s} {'law':15s} {columns}  recovered M1/M2/M3/M4")
     for name, overrides, rotors in ([] if args.singles_only else CASES):
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
         for law, settings in LAWS:
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
                                batch=64)
-            rate, completed, median, p95, limits = outcome(report)
+            rate, true_rate, completed, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
             by_rotor = "/".join(by_failed_rotor(report, rotor) for rotor in (1, 2, 3, 4))
-            print(f"  {name:36s} {law:15s} {rate:9.1%} {completed:9.1%} {median:10.3g}m {p95:8.3g}m  {within}  "
-                  f"{by_rotor}", flush=True)
+            print(f"  {name:36s} {law:15s} {rate:9.1%} {true_rate:10.1%} {completed:9.1%} {median:10.3g}m "
+                  f"{p95:8.3g}m  {within}  {by_rotor}", flush=True)
+            if settings is FEASIBLE and overrides.get("diagnoser.announce") == "diagnosed":
+                print(f"  {'':36s} {'':15s} {detection_summary(report)}", flush=True)
             if settings is FEASIBLE:
                 figure(f"recovered, {name}", 100 * rate, "%", reproduce=command("bench_feasible.py"))
+                if true_rate != rate:
+                    figure(f"recovered on the true state, {name}", 100 * true_rate, "%",
+                           reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
                             ("realistic.yaml", {**PRIORITY}),

@@ -117,8 +117,9 @@ def test_streamed_metrics_equal_the_metrics_of_the_histories(engine):
         expected = accumulate_history(
             kept.time[rows], kept.distance[rows, i], kept.speed[rows, i], kept.yaw_rate[rows, i],
             kept.rotor_thrust[rows, i], kept.saturated[rows, i], sc.speed.derivatives(kept.arc_length[rows, i])[0],
-            window_from, fault_threshold(int(rotors[i]), float(times[i]) if rotors[i] else None))
-        assert np.array_equal(kept.metrics_accumulator[i], expected), i
+            window_from, fault_threshold(int(rotors[i]), float(times[i]) if rotors[i] else None),
+            kept.true_distance[rows, i])
+        assert np.array_equal(kept.metrics_accumulator[i], expected, equal_nan=True), i
     if engine == "compiled":
         assert [e.label for e in kept.end][:2] == ["diverged", "diverged"] and kept.end[2].label == "completed"
 

@@ -81,6 +81,8 @@ class RunResult:
         yaw_rate: (T, N) ψ̇, rad/s.
         det: (T, N) det D of the active law.
         saturated: (T, N, 4) rotor commands clipped.
+        true_distance: (T, N) the true state's transversal error, m: ``distance`` itself without sensor noise
+            (the law measures the true state), else the true position projected on the path.
         fault_rotor, fault_time, fault_health, switch_time: (N,) the fault timeline (switch_time NaN if
             no switch happened).
         detected_rotor: (N,) int, the rotor the residual diagnoser detected (0: none).
@@ -118,6 +120,7 @@ class RunResult:
     plant_vehicles: list | None = None  # (N,) VehicleParams each vehicle's plant flew (None: scenario.plant_vehicle)
     #: (N, ACC_SIZE) each vehicle's streaming metrics (ftquad_control.tools.metrics), None: from the histories.
     metrics_accumulator: np.ndarray | None = None
+    true_distance: np.ndarray | None = None
 
     def plant_vehicle(self, vehicle: int):
         """The VehicleParams the plant of ``vehicle`` flew (the controller's model is scenario.vehicle)."""
@@ -278,7 +281,9 @@ def simulate(
         "yaw_rate": np.empty(shape),
         "det": np.empty(shape),
         "saturated": np.zeros(shape + (4,), dtype=bool),
+        "true_distance": np.empty(shape),
     }
+    true_lam = np.full(size, np.nan)  # warm start of the true state's projection (sensor noise on)
     end = [RunEnd.COMPLETED] * size
     end_step = np.full(size, -1, dtype=np.int64)
     alive = np.ones(size, dtype=bool)
@@ -325,9 +330,12 @@ def simulate(
         hist["yaw_rate"][row] = cmd.yaw_rate
         hist["det"][row] = cmd.det
         hist["saturated"][row] = cmd.saturated
+        true_distance = cmd.distance if not scenario.noise.enabled else \
+            _true_distance(scenario.path, plant.state[:, 6:9], true_lam)
+        hist["true_distance"][row] = true_distance
         accumulate_period(accumulator, np.flatnonzero(alive), t, cmd.distance, cmd.speed,
                           scenario.speed.derivatives(cmd.arc_length)[0], cmd.yaw_rate, hist["rotor_thrust"][row],
-                          cmd.saturated, window_from, fault_from)
+                          cmd.saturated, window_from, fault_from, true_distance)
         finite = np.all(np.isfinite(plant.state), axis=1)
         diverged = finite & (cmd.distance > scenario.divergence_distance)
         tumbling = finite & (np.max(np.abs(plant.state[:, 3:6]), axis=1) > scenario.max_body_rate)
@@ -362,6 +370,17 @@ def simulate(
         plant_vehicles=None if own_models is None else own_models[0],
         metrics_accumulator=accumulator,
     )
+
+
+def _true_distance(path, position: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """|y − σ(λ*)| (m) of true positions (N, 3), λ* from the warm starts ``lam`` (N,), advanced in place;
+    NaN (and the warm start kept) where a position is not finite."""
+    out = np.full(position.shape[0], np.nan)
+    ok = np.all(np.isfinite(position), axis=1)
+    if np.any(ok):
+        lam[ok] = path.project(position[ok].T, lam[ok])
+        out[ok] = np.linalg.norm(position[ok] - path.sample(lam[ok]), axis=1)
+    return out
 
 
 def _announce(follower: PathFollower, due: np.ndarray, rotors: np.ndarray, t: float, announced: np.ndarray,
@@ -411,7 +430,7 @@ def _simulate_compiled(scenario: Scenario, x0, f_rotor, f_time, f_health, f_dela
     time = np.arange(steps + 1) * scenario.control_period
     if history is None:
         history = dict.fromkeys(("state", "rotor_command", "rotor_thrust", "wrench", "mode", "status", "distance",
-                                 "speed", "arc_length", "lam", "yaw_rate", "det", "saturated"))
+                                 "speed", "arc_length", "lam", "yaw_rate", "det", "saturated", "true_distance"))
     return RunResult(
         time=time[: int(np.max(end_step)) + 1],
         **history,

@@ -15,6 +15,7 @@ ended.
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -31,6 +32,7 @@ from ._numba import jit, kernel
 from .follower_kernel import ALLOCATION_CODES, FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
 from .metrics_kernel import accumulate_period_one, desired_speed
+from .path_kernel import project, sigma_coefficients
 
 __all__ = ["LoopData", "run_loop", "END_CODES"]
 
@@ -79,6 +81,7 @@ class LoopState(NamedTuple):
     plant: np.ndarray  # (N, PLANT_CONSTANTS_SIZE) each vehicle's plant model (ftquad_sim.compiled_plant)
     metrics: np.ndarray  # (N, ACC_SIZE) streaming metrics (ftquad_control.tools.metrics accumulators)
     fault_from: np.ndarray  # (N,) s: periods from here on are after the fault (metrics.fault_threshold)
+    true_lam: np.ndarray  # (N,) warm start of the true state's projection (sensor noise on; NaN: search globally)
 
 
 class History(NamedTuple):
@@ -95,6 +98,7 @@ class History(NamedTuple):
     yaw_rate: np.ndarray
     det: np.ndarray
     saturated: np.ndarray
+    true_distance: np.ndarray  # m: the true state's transversal error (the law's distance without noise)
 
 
 @jit
@@ -113,6 +117,25 @@ def run_chunk(ld, st, hist, k0, k1, noise, first, stride):
     for k in range(k0, k1):
         for i in range(first, st.state.shape[0], stride):
             vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
+
+
+@kernel
+def _true_distance(law, state, true_lam, i, W):
+    """|y − σ(λ*)| at the true position y = state[6:9] (m); λ* from the vehicle's own warm start true_lam[i],
+    which is advanced (a non-finite position leaves it unchanged and gives NaN)."""
+    y = W[L.W_TRUE_POINT]
+    for j in range(3):
+        y[j] = state[6 + j]
+        if not math.isfinite(y[j]):
+            return math.nan
+    lam = project(law, y, true_lam[i], W)
+    true_lam[i] = lam
+    sigma_coefficients(law, lam, np.int64(1), W)
+    acc = 0.0
+    for j in range(3):
+        diff = y[j] - W[L.W_TAPE + law.info[L.SIGMA_OUT + j]][0]
+        acc += diff * diff
+    return math.sqrt(acc)
 
 
 @kernel
@@ -150,6 +173,9 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
             if ld.diagnosed and not flags[ANNOUNCED]:
                 _announce(ld, st, fstate, flags, i, found, t)
     follower_step_one(fd, measured, fstate, rec, status, cmd, W)
+    true_distance = cmd[L.C_DIST]
+    if noise.shape[0] > 0:  # the law measured a noisy state: project the true one too (metrics only)
+        true_distance = _true_distance(fd.law, state, st.true_lam, i, W)
     finite = True
     rate_max = 0.0
     for j in range(12):
@@ -170,11 +196,12 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     hist.lam[r, i] = fstate[L.F_LAM]
     hist.yaw_rate[r, i] = cmd[L.C_YAW_RATE]
     hist.det[r, i] = cmd[L.C_DET]
+    hist.true_distance[r, i] = true_distance
     if flags[ALIVE]:
         desired = ld.speed_constant if ld.speed_constant == ld.speed_constant else \
             desired_speed(fd.law, cmd[L.C_ARC], W)
         accumulate_period_one(st.metrics[i], t, cmd[L.C_DIST], cmd[L.C_SPEED], desired, cmd[L.C_YAW_RATE], thrust,
-                              health, cmd, ld.window_from, st.fault_from[i])
+                              health, cmd, ld.window_from, st.fault_from[i], true_distance)
         code = COMPLETED
         if not finite:
             code = NON_FINITE
@@ -298,6 +325,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         plant=plants,
         metrics=new_accumulator(size),
         fault_from=np.array([fault_threshold(int(r), float(t)) for r, t in zip(fault_rotor, fault_time, strict=True)]),
+        true_lam=np.full(size, np.nan),
     )
     shape = (steps + 1 if keep_history else 2, size)
     hist = History(
@@ -314,6 +342,7 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         yaw_rate=np.empty(shape),
         det=np.empty(shape),
         saturated=np.zeros(shape + (4,), dtype=np.bool_),
+        true_distance=np.empty(shape),
     )
     # The reference draws (N, 12) standard normals per period from default_rng(seed); drawing a
     # chunk's periods at once continues the same stream.

@@ -121,4 +121,5 @@ W_COMMAND = 92  # (4 columns)
 W_FSTATE = 93  # (FSTATE_SIZE columns) one vehicle's follower state (F_*)
 W_WANTED = 94  # (4 columns) the rotor thrusts the law wants, before the allocation
 W_ALLOCATED = 95  # (4 columns) the rotor commands the allocation gives
-W_TAPE = 96  # tape work rows start here (one per tape node)
+W_TRUE_POINT = 96  # (3 columns) the true position the closed loop projects for the true-state metrics
+W_TAPE = 97  # tape work rows start here (one per tape node)

@@ -23,6 +23,8 @@ MAX_ABS_YAW, WINDOW_ROWS, WINDOW_MAX = M.ACC_MAX_ABS_YAW_RATE, M.ACC_WINDOW_ROWS
 WINDOW_SPEED, WINDOW_SQ_ERROR = M.ACC_WINDOW_SPEED_SUM, M.ACC_WINDOW_SQUARED_SPEED_ERROR_SUM
 AFTER_ROWS, AFTER_MAX, SATURATED = M.ACC_AFTER_FAULT_ROWS, M.ACC_AFTER_FAULT_MAX_DISTANCE, M.ACC_SATURATED_COUNT
 THRUST_MIN, THRUST_MAX = M.ACC_THRUST_MIN, M.ACC_THRUST_MAX
+TRUE_LAST, TRUE_WINDOW_MAX, TRUE_AFTER_MAX = (M.ACC_TRUE_LAST_DISTANCE, M.ACC_TRUE_WINDOW_MAX_DISTANCE,
+                                              M.ACC_TRUE_AFTER_FAULT_MAX_DISTANCE)
 
 
 @kernel
@@ -58,25 +60,30 @@ def desired_speed(law, arc, W):
 
 
 @kernel
-def accumulate_period_one(acc, t, distance, speed, desired, yaw_rate, thrust, health, cmd, window_from, fault_from):
-    """Add one period of one vehicle to its accumulator acc (ACC_SIZE,): time t (s), transversal error (m),
+def accumulate_period_one(acc, t, distance, speed, desired, yaw_rate, thrust, health, cmd, window_from, fault_from,
+                          true_distance):
+    """Add one period of one vehicle to its accumulator acc (ACC_SIZE,): time t (s), transversal error and
+    true transversal error (m),
     speed and desired speed (m/s), yaw rate (rad/s), the rotors' thrust before health (4,) and their
     health (4,) (applied thrust = thrust · health, N), the follower's command row ``cmd`` (its saturation
     flags), the window and after-fault thresholds (s)."""
     acc[ROWS] += 1.0
     acc[LAST_TIME] = t
     acc[LAST_DISTANCE] = distance
+    acc[TRUE_LAST] = true_distance
     acc[LAST_YAW] = yaw_rate
     acc[MAX_ABS_YAW] = _maximum(acc[MAX_ABS_YAW], abs(yaw_rate))
     if t >= window_from:
         error = speed - desired
         acc[WINDOW_ROWS] += 1.0
         acc[WINDOW_MAX] = _maximum(acc[WINDOW_MAX], distance)
+        acc[TRUE_WINDOW_MAX] = _maximum(acc[TRUE_WINDOW_MAX], true_distance)
         acc[WINDOW_SPEED] += speed
         acc[WINDOW_SQ_ERROR] += error * error
     if t >= fault_from:
         acc[AFTER_ROWS] += 1.0
         acc[AFTER_MAX] = _maximum(acc[AFTER_MAX], distance)
+        acc[TRUE_AFTER_MAX] = _maximum(acc[TRUE_AFTER_MAX], true_distance)
     for j in range(4):
         applied = thrust[j] * health[j]
         acc[THRUST_MIN + j] = _minimum(acc[THRUST_MIN + j], applied)

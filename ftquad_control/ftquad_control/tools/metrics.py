@@ -17,6 +17,9 @@ METRIC_KEYS = (
     "transversal_error_final_m",
     "transversal_error_max_last_third_m",
     "transversal_error_max_after_fault_m",
+    "true_transversal_error_final_m",
+    "true_transversal_error_max_last_third_m",
+    "true_transversal_error_max_after_fault_m",
     "speed_mean_last_third_mps",
     "speed_error_rms_last_third_mps",
     "yaw_rate_max_abs_radps",
@@ -51,13 +54,17 @@ def _none_if_nan(value: float) -> float | None:
  ACC_AFTER_FAULT_MAX_DISTANCE, ACC_SATURATED_COUNT) = range(12)
 ACC_THRUST_MIN = 12  # 4 rotors
 ACC_THRUST_MAX = 16  # 4 rotors
-ACC_SIZE = 20
+#: The same three distance columns for the true transversal error (the plant's true state against the path;
+#: NaN where the caller has no true state). Without sensor noise it is the law's distance itself.
+ACC_TRUE_LAST_DISTANCE, ACC_TRUE_WINDOW_MAX_DISTANCE, ACC_TRUE_AFTER_FAULT_MAX_DISTANCE = 20, 21, 22
+ACC_SIZE = 23
 
 
 def new_accumulator(size: int) -> np.ndarray:
     """Empty accumulators of ``size`` vehicles, (size, ACC_SIZE): counts and sums 0, maxima −inf, minima +inf."""
     acc = np.zeros((size, ACC_SIZE))
-    for col in (ACC_MAX_ABS_YAW_RATE, ACC_WINDOW_MAX_DISTANCE, ACC_AFTER_FAULT_MAX_DISTANCE):
+    for col in (ACC_MAX_ABS_YAW_RATE, ACC_WINDOW_MAX_DISTANCE, ACC_AFTER_FAULT_MAX_DISTANCE,
+                ACC_TRUE_WINDOW_MAX_DISTANCE, ACC_TRUE_AFTER_FAULT_MAX_DISTANCE):
         acc[:, col] = -np.inf
     acc[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.inf
     acc[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = -np.inf
@@ -87,10 +94,13 @@ def _sequential_sum(values: np.ndarray) -> float:
 
 def accumulate_history(time: np.ndarray, distance: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray,
                        rotor_thrust: np.ndarray, saturated: np.ndarray, desired_speed: np.ndarray,
-                       window_from: float, fault_from: float) -> np.ndarray:
+                       window_from: float, fault_from: float, true_distance: np.ndarray | None = None) -> np.ndarray:
     """One vehicle's accumulator (ACC_SIZE,) from its histories, (T,) and (T, 4) arrays; ``window_from`` and
-    ``fault_from`` (s) from :func:`window_threshold` and :func:`fault_threshold`."""
+    ``fault_from`` (s) from :func:`window_threshold` and :func:`fault_threshold`; ``true_distance`` (T,) the
+    true transversal error, m (None: unknown, the ``true_*`` metrics are None)."""
     acc = new_accumulator(1)[0]
+    true_distance = np.full(len(time), np.nan) if true_distance is None else np.asarray(true_distance, dtype=float)
+    acc[ACC_TRUE_LAST_DISTANCE] = true_distance[-1]
     acc[ACC_ROWS] = len(time)
     acc[ACC_LAST_TIME] = time[-1]
     acc[ACC_LAST_DISTANCE] = distance[-1]
@@ -101,12 +111,14 @@ def accumulate_history(time: np.ndarray, distance: np.ndarray, speed: np.ndarray
         error = speed[window] - desired_speed[window]
         acc[ACC_WINDOW_ROWS] = np.count_nonzero(window)
         acc[ACC_WINDOW_MAX_DISTANCE] = np.max(distance[window])
+        acc[ACC_TRUE_WINDOW_MAX_DISTANCE] = np.max(true_distance[window])
         acc[ACC_WINDOW_SPEED_SUM] = _sequential_sum(speed[window])
         acc[ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] = _sequential_sum(error * error)
     after = time >= fault_from
     if np.any(after):
         acc[ACC_AFTER_FAULT_ROWS] = np.count_nonzero(after)
         acc[ACC_AFTER_FAULT_MAX_DISTANCE] = np.max(distance[after])
+        acc[ACC_TRUE_AFTER_FAULT_MAX_DISTANCE] = np.max(true_distance[after])
     acc[ACC_SATURATED_COUNT] = np.count_nonzero(saturated)
     acc[ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.min(rotor_thrust, axis=0)
     acc[ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = np.max(rotor_thrust, axis=0)
@@ -115,10 +127,12 @@ def accumulate_history(time: np.ndarray, distance: np.ndarray, speed: np.ndarray
 
 def accumulate_period(acc: np.ndarray, vehicles: np.ndarray, t: float, distance: np.ndarray, speed: np.ndarray,
                       desired_speed: np.ndarray, yaw_rate: np.ndarray, rotor_thrust: np.ndarray,
-                      saturated: np.ndarray, window_from: float, fault_from: np.ndarray) -> None:
+                      saturated: np.ndarray, window_from: float, fault_from: np.ndarray,
+                      true_distance: np.ndarray) -> None:
     """Add one period at time t (s) to the accumulators of the vehicles ``vehicles`` (indices), in place.
 
-    acc: (N, ACC_SIZE); distance (m), speed, desired_speed (m/s), yaw_rate (rad/s): (N,); rotor_thrust
+    acc: (N, ACC_SIZE); distance and true_distance (m; the law's and the true transversal error), speed,
+    desired_speed (m/s), yaw_rate (rad/s): (N,); rotor_thrust
     (N, 4) applied thrusts, N; saturated (N, 4) bool; fault_from (N,) s (:func:`fault_threshold`). The
     operations per vehicle are those of the compiled kernel (ftquad_control.compiled.metrics_kernel).
     """
@@ -126,7 +140,9 @@ def accumulate_period(acc: np.ndarray, vehicles: np.ndarray, t: float, distance:
         return
     a = acc[vehicles]
     d, s, y = distance[vehicles], speed[vehicles], yaw_rate[vehicles]
+    dt = true_distance[vehicles]
     a[:, ACC_ROWS] += 1.0
+    a[:, ACC_TRUE_LAST_DISTANCE] = dt
     a[:, ACC_LAST_TIME] = t
     a[:, ACC_LAST_DISTANCE] = d
     a[:, ACC_LAST_YAW_RATE] = y
@@ -135,11 +151,13 @@ def accumulate_period(acc: np.ndarray, vehicles: np.ndarray, t: float, distance:
         error = s - desired_speed[vehicles]
         a[:, ACC_WINDOW_ROWS] += 1.0
         a[:, ACC_WINDOW_MAX_DISTANCE] = np.maximum(a[:, ACC_WINDOW_MAX_DISTANCE], d)
+        a[:, ACC_TRUE_WINDOW_MAX_DISTANCE] = np.maximum(a[:, ACC_TRUE_WINDOW_MAX_DISTANCE], dt)
         a[:, ACC_WINDOW_SPEED_SUM] += s
         a[:, ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] += error * error
     after = t >= fault_from[vehicles]
     a[after, ACC_AFTER_FAULT_ROWS] += 1.0
     a[after, ACC_AFTER_FAULT_MAX_DISTANCE] = np.maximum(a[after, ACC_AFTER_FAULT_MAX_DISTANCE], d[after])
+    a[after, ACC_TRUE_AFTER_FAULT_MAX_DISTANCE] = np.maximum(a[after, ACC_TRUE_AFTER_FAULT_MAX_DISTANCE], dt[after])
     thrust = rotor_thrust[vehicles]
     a[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4] = np.minimum(a[:, ACC_THRUST_MIN:ACC_THRUST_MIN + 4], thrust)
     a[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4] = np.maximum(a[:, ACC_THRUST_MAX:ACC_THRUST_MAX + 4], thrust)
@@ -164,17 +182,19 @@ def run_metrics(
     detection_time: float | None = None,
     false_alarm: bool | None = None,
     scheduled_duration: float | None = None,
+    true_distance: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Metrics of one vehicle's run from its histories (all (T,) or (T, 4) arrays, time from 0 s).
 
     ``scheduled_duration`` (s): the run's scheduled length from ``time[0]``, whose last third is the window
     of the ``*_last_third`` metrics; None: the run's own length (the same for a completed run).
+    ``true_distance`` (T,): the true transversal error, m (None: unknown).
     See :func:`metrics_from_accumulator` for the metrics.
     """
     start = float(time[0])
     end = float(time[-1]) if scheduled_duration is None else start + float(scheduled_duration)
     acc = accumulate_history(time, distance, speed, yaw_rate, rotor_thrust, saturated, desired_speed,
-                             window_threshold(end, start), fault_threshold(fault_rotor, fault_time))
+                             window_threshold(end, start), fault_threshold(fault_rotor, fault_time), true_distance)
     return metrics_from_accumulator(acc, exit_status, fault_rotor, fault_time, switch_time, expected_yaw_rate,
                                     detected_rotor, detection_time, false_alarm)
 
@@ -196,7 +216,9 @@ def metrics_from_accumulator(
     final third of the run's *scheduled* duration (the same window for every vehicle of a sweep); a
     run that ended before it has no last-third metrics (None). Speed error is against the desired
     speed at the same samples. ``transversal_error_max_after_fault_m`` is the largest transversal
-    error from the fault time on (the post-failure excursion; None without a fault).
+    error from the fault time on (the post-failure excursion; None without a fault). The ``transversal_error_*``
+    metrics are the law's distance, at the state it measured; the ``true_transversal_error_*`` ones are the
+    distance of the true state (equal without sensor noise; None where the true state is unknown).
     ``detection_latency_s`` is the time from the fault to the switch of law (s; what the controller
     experienced, whatever announced the fault); ``diagnoser_latency_s`` the time from the fault to
     the residual diagnoser's detection (s; None when nothing was detected or the detection was a
@@ -213,6 +235,11 @@ def metrics_from_accumulator(
         "transversal_error_max_last_third_m": float(acc[ACC_WINDOW_MAX_DISTANCE]) if in_window else None,
         "transversal_error_max_after_fault_m":
             float(acc[ACC_AFTER_FAULT_MAX_DISTANCE]) if acc[ACC_AFTER_FAULT_ROWS] > 0 else None,
+        "true_transversal_error_final_m": _none_if_nan(acc[ACC_TRUE_LAST_DISTANCE]),
+        "true_transversal_error_max_last_third_m":
+            _none_if_nan(acc[ACC_TRUE_WINDOW_MAX_DISTANCE]) if in_window else None,
+        "true_transversal_error_max_after_fault_m":
+            _none_if_nan(acc[ACC_TRUE_AFTER_FAULT_MAX_DISTANCE]) if acc[ACC_AFTER_FAULT_ROWS] > 0 else None,
         "speed_mean_last_third_mps": float(acc[ACC_WINDOW_SPEED_SUM] / window_rows) if in_window else None,
         "speed_error_rms_last_third_mps":
             float(math.sqrt(acc[ACC_WINDOW_SQUARED_SPEED_ERROR_SUM] / window_rows)) if in_window else None,

@@ -51,6 +51,7 @@ def result_metrics(result: RunResult, vehicle: int = 0) -> dict[str, Any]:
         saturated=result.saturated[rows, i],
         desired_speed=desired,
         scheduled_duration=float(result.time[-1]),
+        true_distance=None if result.true_distance is None else result.true_distance[rows, i],
         **events,
     )
 

@@ -719,6 +719,15 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         if f.name not in histories:
             histories[f.name] = np.full((len(time_), 1), np.nan)
     result = RunResult(**{k: v for k, v in histories.items() if k in {f.name for f in dataclasses.fields(RunResult)}})
+    result.true_distance = result.distance.copy()
+    if scenario.noise.enabled:  # the follower measured a noisy state: the ground truth's own distance
+        truth = result.state[:, 0, 6:9]
+        ok = np.all(np.isfinite(truth), axis=1)
+        true_distance = np.full(len(truth), np.nan)
+        if np.any(ok):
+            lam = scenario.path.project(truth[ok].T, result.lam[ok, 0])
+            true_distance[ok] = np.linalg.norm(truth[ok] - scenario.path.sample(lam), axis=1)
+        result.true_distance = true_distance[:, None]
     desired = scenario.speed.derivatives(result.arc_length[:, 0])[0]
     metrics = run_metrics(
         time=result.time,
@@ -736,6 +745,7 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
         detected_rotor=int(result.detected_rotor[0]),
         detection_time=float(result.detection_time[0]),
         false_alarm=bool(result.false_alarm[0]),
+        true_distance=result.true_distance[:, 0],
     )
     metrics["ros_unanswered_ticks"] = unanswered
     if fs is not None:
