@@ -8,8 +8,9 @@
    detects and isolates it from odometry and rotor commands, the controller switches.
 4. Baseline (headless): the same failure with the nominal law kept in charge.
 5. Real rotors (headless): ``config/paper_limited.yaml`` (thrust in [0, 30] N) and
-   ``config/realistic.yaml`` (30 ms motor lag) with the residual diagnoser announcing the failure,
-   both flown by the coning law (docs/feasible_control.md); rotor thrust plots with the limits drawn.
+   ``config/realistic.yaml`` (30 ms motor lag, the failure announced 50 ms late), then the same with the
+   residual diagnoser announcing it, all flown by the feasible controller (docs/feasible_control.md);
+   rotor thrust plots with the limits drawn.
 
 ``--headless`` runs the scenarios without ROS instead (seconds instead of minutes).
 """
@@ -59,19 +60,21 @@ def main(argv: list[str] | None = None) -> int:
     _run(["ftquad_control.tools.headless_cli", midflight, "--set", "controller.law=nominal_only",
           "--set", "sim.duration=13", "--set", "scenario.name=baseline_nominal_only",
           "--out", "runs/baseline_nominal_only", "--json", "runs/baseline_nominal_only/metrics.json"])
-    print("\nReal rotors: the coning law on the paper's scenario with thrust in [0, 30] N, then the mid-flight")
-    print("fault with 30 ms motor lag, announced by the residual diagnoser.")
+    print("\nReal rotors: the feasible controller on the paper's scenario with thrust in [0, 30] N, then the")
+    print("mid-flight fault with 30 ms motor lag, announced 50 ms late, then announced by the residual diagnoser.")
     codes.append(_run(["ftquad_control.tools.headless_cli", str(CONFIG_DIR / "paper_limited.yaml"), "--out",
                        "runs/paper_limited", "--json", "runs/paper_limited/metrics.json", *short]))
+    codes.append(_run(["ftquad_control.tools.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--out",
+                       "runs/realistic", "--json", "runs/realistic/metrics.json", *short]))
     codes.append(_run(["ftquad_control.tools.headless_cli", str(CONFIG_DIR / "realistic.yaml"), "--set",
-                       "diagnoser.announce=diagnosed", "--out", "runs/realistic", "--json",
-                       "runs/realistic/metrics.json", *short]))
+                       "diagnoser.announce=diagnosed", "--set", "scenario.name=realistic_diagnosed", "--out",
+                       "runs/realistic_diagnosed", "--json", "runs/realistic_diagnosed/metrics.json", *short]))
     failed = sum(1 for c in codes if c != 0)
     if failed:
         print(f"\n{failed} step(s) failed", file=sys.stderr)
         return 1
     print("\nfigures and metrics: runs/paper/, runs/diagnosed_fault/, runs/baseline_nominal_only/, runs/paper_limited/,"
-          " runs/realistic/")
+          " runs/realistic/, runs/realistic_diagnosed/")
     return 0
 
 
