@@ -88,7 +88,11 @@ def main() -> None:
     for name in args.configs:
         params = str(ROOT / "config" / f"{name}.yaml")
         overrides = {"sim.lockstep": False, "sim.duration": args.duration}
-        ref = result_metrics(simulate(Scenario.from_file(params, {"sim.duration": args.duration})))
+        try:
+            ref = result_metrics(simulate(Scenario.from_file(params, {"sim.duration": args.duration})))
+        except Exception as exc:  # noqa: BLE001 - the figure stands without the comparison
+            print(f"  (headless reference unavailable: {type(exc).__name__}: {str(exc)[:120]})")
+            ref = {}
         with tempfile.TemporaryDirectory() as tmp:
             trace = os.path.join(tmp, "trace")
             if not args.no_trace:
@@ -106,6 +110,7 @@ def main() -> None:
             rtf = m["real_time_factor"]
             key = "transversal_error_max_last_third_m"
             ratio = m[key] / ref[key] if ref.get(key) else float("nan")
+            ref_text = f"{ref[key]:.3g} m" if ref.get(key) else "n/a"
             opts = f"--duration {args.duration:g} --configs {name}" + (" --no-record" if args.no_record else "")
             held = "met" if rtf >= RTF_TARGET else "NOT met"
             figure(f"paced {name}.yaml, late commands", 100 * late, "% of ticks", f"≤ {100 * LATE_TARGET:g} %",
@@ -113,7 +118,7 @@ def main() -> None:
                    note=f"real-time factor {rtf:.4f} (target ≥ {RTF_TARGET}: {held}), "
                         f"largest lag behind the wall clock {1e3 * m['max_lag_s']:.1f} ms, {m['late_commands']} late "
                         f"of {int(round(args.duration / 0.002))} ticks; last-third error {m[key]:.3g} m vs headless "
-                        f"{ref[key]:.3g} m ({ratio:.2f}×, target ≤ {ERROR_RATIO_TARGET:g}×); status "
+                        f"{ref_text} ({ratio:.2f}×, target ≤ {ERROR_RATIO_TARGET:g}×); status "
                         f"{m.get('exit_status')}; load average {load:.1f} at the end")
             if not args.no_trace:
                 print("    where the round trip goes (per tick, wall time):")

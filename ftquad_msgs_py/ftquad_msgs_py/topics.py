@@ -171,7 +171,8 @@ class TopicSpec:
 
 
 _TOPIC_LIST = (
-    TopicSpec("clock", "/clock", "rosgraph_msgs/msg/Clock", "clock", "every control tick",
+    TopicSpec("clock", "/clock", "rosgraph_msgs/msg/Clock", "clock",
+              "every control tick (right after the tick's odometry)",
               "—", "sim time, s", "plant_simulator", "every use_sim_time node"),
     TopicSpec("odom", "/ftquad/odom", "nav_msgs/msg/Odometry", "stream", "every control tick",
               f"{WORLD_FRAME} → {BODY_FRAME}",
@@ -194,11 +195,14 @@ _TOPIC_LIST = (
               "force = (0, 0, −τf) N (thrust along −z_body); torque = (τp, τq, τr) N·m",
               "path_follower", "users"),
     TopicSpec("rotor_health", "/ftquad/rotor_health", "diagnostic_msgs/msg/DiagnosticArray", "stream",
-              "every control tick (stamp = the tick it applies from)", "—",
+              "lockstep: every control tick (stamp = the tick it applies from); paced: on every change "
+              "and at least every 25 ticks (an event: the paced plant takes the newest)", "—",
               "values m1..m4 = injected health in [0, 1] (1 healthy, 0 total loss); simulation truth",
               "fault_manager", "plant_simulator"),
     TopicSpec("diagnosis", "/ftquad/diagnosis", "diagnostic_msgs/msg/DiagnosticArray", "stream",
-              "every control tick", "—",
+              "lockstep: every control tick (before the health); paced: when the announced rotor or time, "
+              "the best rotor or the persistence changes, and at least every 25 ticks (an event: the paced "
+              "follower takes the newest)", "—",
               "announced_rotor (0 none), announced_time s, residual evidence: best_rotor, loss_estimate, "
               "match, significance; only what the vehicle can know",
               "fault_manager", "path_follower"),
@@ -218,7 +222,8 @@ _TOPIC_LIST = (
     TopicSpec("sim_status", "/ftquad/sim_status", "diagnostic_msgs/msg/DiagnosticArray", "latched",
               "at start, every ~1 s of wall time, at the end", "—",
               "state (waiting/running/ended), end reason, tick, sim_time s, real_time_factor, late_commands "
-              "(paced: steps taken without their tick's command, the last one held)",
+              "(paced: steps taken without their tick's command, the last one held), max_lag s (paced: the "
+              "largest lag of a step behind the wall clock; absent in older bags, read as 0)",
               "plant_simulator", "scenario runner, path_follower (run end), users"),
 )
 
