@@ -12,8 +12,12 @@ per-tick diagnosis rules from then on.
 
 In lockstep (``sim.lockstep`` and ``lockstep.wait_for_fault_manager``) the state of tick k is
 answered once the diagnosis of tick k has arrived, so the switch happens at the same tick as in
-the headless runner. A repeated state stamp (the plant resending a tick) is answered from the
-cache, never stepped twice.
+the headless runner. While that diagnosis is on its way the follower already steps the law on
+the state with the law in force (in parallel with the fault manager, off the tick's critical
+path) and keeps its state from before the step; when the diagnosis keeps the law (every tick but a
+switch) its arrival only has the command sent, otherwise the step is undone and taken again with
+the announced law: the same command bit for bit. A repeated state stamp (the plant resending a
+tick) is answered from the cache, never stepped twice.
 
 Paced (``sim.lockstep: false``) it is a real-time consumer: the states (and diagnoses) that piled
 up while a step ran are taken at once and only the newest is answered, the older ones are stale
@@ -113,6 +117,9 @@ class PathFollowerNode(Node):
         self._yaw_reference = float(sc.initial_state[2])
         self._pending: dict[int, np.ndarray] = {}  # stamp → state of the odometry (checked, finite)
         self._diagnoses: dict[int, DiagnosisRecord] = {}
+        # lockstep: (stamp, law mode, command, step time, follower arrays before) of a step taken
+        # while the tick's diagnosis was on its way (_speculate)
+        self._speculation: tuple | None = None
         self._latest_diagnosis: DiagnosisRecord | None = None
         self._last_stamp = -1
         self._cache: tuple | None = None
@@ -371,12 +378,57 @@ class PathFollowerNode(Node):
             stamp = min(self._pending)
             diagnosis = self._diagnoses.get(stamp)
             if diagnosis is None:
-                return  # wait for the fault manager's word on this tick
+                # Wait for the fault manager's word on this tick, stepping the law meanwhile.
+                if self._speculation is not None and self._speculation[0] != stamp:
+                    self._roll_back()
+                if self._speculation is None and self.steps > 0:
+                    self._speculate(stamp, self._pending[stamp])
+                return
             state = self._pending.pop(stamp)
-            self._step(stamp, state, diagnosis)
+            self._step(stamp, state, diagnosis, self._take_speculation(stamp, diagnosis))
             # Done with, or (received before the first state) ahead of any state the plant can send.
             for old in [k for k in self._diagnoses if k <= stamp or k > stamp + self._period_ns]:
                 del self._diagnoses[old]
+
+    def _would_switch(self, diagnosis: DiagnosisRecord | None) -> bool:
+        """Whether _apply_announcement would change the law for this diagnosis."""
+        if diagnosis is None or not self.scenario.law == "fault_tolerant" and diagnosis.announced_rotor:
+            return False
+        return diagnosis.announced_rotor != int(self.follower.mode[0])
+
+    def _speculate(self, stamp: int, state: np.ndarray) -> None:
+        """Lockstep, while tick k's diagnosis is on its way: step the law on tick k's state with the
+        current law now, in parallel with the fault manager, keeping the follower's state from
+        before the step. The diagnosis almost always keeps the law (it changes at a switch only):
+        then its arrival only has the command sent (:meth:`_take_speculation`); otherwise the state
+        is rolled back and the tick stepped again with the announced law, so the command is the
+        same bit for bit either way."""
+        f = self.follower
+        snapshot = {name: value.copy() for name, value in vars(f).items() if isinstance(value, np.ndarray)}
+        mode = int(f.mode[0])
+        self._trace("step_start", stamp)
+        start = time.perf_counter()
+        cmd = f.step(state[None, :])
+        self._speculation = (stamp, mode, cmd, time.perf_counter() - start, snapshot)
+
+    def _roll_back(self) -> None:
+        """Undo a speculative step (the follower's arrays as they were before it)."""
+        spec, self._speculation = self._speculation, None
+        if spec is not None:
+            for name, value in spec[4].items():
+                setattr(self.follower, name, value)
+
+    def _take_speculation(self, stamp: int, diagnosis: DiagnosisRecord | None):
+        """(command, step time) of the speculative step of ``stamp`` if ``diagnosis`` keeps its law;
+        else None, the step undone."""
+        spec = self._speculation
+        if spec is None:
+            return None
+        if spec[0] == stamp and spec[1] == int(self.follower.mode[0]) and not self._would_switch(diagnosis):
+            self._speculation = None
+            return spec[2], spec[3]
+        self._roll_back()
+        return None
 
     def _apply_announcement(self, diagnosis: DiagnosisRecord | None, stamp: int) -> None:
         if diagnosis is None or not self.scenario.law == "fault_tolerant" and diagnosis.announced_rotor:
@@ -388,19 +440,24 @@ class PathFollowerNode(Node):
             what = f"three-rotor law for failed M{rotor}" if rotor else "nominal law (recovery announced)"
             self.get_logger().warning(f"switching to the {what} at t = {stamp * 1e-9:.6g} s")
 
-    def _step(self, stamp: int, state: np.ndarray, diagnosis: DiagnosisRecord | None) -> None:
-        """Step the follower on ``state`` (decoded and checked finite by _receive_odom)."""
+    def _step(self, stamp: int, state: np.ndarray, diagnosis: DiagnosisRecord | None, precomputed=None) -> None:
+        """Step the follower on ``state`` (decoded and checked finite by _receive_odom);
+        ``precomputed``: (command, step time) of a speculative step of this very state and law."""
         self._last_stamp = stamp
         if self._fault_status_sub is not None:
             self.destroy_subscription(self._fault_status_sub)
             self._fault_status_sub = None
-        self._apply_announcement(diagnosis, stamp)
-        self._trace("step_start", stamp)
-        start = time.perf_counter()
-        if self.paced:
-            self._catch_up(stamp)
-        cmd = self.follower.step(state[None, :])
-        self.step_time += time.perf_counter() - start
+        if precomputed is not None:
+            cmd, elapsed = precomputed
+            self.step_time += elapsed
+        else:
+            self._apply_announcement(diagnosis, stamp)
+            self._trace("step_start", stamp)
+            start = time.perf_counter()
+            if self.paced:
+                self._catch_up(stamp)
+            cmd = self.follower.step(state[None, :])
+            self.step_time += time.perf_counter() - start
         self.steps += 1
         self._stepped_stamp = stamp
         self._last_u_d = np.array(cmd.inputs[:, 0], dtype=float)
