@@ -102,18 +102,30 @@ class History(NamedTuple):
 
 
 @jit
-def run_chunk(ld, st, hist, k0, k1, noise, first, stride):
+def run_chunk(ld, st, hist, k0, k1, noise, first, stride, vehicle_major):
     """Control periods k0 ≤ k < k1 for vehicles first, first + stride, ...; noise (k1 − k0, N, 12),
     or (0, N, 12) for none.
 
-    Period-major: every vehicle advances one period before the next, so the history rows of a
-    period are written together (vehicle-major writes jump N rows per period: 2x slower at N = 256).
+    Period-major (with histories): every vehicle advances one period before the next, so the history
+    rows of a period are written together (vehicle-major writes jump N rows per period: 2x slower at
+    N = 256). Vehicle-major (``vehicle_major``, without histories: each vehicle reads and writes only
+    its own state and its own column of the two-row ring): one vehicle flies the chunk's periods
+    before the next, so its state (~2 kB with the diagnoser's window) stays in the L1 cache instead of
+    being reloaded after the other vehicles' periods. Vehicles are independent, so the order changes
+    no result.
     """
     W = new_scratch(ld.follower.law)
     pws = new_plant_scratch()
     rec = np.zeros(L.RECORD_SIZE)
     status = np.zeros(2, dtype=np.int64)
     cmd = np.zeros(L.COMMAND_SIZE)
+    if vehicle_major:
+        for i in range(first, st.state.shape[0], stride):
+            for k in range(k0, k1):
+                if not ld.keep_history and st.flags[i, ALIVE] == 0 and k > st.flags[i, END_STEP]:
+                    break  # its run has ended (vehicle_period returns at once from here on)
+                vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
+        return
     for k in range(k0, k1):
         for i in range(first, st.state.shape[0], stride):
             vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
@@ -185,18 +197,22 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
         rate_max = max(rate_max, abs(state[j]))
     for j in range(4):
         hist.rotor_command[r, i, j] = cmd[L.C_ROTORS + j]
-        hist.rotor_thrust[r, i, j] = thrust[j] * health[j]
-        hist.wrench[r, i, j] = cmd[L.C_WRENCH + j]
-        hist.saturated[r, i, j] = cmd[L.C_SATURATED + j] != 0.0
-    hist.mode[r, i] = int(fstate[L.F_MODE])
-    hist.status[r, i] = status[L.ST_STATUS]
-    hist.distance[r, i] = cmd[L.C_DIST]
-    hist.speed[r, i] = cmd[L.C_SPEED]
-    hist.arc_length[r, i] = cmd[L.C_ARC]
-    hist.lam[r, i] = fstate[L.F_LAM]
-    hist.yaw_rate[r, i] = cmd[L.C_YAW_RATE]
-    hist.det[r, i] = cmd[L.C_DET]
-    hist.true_distance[r, i] = true_distance
+    # Without histories the ring's state (the frozen state of an ended vehicle) and rotor command (the
+    # diagnoser's previous command) are read back; nothing reads the other records.
+    if ld.keep_history:
+        for j in range(4):
+            hist.rotor_thrust[r, i, j] = thrust[j] * health[j]
+            hist.wrench[r, i, j] = cmd[L.C_WRENCH + j]
+            hist.saturated[r, i, j] = cmd[L.C_SATURATED + j] != 0.0
+        hist.mode[r, i] = int(fstate[L.F_MODE])
+        hist.status[r, i] = status[L.ST_STATUS]
+        hist.distance[r, i] = cmd[L.C_DIST]
+        hist.speed[r, i] = cmd[L.C_SPEED]
+        hist.arc_length[r, i] = cmd[L.C_ARC]
+        hist.lam[r, i] = fstate[L.F_LAM]
+        hist.yaw_rate[r, i] = cmd[L.C_YAW_RATE]
+        hist.det[r, i] = cmd[L.C_DET]
+        hist.true_distance[r, i] = true_distance
     if flags[ALIVE]:
         desired = ld.speed_constant if ld.speed_constant == ld.speed_constant else \
             desired_speed(fd.law, cmd[L.C_ARC], W)
@@ -280,7 +296,7 @@ def _cores() -> int:
 
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
              threads: int | None = None, diagnosed: bool = False, diagnoser=None, plants: np.ndarray | None = None,
-             keep_history: bool = True, noise_seeds: np.ndarray | None = None):
+             keep_history: bool = True, noise_seeds: np.ndarray | None = None, vehicle_major: bool | None = None):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
     detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool,
     end_step (N,): each vehicle's last period).
@@ -294,6 +310,8 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         noise.seed); None: one stream for the batch from noise.seed.
     keep_history: False: no per-period history (a two-row ring), the history dict is None; the streaming
         metrics (the returned accumulators, (N, ACC_SIZE)) are computed either way.
+    vehicle_major: the order of a chunk's work (run_chunk); None: vehicle-major without histories,
+        period-major with them (the benchmark measures both; every order gives the same results).
     Returns (history, switch_time, end codes, detection, end_step, accumulators).
     """
     size = x0.shape[0]
@@ -352,13 +370,15 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     no_noise = np.zeros((0, size, 12))
     last = steps
     threads = max(1, min(size, _cores() if threads is None else int(threads)))
+    vehicle_major = (not keep_history) if vehicle_major is None else bool(vehicle_major)
     with ThreadPoolExecutor(max_workers=threads) as pool:
         for k0 in range(0, steps + 1, CHUNK):
             k1 = min(k0 + CHUNK, steps + 1)
             noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
             if own_rngs is not None:  # vehicle i's periods from its own stream, as its one-vehicle run draws them
                 noise = np.ascontiguousarray(np.stack([g.standard_normal((k1 - k0, 12)) for g in own_rngs], axis=1))
-            jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, first, threads) for first in range(threads)]
+            jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, first, threads,
+                                vehicle_major) for first in range(threads)]
             for job in jobs:
                 job.result()
             if not np.any(flags[:, ALIVE]):
