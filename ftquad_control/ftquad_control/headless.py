@@ -41,7 +41,7 @@ from ftquad_control.tools.metrics import accumulate_period, fault_threshold, new
 from .compiled import EngineError, resolve_engine
 from .scenario import Scenario, per_vehicle_plant_models
 
-__all__ = ["RunEnd", "RunResult", "simulate", "build_follower", "announce_mode", "diagnoser_params",
+__all__ = ["RunEnd", "RunResult", "simulate", "true_distance", "build_follower", "announce_mode", "diagnoser_params",
            "ANNOUNCE_MODES"]
 
 #: ``diagnoser.announce`` values: who tells the controller which rotor failed.
@@ -330,12 +330,12 @@ def simulate(
         hist["yaw_rate"][row] = cmd.yaw_rate
         hist["det"][row] = cmd.det
         hist["saturated"][row] = cmd.saturated
-        true_distance = cmd.distance if not scenario.noise.enabled else \
-            _true_distance(scenario.path, plant.state[:, 6:9], true_lam)
-        hist["true_distance"][row] = true_distance
+        distance_true = cmd.distance if not scenario.noise.enabled else \
+            true_distance(scenario.path, plant.state[:, 6:9], true_lam)
+        hist["true_distance"][row] = distance_true
         accumulate_period(accumulator, np.flatnonzero(alive), t, cmd.distance, cmd.speed,
                           scenario.speed.derivatives(cmd.arc_length)[0], cmd.yaw_rate, hist["rotor_thrust"][row],
-                          cmd.saturated, window_from, fault_from, true_distance)
+                          cmd.saturated, window_from, fault_from, distance_true)
         finite = np.all(np.isfinite(plant.state), axis=1)
         diverged = finite & (cmd.distance > scenario.divergence_distance)
         tumbling = finite & (np.max(np.abs(plant.state[:, 3:6]), axis=1) > scenario.max_body_rate)
@@ -372,7 +372,7 @@ def simulate(
     )
 
 
-def _true_distance(path, position: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def true_distance(path, position: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """|y − σ(λ*)| (m) of true positions (N, 3), λ* from the warm starts ``lam`` (N,), advanced in place;
     NaN (and the warm start kept) where a position is not finite."""
     out = np.full(position.shape[0], np.nan)

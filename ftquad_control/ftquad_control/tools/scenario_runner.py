@@ -46,7 +46,7 @@ import numpy as np
 from ftquad_msgs_py.bag.writer import BagWriterError
 from ftquad_msgs_py.param_schema import RosParameterError
 
-from ftquad_control.headless import RunEnd, RunResult
+from ftquad_control.headless import RunEnd, RunResult, true_distance
 from ftquad_control.scenario import CONFIG_DIR, ScenarioError, effective_params_text, load_params_file, validate
 
 from .cli_common import fail, parse_overrides
@@ -721,13 +721,7 @@ def _assemble(collector, scenario, validated, exit_status: str, period_ns: int):
     result = RunResult(**{k: v for k, v in histories.items() if k in {f.name for f in dataclasses.fields(RunResult)}})
     result.true_distance = result.distance.copy()
     if scenario.noise.enabled:  # the follower measured a noisy state: the ground truth's own distance
-        truth = result.state[:, 0, 6:9]
-        ok = np.all(np.isfinite(truth), axis=1)
-        true_distance = np.full(len(truth), np.nan)
-        if np.any(ok):
-            lam = scenario.path.project(truth[ok].T, result.lam[ok, 0])
-            true_distance[ok] = np.linalg.norm(truth[ok] - scenario.path.sample(lam), axis=1)
-        result.true_distance = true_distance[:, None]
+        result.true_distance = true_distance(scenario.path, result.state[:, 0, 6:9], result.lam[:, 0].copy())[:, None]
     desired = scenario.speed.derivatives(result.arc_length[:, 0])[0]
     metrics = run_metrics(
         time=result.time,
