@@ -35,7 +35,10 @@ CONDITIONS = {
 }
 CONTROLLERS = {
     "seed's law": {"controller.coning_bias": 0.0, "controller.lag_compensation": False,
-                   "controller.allocation": "clip", "controller.position_filter_bandwidth": 0.0},
+                   "controller.allocation": "clip", "controller.position_filter_bandwidth": 0.0,
+                   # the four-rotor poles after the failure too, as the seed
+                   "controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],
+                   "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]},
     "feasible controller": {},
 }
 
