@@ -338,6 +338,29 @@ def test_fault_manager_injects_and_announces_on_schedule(ex, tmp_path):
     assert fm.processed == 9
 
 
+def test_paced_fault_manager_publishes_health_and_diagnosis_as_events(ex, tmp_path):
+    """Issue 13: paced, nobody waits for tick k's health or diagnosis, so they are events: on change
+    (the injection, the announcement) and every EVENT_REFRESH_TICKS ticks, never every tick."""
+    from ftquad_sim.nodes.fault_manager_node import EVENT_REFRESH_TICKS
+
+    fake = add(ex, FakeLoop())
+    fm = add(ex, fm_node(tmp_path, **{"sim.lockstep": False, "fault.rotor": 3, "fault.time": 30 * T,
+                                      "fault.health": 0.0, "fault.detection_delay": 4 * T}))
+    assert rs.spin_until(ex, lambda: fake.count_subscribers(TOPICS["odom"].name) > 0, 10)
+    ticks = 60
+    for k in range(ticks):
+        fake.tick(k)
+        assert rs.spin_until(ex, lambda k=k: fm.processed == k + 1 or fm._last_stamp >= k * NS, 5), k
+    rs.spin_for(ex, 0.3)
+    health, diag = fake.health(), fake.diagnosis()
+    # refreshes at ticks 0, 25, 50; the injection at tick 30 (health), the announcement at 34
+    assert sorted(health) == [k * NS for k in (0, 25, 30, 50)], sorted(k // NS for k in health)
+    assert health[30 * NS] == (1.0, 1.0, 0.0, 1.0)
+    assert {0, 25, 34, 50} <= {k // NS for k in diag} and len(diag) < ticks // 2
+    assert diag[34 * NS].announced_rotor == 3 and diag[25 * NS].announced_rotor == 0
+    assert EVENT_REFRESH_TICKS == 25
+
+
 def test_fault_manager_waits_for_the_previous_command_in_lockstep(ex, tmp_path):
     fake = add(ex, FakeLoop())
     add(ex, fm_node(tmp_path, **{"fault.rotor": 0}))
