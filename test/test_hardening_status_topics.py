@@ -409,7 +409,9 @@ def test_paced_plant_runs_through_bad_controller_statuses_and_honours_a_late_rep
     assert node.state == "running", node.detail
     # A report of an early tick that arrives late (the paced plant is ahead) still ends the run.
     peers.status_pub.publish(cv.record_message(ControllerStatusRecord(stamp_ns=3 * NS, transversal_error=1e3)))
-    assert rs.spin_until(ex, lambda: node.done, 5)
+    # (the report waits behind the statuses queued before it: 6.8 s measured at load 4.8 since the
+    # paced plant also steps in its command callbacks, issue 13; the window is not the point here)
+    assert rs.spin_until(ex, lambda: node.done, 30)
     assert node.reason == "diverged" and "at 0.006 s" in node.detail and node.tick > 25
     assert rs.all_throttled(log.warnings("/ftquad/controller_status"))
     assert [c for c in log.errors() if "run ended" not in c[1]] == []
