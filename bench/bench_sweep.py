@@ -11,8 +11,11 @@ single-threaded workers and the cost of one chunk beyond its simulation, from wh
 10⁶ vehicles on 100 workers and the chunk size keeping the overhead under 5 % are estimated.
 
 The same run also measures what one vehicle-period (2 ms: two 1 ms RK4 plant steps and one
-follower step) costs inside the kernels, which bounds the throughput: with C µs per vehicle-period
-and P cores the best possible figure is P · 1e6 / (500 · C).
+follower step) costs inside the kernels, and the whole loop's CPU time per vehicle-period on one
+thread (the residual diagnoser, metrics and bookkeeping included), which bounds the throughput: with
+C µs per vehicle-period and P cores the best possible figure is P · 1e6 / (500 · C). The session-5
+steps (vehicle-major chunks, thread blocks) are measured against their befores by
+``bench/bench_sweep_steps.py``.
 
     .venv/bin/python bench/bench_sweep.py
 """
@@ -78,6 +81,15 @@ def cost_breakdown(scenario: Scenario) -> dict[str, float]:
     n = 2 * len(states)
     out["plant, 2 RK4 steps"] = min(_timed(lambda: plant_only(ld.plant, n, scenario.plant_step)) for _ in range(3)) \
         / len(states) * 1e6
+    # The whole loop as the sweep flies it (diagnoser, metrics and bookkeeping included), on one thread:
+    # CPU time, which another job on the same cores does not inflate as much as the wall time.
+    periods = 64 * (int(round(20.0 / scenario.control_period)) + 1)
+    cpu = []
+    for _ in range(2):
+        begin = time.process_time()
+        simulate(scenario, size=64, duration=20.0, fault_time=10.0, keep_history=False, threads=1)
+        cpu.append(time.process_time() - begin)
+    out["whole loop, one thread (CPU)"] = min(cpu) / periods * 1e6
     return out
 
 
@@ -154,11 +166,13 @@ def main() -> None:
     print("\n  Profile: cost of one vehicle-period inside the kernels (µs, one core, best of 3):")
     for label, us in costs.items():
         print(f"    {label:28s} {us:6.2f}")
-    per_period = max(costs["follower, nominal law"], costs["follower, three-rotor law"]) + costs["plant, 2 RK4 steps"]
+    kernels = max(costs["follower, nominal law"], costs["follower, three-rotor law"]) + costs["plant, 2 RK4 steps"]
+    per_period = costs["whole loop, one thread (CPU)"]
     bound = cores * 1e6 / (500 * per_period)
     plant_bound = cores * 1e6 / (500 * costs["plant, 2 RK4 steps"])
-    print(f"    => ≈ {per_period:.2f} µs per vehicle-period: at most {bound:.0f} vehicle-s per s on {cores} cores "
-          f"(the plant alone: {plant_bound:.0f})")
+    print(f"    => follower + plant {kernels:.2f} µs, the whole loop {per_period:.2f} µs per vehicle-period (the "
+          f"rest: the residual diagnoser, metrics, bookkeeping): at most {bound:.0f} vehicle-s per s on {cores} "
+          f"idle cores (the plant alone: {plant_bound:.0f})")
     figure("throughput bound from the kernel costs", bound, "vehicle-s per s",
            note=f"{cores} cores × 1e6 / (500 periods/s × {per_period:.2f} µs); measured {100 * rate / bound:.0f} % "
            f"of it; 5000 needs ≤ {cores * 1e6 / (500 * TARGET):.2f} µs per vehicle-period",
