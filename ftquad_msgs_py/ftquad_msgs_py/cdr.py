@@ -79,11 +79,17 @@ def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_
     return bytes(buf)
 
 
+def _four(values: Sequence[float], expected: str) -> np.ndarray:
+    """``values`` as 4 floats, or ConversionError "<expected>, got shape ..."."""
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if v.shape != (4,):
+        raise ConversionError(f"{expected}, got shape {v.shape}")
+    return v
+
+
 def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
-    f = np.asarray(thrusts, dtype=float).reshape(-1)
-    if f.shape != (4,):
-        raise ConversionError(f"rotor thrusts: expected 4 values (m1..m4), got shape {f.shape}")
+    f = _four(thrusts, "rotor thrusts: expected 4 values (m1..m4)")
     buf = bytearray(_HEADER_LE)
     _stamp(buf, stamp_ns, frame_id)
     _pad(buf, 4)
@@ -100,9 +106,7 @@ def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FR
 
 def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.wrench_message` (same arguments)."""
-    w = np.asarray(wrench, dtype=float).reshape(-1)
-    if w.shape != (4,):
-        raise ConversionError(f"wrench: expected (τf, τp, τq, τr), got shape {w.shape}")
+    w = _four(wrench, "wrench: expected (τf, τp, τq, τr)")
     buf = bytearray(_HEADER_LE)
     _stamp(buf, stamp_ns, frame_id)
     _pad(buf, 8)
