@@ -7,7 +7,7 @@ noise), run the residual diagnoser on the measured body rates and the command of
 (``diagnosed``), run the follower, record, check the end conditions, then advance the plant T/step
 RK4 steps with the command held (a vehicle whose run ended is frozen and holds its applied thrusts,
 as in the reference). Vehicles are independent, so they run in parallel: the kernel releases the GIL
-and one Python thread per core runs a contiguous block of the vehicles (numba's ``prange`` cannot lower
+and one Python thread per core runs a strided share of the vehicles (numba's ``prange`` cannot lower
 the tuple arguments). Time is processed in chunks so the sensor noise can be drawn from numpy's
 generator in the reference's order ((N, 12) per period) and the run stops when every vehicle has
 ended.
@@ -102,9 +102,9 @@ class History(NamedTuple):
 
 
 @jit
-def run_chunk(ld, st, hist, k0, k1, noise, first, stop, stride, vehicle_major):
-    """Control periods k0 ≤ k < k1 for vehicles first, first + stride, ... below stop; noise
-    (k1 − k0, N, 12), or (0, N, 12) for none.
+def run_chunk(ld, st, hist, k0, k1, noise, first, stride, vehicle_major):
+    """Control periods k0 ≤ k < k1 for vehicles first, first + stride, ...; noise (k1 − k0, N, 12),
+    or (0, N, 12) for none.
 
     Period-major (with histories): every vehicle advances one period before the next, so the history
     rows of a period are written together (vehicle-major writes jump N rows per period: 2x slower at
@@ -120,14 +120,14 @@ def run_chunk(ld, st, hist, k0, k1, noise, first, stop, stride, vehicle_major):
     status = np.zeros(2, dtype=np.int64)
     cmd = np.zeros(L.COMMAND_SIZE)
     if vehicle_major:
-        for i in range(first, stop, stride):
+        for i in range(first, st.state.shape[0], stride):
             for k in range(k0, k1):
                 if not ld.keep_history and st.flags[i, ALIVE] == 0 and k > st.flags[i, END_STEP]:
                     break  # its run has ended (vehicle_period returns at once from here on)
                 vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
         return
     for k in range(k0, k1):
-        for i in range(first, stop, stride):
+        for i in range(first, st.state.shape[0], stride):
             vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
 
 
@@ -296,8 +296,7 @@ def _cores() -> int:
 
 def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fault_delay, steps: int,
              threads: int | None = None, diagnosed: bool = False, diagnoser=None, plants: np.ndarray | None = None,
-             keep_history: bool = True, noise_seeds: np.ndarray | None = None, vehicle_major: bool | None = None,
-             blocks: bool = True):
+             keep_history: bool = True, noise_seeds: np.ndarray | None = None, vehicle_major: bool | None = None):
     """Run the compiled loop; returns (history dict sliced to the last period, switch_time, end codes,
     detection dict: detected_rotor (N,) int, detection_time (N,) s NaN if none, false_alarm (N,) bool,
     end_step (N,): each vehicle's last period).
@@ -313,9 +312,6 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         metrics (the returned accumulators, (N, ACC_SIZE)) are computed either way.
     vehicle_major: the order of a chunk's work (run_chunk); None: vehicle-major without histories,
         period-major with them (the benchmark measures both; every order gives the same results).
-    blocks: each thread flies a contiguous block of vehicles (True), or every threads-th vehicle (False:
-        neighbouring vehicles, whose state rows share cache lines, on different cores); the benchmark
-        measures both, the results are the same.
     Returns (history, switch_time, end codes, detection, end_step, accumulators).
     """
     size = x0.shape[0]
@@ -375,17 +371,14 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     last = steps
     threads = max(1, min(size, _cores() if threads is None else int(threads)))
     vehicle_major = (not keep_history) if vehicle_major is None else bool(vehicle_major)
-    # (first, stop, stride) of each thread's vehicles
-    bounds = np.linspace(0, size, threads + 1).round().astype(int)
-    shares = [(int(bounds[t]), int(bounds[t + 1]), 1) for t in range(threads)] if blocks else \
-        [(t, size, threads) for t in range(threads)]
     with ThreadPoolExecutor(max_workers=threads) as pool:
         for k0 in range(0, steps + 1, CHUNK):
             k1 = min(k0 + CHUNK, steps + 1)
             noise = rng.standard_normal((k1 - k0, size, 12)) if rng is not None else no_noise
             if own_rngs is not None:  # vehicle i's periods from its own stream, as its one-vehicle run draws them
                 noise = np.ascontiguousarray(np.stack([g.standard_normal((k1 - k0, 12)) for g in own_rngs], axis=1))
-            jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, *share, vehicle_major) for share in shares]
+            jobs = [pool.submit(run_chunk, ld, st, hist, k0, k1, noise, first, threads,
+                                vehicle_major) for first in range(threads)]
             for job in jobs:
                 job.result()
             if not np.any(flags[:, ALIVE]):
