@@ -10,9 +10,9 @@ figure is the one that survives a machine shared with other jobs).
 
 Steps: the chunk's work period-major (every vehicle one period, then the next period) against
 vehicle-major (one vehicle through the chunk's periods, its state staying in cache), on 1 thread and
-on one thread per core; then each thread's vehicles as a contiguous block instead of every
-threads-th vehicle (neighbouring vehicles' rows share cache lines: strided shares write the same
-lines from both cores).
+on one thread per core. (Tried and reverted: each thread's vehicles as a contiguous block instead of
+every threads-th vehicle; this script measures it against the strided shares when run_loop has a
+``blocks`` option.)
 """
 
 from __future__ import annotations
