@@ -356,7 +356,9 @@ class _DaskSession:
         from distributed import as_completed
 
         futures = [self.client.submit(fly_chunk, task, pure=False) for task in tasks]
-        for future in as_completed(futures):
+        # Bound to this session's client: as_completed defaults to the process's default client's
+        # loop, another Client's when the caller has its own (dask/distributed#4317).
+        for future in as_completed(futures, loop=self.client.loop):
             yield future.result()
             future.release()
 
