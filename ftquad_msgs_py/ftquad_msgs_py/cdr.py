@@ -231,6 +231,19 @@ def odometry_view(data: bytes) -> SimpleNamespace:
         twist=SimpleNamespace(twist=SimpleNamespace(linear=_vec(twist[0:3]), angular=_vec(twist[3:6]))))
 
 
+def odometry_or_warn(data, logger):
+    """A node's odometry sample as a message view: a message object handed in directly is returned as
+    it is, raw bytes become :func:`odometry_view`; bytes that are not an Odometry give a throttled
+    "ignoring odometry: ..." warning on ``logger`` and None (the caller counts what it refused)."""
+    if not isinstance(data, bytes):
+        return data
+    try:
+        return odometry_view(data)
+    except ConversionError as exc:
+        logger.warning(f"ignoring odometry: {exc}", throttle_duration_sec=1.0)
+        return None
+
+
 def joint_state_view(data: bytes) -> SimpleNamespace:
     """A raw ``sensor_msgs/JointState``'s header, names, positions, velocities and efforts with the
     message's attribute paths. Raises ConversionError for bytes that are not one."""

@@ -233,14 +233,10 @@ class FaultManagerNode(Node):
 
     def _odom_view(self, data: bytes):
         """The odometry of a raw sample (a view with the message's fields), or None (dropped)."""
-        if not isinstance(data, bytes):
-            return data  # a message object handed in directly
-        try:
-            return cdr.odometry_view(data)
-        except cv.ConversionError as exc:
+        msg = cdr.odometry_or_warn(data, self.get_logger())
+        if msg is None:
             self.dropped += 1
-            self.get_logger().warning(f"ignoring odometry: {exc}", throttle_duration_sec=1.0)
-            return None
+        return msg
 
     def _on_odom(self, data: bytes) -> None:
         msg = self._odom_view(data)
