@@ -34,6 +34,12 @@ rotor outside 0..4, an unknown state; a diagnosis or simulator status stamped be
 state answered, or ahead of any state the plant can have sent) are dropped with a throttled
 warning and never acted on.
 
+Start-up: the command publisher is created only once the follower is built and warmed up (the
+plant starts the run when it sees it). Before that, while numba compiles the kernels on a cold cache
+(the first run of an install, a minute or more), a thread publishes a holding
+``/ftquad/controller_status`` (stamp 0, note ``compiling numba kernels (first run), N s``) every
+second from 2 s on, so the plant knows the follower is alive and keeps waiting for it.
+
 It never publishes NaN: a state that is non-finite or breaks the contract is not answered (the
 status says why); a singular linearization is reported in the status (law status flags and a
 note) and the follower's command stays finite and within the rotor limits. No new odometry for
@@ -45,7 +51,9 @@ says the run has ended).
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 import time
 
 import numpy as np
@@ -54,7 +62,8 @@ from ftquad_msgs_py.trace import tracer
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from ftquad_control.headless import build_follower
+from ftquad_control.compiled import EngineError
+from ftquad_control.headless import build_follower, scenario_engine
 from ftquad_control.laws.transverse_feedback import LawStatus
 from ftquad_control.scenario import validate
 from ftquad_msgs_py import (
@@ -81,6 +90,10 @@ MAX_STAMP_JUMP_NS = 1_000_000_000
 ROTORS = (0, 1, 2, 3, 4)  # 0: none
 ANNOUNCE_MODES = ("injected", "diagnosed")
 SIM_STATES = ("waiting", "running", "ended")
+#: While the follower is being built (the compiled engine compiling its kernels on a cold cache):
+#: a holding status every this many s of wall time (see _startup_heartbeat), from STARTUP_GRACE s on.
+STARTUP_HEARTBEAT = 1.0
+STARTUP_GRACE = 2.0
 
 
 class PathFollowerNode(Node):
@@ -92,12 +105,20 @@ class PathFollowerNode(Node):
         sc = self.params.scenario
         self.scenario = sc
         self.settings = self.params.settings
-        self.follower = build_follower(sc, size=1)
-        self._warm_up()
+        # The status first: while the engine is built (numba compiles its kernels on a cold cache,
+        # a minute or more) the plant hears that this follower is alive and keeps waiting for it.
+        self._pub = {"controller_status": self.create_publisher(
+            TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name, TOPICS["controller_status"].qos)}
+        start = time.perf_counter()
+        with self._startup_heartbeat():
+            self.follower = build_follower(sc, size=1)
+            self._warm_up()
+        self.get_logger().info(f"{self.follower.engine} engine ready in {time.perf_counter() - start:.2g} s")
         self.wait_diagnosis = self.settings.lockstep and self.settings.wait_for_fault_manager
 
-        self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
-                     for key in ("rotor_cmd", "wrench_cmd", "controller_status", "path")}
+        # The command publisher only now: the plant starts the run once it sees it.
+        self._pub.update({key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
+                          for key in ("rotor_cmd", "wrench_cmd", "path")})
         self.paced = not self.settings.lockstep
         # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
@@ -144,16 +165,48 @@ class PathFollowerNode(Node):
 
     # --- setup --------------------------------------------------------------------------------
 
+    @contextlib.contextmanager
+    def _startup_heartbeat(self):
+        """While the body runs (building the follower: numba compiles or loads its kernels), a
+        thread publishes a holding ``/ftquad/controller_status`` every ``STARTUP_HEARTBEAT`` s,
+        from ``STARTUP_GRACE`` s on (a cached start is over before), saying what the follower is
+        doing and for how long: the plant keeps waiting for a follower it hears from (its
+        ``lockstep.startup_timeout`` counts from the last of these), and says why in its log."""
+        try:
+            compiling = scenario_engine(self.scenario) == "compiled"
+        except EngineError:
+            compiling = False  # build_follower says why
+        what = "compiling numba kernels (first run)" if compiling else "building the follower"
+        stop = threading.Event()
+        start = time.monotonic()
+        publisher = self._pub["controller_status"]
+
+        def beat():
+            if stop.wait(STARTUP_GRACE):
+                return
+            self.get_logger().info(f"{what}: the kernels are cached for later runs" if compiling else what)
+            while True:
+                note = f"{what}, {time.monotonic() - start:.0f} s"
+                publisher.publish(cv.record_message(ControllerStatusRecord(stamp_ns=0, holding=True, note=note)))
+                if stop.wait(STARTUP_HEARTBEAT):
+                    return
+
+        thread = threading.Thread(target=beat, name="path_follower startup heartbeat", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()
+
     def _warm_up(self) -> None:
         """Step a throwaway follower once in every mode before any topic exists, so that the first
         real step (and the first switch) does not stall the loop while the compiled engine
         compiles (a few seconds, once per process)."""
-        start = time.perf_counter()
         scratch = build_follower(self.scenario, size=1)
         for rotor in (0, 1, 2, 3, 4):
             scratch.announce_fault(rotor)
             scratch.step(self.scenario.initial_state[None, :])
-        self.get_logger().info(f"{self.follower.engine} engine ready in {time.perf_counter() - start:.2g} s")
 
     def _on_params(self, changed, validated) -> None:
         self.settings = validated.settings

@@ -26,6 +26,14 @@ Modes (``sim.lockstep``):
   newest is kept (:func:`ftquad_msgs_py.take_pending`): a backlog is stale work, and working
   through it one message per executor wait would delay every later command by its length.
 
+Start-up (both modes): the first tick goes out once the path follower's command publisher (and,
+lockstep, the fault manager's health publisher) is seen; with none after ``lockstep.startup_timeout``
+a lockstep run ends (``lockstep_timeout``, saying which is missing) and a paced one starts anyway. A
+path follower still being built says so: while numba compiles its kernels (a cold cache, the first
+run of an install: a minute or more) it publishes a holding ``/ftquad/controller_status`` every
+second, and the plant keeps waiting for it, the timeout counting from the last of these, with a
+line every 10 s (``waiting for /path_follower: compiling numba kernels (first run), 42 s``).
+
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
 ``sim.max_body_rate`` (``tumbling``, checked at every tick as the headless runner does), on a
@@ -83,6 +91,8 @@ MAX_CATCH_UP = 10
 #: (``max_lag``, ``/ftquad/sim_status``). 10 ms: five 2 ms ticks, invisible to a live viewer, and
 #: it absorbs a descheduled process on a loaded machine without holding a command.
 MAX_LAG = 0.010
+#: While a path follower says it is still starting (compiling its kernels), one log line this often (s).
+STARTING_LOG_PERIOD = 10.0
 
 
 class PlantSimulatorNode(Node):
@@ -141,6 +151,9 @@ class PlantSimulatorNode(Node):
         self._pace_timer = None
         self._pace_origin = (0.0, 0)  # paced: (wall time, tick) the pace counts from
         self._created = time.monotonic()
+        self._follower_heard = 0.0  # wall time of the follower's last startup heartbeat (0: none)
+        self._follower_note = ""
+        self._starting_logged = float("-inf")
         self._publish_status()
         mode = "lockstep" if self.lockstep else f"paced at {st.real_time_factor}× real time"
         self.get_logger().info(
@@ -292,7 +305,11 @@ class PlantSimulatorNode(Node):
             return
         # λ*, speed and yaw rate are NaN by contract when the projection failed: only what
         # ends the run must be finite.
-        problem = cv.record_problem(msg, record, finite=("transversal_error", "mode")) or self._status_problem(record)
+        problem = cv.record_problem(msg, record, finite=("transversal_error", "mode"))
+        if not problem and self.state == "waiting" and record.holding:
+            self._on_follower_starting(record.note)  # a follower still being built: alive, keep waiting
+            return
+        problem = problem or self._status_problem(record)
         if problem:
             self._bad_message(TOPICS["controller_status"].name, problem)
             return
@@ -300,6 +317,16 @@ class PlantSimulatorNode(Node):
             self._end("diverged", f"the path follower reports a transversal error of {record.transversal_error:.3g} m "
                                   f"> sim.divergence_distance = {self.scenario.divergence_distance} m "
                                   f"at {record.stamp_ns * 1e-9:.4g} s")
+
+    def _on_follower_starting(self, note: str) -> None:
+        """Before the run: the path follower says it is still starting (its startup heartbeat,
+        e.g. numba compiling its kernels on a cold cache). The startup timeout counts from here."""
+        now = time.monotonic()
+        self._follower_heard = now
+        self._follower_note = note
+        if now - self._starting_logged >= STARTING_LOG_PERIOD:
+            self._starting_logged = now
+            self.get_logger().info(f"waiting for /path_follower: {note}")
 
     def _status_problem(self, record: ControllerStatusRecord) -> str:
         if record.mode not in (0, 1, 2, 3, 4) or len(record.saturated) != 4 or record.transversal_error < 0:
@@ -322,11 +349,15 @@ class PlantSimulatorNode(Node):
                 return
             if self._peers_ready():
                 self._start()
-            elif now - self._created > self.settings.startup_timeout:
+            # A follower still starting (heartbeat) is waited for: the timeout counts from its last word.
+            elif now - max(self._created, self._follower_heard) > self.settings.startup_timeout:
+                heard = "" if not self._follower_heard else (
+                    f" (the path follower last said {self._follower_note!r}, "
+                    f"{now - self._follower_heard:.3g} s ago)")
                 if self.lockstep:
                     self._end("lockstep_timeout", f"no peers within lockstep.startup_timeout = "
                                                   f"{self.settings.startup_timeout} s: no publisher of "
-                                                  f"{' and none of '.join(self._missing_peers())}")
+                                                  f"{' and none of '.join(self._missing_peers())}{heard}")
                 else:
                     self.get_logger().warning("no path follower found; starting the paced run anyway")
                     self._start()
