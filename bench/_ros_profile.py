@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import cProfile
 import io
 import pstats
@@ -13,14 +14,38 @@ from _common import ROOT
 PERIOD = 0.002
 
 
+#: The runner's node processes with the fault manager and the path follower in one (``ftquad_nodes``).
+COMPOSED_MODULES = (
+    ("plant_simulator", "ftquad_sim.nodes.plant_simulator_node"),
+    ("ftquad_nodes", "ftquad_control.nodes.composed"),
+)
+
+
+@contextlib.contextmanager
+def node_processes(composed: bool):
+    """``ftquad_run``'s node processes: three (as shipped), or two with ``composed`` (the plant, and
+    ``ftquad_nodes``: the fault manager and the path follower in one process)."""
+    from ftquad_control.tools import scenario_runner
+
+    saved = scenario_runner.NODE_MODULES
+    if composed:
+        scenario_runner.NODE_MODULES = COMPOSED_MODULES
+    try:
+        yield
+    finally:
+        scenario_runner.NODE_MODULES = saved
+
+
 def run_pipeline(duration: float, in_process: bool, record: str | None = None, executor: str | None = None,
-                 attempts: int = 2) -> float:
-    """Real-time factor of ``ftquad_run config/paper.yaml``; a failed run is retried once (and said so)."""
+                 attempts: int = 2, composed: bool = False) -> float:
+    """Real-time factor of ``ftquad_run config/paper.yaml``; a failed run is retried once (and said so).
+    ``composed``: two processes (plant; fault manager + follower) instead of three."""
     from ftquad_control.tools.scenario_runner import run_scenario
 
     for attempt in range(attempts):
-        run = run_scenario(str(ROOT / "config" / "paper.yaml"), {"sim.duration": duration}, in_process=in_process,
-                           record=record, executor_kind=executor)
+        with node_processes(composed):
+            run = run_scenario(str(ROOT / "config" / "paper.yaml"), {"sim.duration": duration},
+                               in_process=in_process, record=record, executor_kind=executor)
         if run.ok:
             return run.metrics["real_time_factor"]
         print(f"  (run failed, attempt {attempt + 1}: {'; '.join(run.problems)[:300]})")

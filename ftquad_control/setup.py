@@ -39,6 +39,7 @@ setup(
         'console_scripts': [
             'path_follower = ftquad_control.nodes.path_follower_node:main',
             'markers = ftquad_control.nodes.markers_node:main',
+            'ftquad_nodes = ftquad_control.nodes.composed:main',
             'ftquad_headless = ftquad_control.tools.headless_cli:main',
             'ftquad_run = ftquad_control.tools.scenario_runner:main',
             'ftquad_sweep = ftquad_control.tools.sweep_cli:main',

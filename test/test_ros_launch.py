@@ -53,3 +53,29 @@ def test_ros2_launch_runs_the_system_to_its_end_and_records_it(env_file, tmp_pat
     assert any(bag.glob("*.mcap"))
     # the markers node runs by default (markers:=true) and ends cleanly with the others
     assert "[ERROR] [markers-" not in out, out[-3000:]
+
+
+def test_ros2_launch_composed_runs_fault_manager_and_follower_in_one_process(env_file, tmp_path):
+    """composed:=true: the fault manager and the follower as one ftquad_nodes process; same run end."""
+    params = yaml.safe_load((ROOT / "config" / "midflight_fault.yaml").read_text())
+    body = params["/**"]["ros__parameters"]
+    body["sim"]["duration"] = 0.5
+    body["sim"]["engine"] = "numpy"  # no numba compile in the fresh prefix
+    body["fault"]["time"] = 0.1  # the switch happens inside the composed process
+    short = tmp_path / "short.yaml"
+    short.write_text(yaml.safe_dump(params))
+    script = cli.script(f"exec ros2 launch ftquad_control ftquad.launch.py params_file:={short} composed:=true "
+                        f"markers:=false", cli.domain(1), tmp_path / "log")
+    proc = subprocess.Popen(["bash", "-c", script], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+        pytest.fail("ros2 launch did not end with the run:\n" + out[-4000:])
+    assert proc.returncode == 0, out[-4000:]
+    assert "run ended (completed)" in out, out[-4000:]
+    assert "[ftquad_nodes-" in out and "[fault_manager-" not in out and "[path_follower-" not in out, out[-3000:]
+    assert "[path_follower]: switching to the three-rotor law for failed M2" in out, out[-3000:]
+    assert "[ERROR]" not in out, out[-3000:]

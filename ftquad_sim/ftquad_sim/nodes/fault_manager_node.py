@@ -35,7 +35,8 @@ for observers. That takes two messages per tick, and their wake-ups in the plant
 and the recorder, off a loaded machine.
 
 Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
-up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
+up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`; the commands wait in an
+inbox, a node no executor spins, and are taken with each state: they wake nobody), only the newest state
 is processed (older ones are stale work, counted in ``skipped_states``), and a state that does not
 follow the last one processed by exactly one tick is a gap for the diagnoser (its residual
 window restarts: its one-period prediction from the last rates does not span a gap).
@@ -71,6 +72,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.diagnosis import ResidualDiagnoser
+from ftquad_sim.nodes._inbox import inbox_node
 from ftquad_sim.world import validate
 
 __all__ = ["FaultManagerNode", "main"]
@@ -103,8 +105,12 @@ class FaultManagerNode(Node):
         # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
                                                   TOPICS["odom"].live_qos, raw=True)
-        self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
-                                                     self._on_command, TOPICS["rotor_cmd"].live_qos)
+        # Lockstep waits for tick k-1's command: a callback. Paced takes the commands that came when it
+        # processes a state: they wait in an inbox, no callback and no wake-up of their own (issue 13).
+        self._inbox = None if self.lockstep else inbox_node(self)
+        self._command_sub = (self if self.lockstep else self._inbox).create_subscription(
+            TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
+            self._on_command if self.lockstep else (lambda _: None), TOPICS["rotor_cmd"].live_qos)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         self.create_service(Trigger, "~/inject", self._srv_inject)
@@ -187,13 +193,20 @@ class FaultManagerNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------
 
+    def destroy_node(self):
+        if self._inbox is not None:
+            self._inbox.destroy_node()
+            self._inbox = None
+        return super().destroy_node()
+
     def _on_command(self, msg) -> None:
-        if self.lockstep:
-            self._receive_command(msg)
-            return
-        for m in [msg, *take_pending(self._command_sub)]:  # cheap: every one is stored by stamp
+        """Lockstep: one rotor command (a callback: the tick it completes is processed at once)."""
+        self._receive_command(msg)
+
+    def _take_commands(self) -> None:
+        """Paced: every rotor command waiting in the inbox (cheap: each is stored by stamp)."""
+        for m in take_pending(self._command_sub):
             self._receive_command(m, process=False)
-        self._try_process()
 
     def _receive_command(self, msg, process: bool = True) -> None:
         """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
@@ -246,7 +259,8 @@ class FaultManagerNode(Node):
             self._receive_odom(msg)
             return
         # Paced: the newest state waiting is the one to process (a refused one falls back on the
-        # state before it).
+        # state before it), with the commands that came before it.
+        self._take_commands()
         self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom, convert=self._odom_view)
 
     def _receive_odom(self, msg) -> bool:

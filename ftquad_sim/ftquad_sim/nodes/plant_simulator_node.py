@@ -75,6 +75,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.engine import resolve_engine
+from ftquad_sim.nodes._inbox import inbox_node
 from ftquad_sim.plant import Plant
 from ftquad_sim.world import validate
 
@@ -122,8 +123,13 @@ class PlantSimulatorNode(Node):
         # Raw: the status records are read from their CDR bytes (ftquad_msgs_py.cdr).
         self._health_sub = self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
                                                     self._on_health, TOPICS["rotor_health"].live_qos, raw=True)
-        self.create_subscription(TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name,
-                                 self._on_controller_status, TOPICS["controller_status"].live_qos, raw=True)
+        # The follower's status (one per tick) waits in an inbox and is read when the tick's command
+        # arrives (status first, then command: the same order as a callback of its own), by the
+        # pace timer and by the watchdog: no callback, no wake-up of its own (issue 13).
+        self._inbox = inbox_node(self)
+        self._status_sub = self._inbox.create_subscription(
+            TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name, lambda _: None,
+            TOPICS["controller_status"].live_qos, raw=True)
 
         self._trace = tracer("plant_simulator")
         self.tick = 0
@@ -214,6 +220,7 @@ class PlantSimulatorNode(Node):
         return thrusts
 
     def _on_command(self, msg) -> None:
+        self._take_statuses()  # published before the command: a divergence ends the run first
         if not self.lockstep:
             self._take_commands(msg)
             self._pace_steps()  # the tick waiting for this command steps now (if its time has come)
@@ -293,6 +300,17 @@ class PlantSimulatorNode(Node):
             if valid is not None and valid[0].stamp_ns >= self._latest_health_stamp:
                 self._latest_health, self._latest_health_stamp = valid[1], valid[0].stamp_ns
 
+    def destroy_node(self):
+        if self._inbox is not None:
+            self._inbox.destroy_node()
+            self._inbox = None
+        return super().destroy_node()
+
+    def _take_statuses(self) -> None:
+        """The follower's statuses waiting in the inbox, in order (each as its own callback did)."""
+        for data in take_pending(self._status_sub):
+            self._on_controller_status(data)
+
     def _on_controller_status(self, data: bytes) -> None:
         if self.done:
             return
@@ -342,6 +360,7 @@ class PlantSimulatorNode(Node):
         return ""
 
     def _on_watchdog(self) -> None:
+        self._take_statuses()  # a follower starting up, or one that refuses states (no command)
         now = time.monotonic()
         if self.state == "waiting":
             if not self._start_requested:
@@ -470,6 +489,7 @@ class PlantSimulatorNode(Node):
 
     def _on_pace(self) -> None:
         """Paced: the timer, once per period of wall time."""
+        self._take_statuses()
         self._pace_steps()
 
     def _pace_steps(self) -> None:
