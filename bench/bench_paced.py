@@ -10,7 +10,11 @@ With ``--trace`` (default on) the nodes record per-tick timestamps (``FTQUAD_TRA
 a tick's round trip goes: plant odometry out → follower callback → command out → plant has it,
 against the 2 ms period.
 
+With ``--processes composed`` (or ``both``, the default: each config both ways, interleaved) the
+fault manager and the path follower run as one process (``ftquad_nodes``), the plant as the other.
+
     .venv/bin/python bench/bench_paced.py [--duration 60] [--configs paper midflight_fault] [--no-record]
+        [--processes three|composed|both]
 """
 
 from __future__ import annotations
@@ -76,16 +80,21 @@ def main() -> None:
     parser.add_argument("--configs", nargs="+", default=["paper", "midflight_fault"])
     parser.add_argument("--no-record", action="store_true", help="leave the recorder out")
     parser.add_argument("--no-trace", action="store_true", help="no per-tick timestamps")
+    parser.add_argument("--processes", choices=("three", "composed", "both"), default="both",
+                        help="node processes: three, or the plant + ftquad_nodes (fault manager and follower)")
     args = parser.parse_args()
     ros_environment()
+    from _ros_profile import node_processes
     from ftquad_control.headless import simulate
     from ftquad_control.scenario import Scenario
     from ftquad_control.tools.run_report import result_metrics
     from ftquad_control.tools.scenario_runner import run_scenario
 
-    header("Figure 7: paced real time (three node processes" + ("" if args.no_record else " + recorder")
+    header("Figure 7: paced real time (node processes" + ("" if args.no_record else " + recorder")
            + " + runner)")
-    for name in args.configs:
+    layouts = {"three": [False], "composed": [True], "both": [False, True]}[args.processes]
+    for name, composed in [(n, c) for n in args.configs for c in layouts]:
+        label = f"{name}.yaml, " + ("2 processes (plant; fault manager + follower)" if composed else "3 processes")
         params = str(ROOT / "config" / f"{name}.yaml")
         overrides = {"sim.lockstep": False, "sim.duration": args.duration}
         try:
@@ -98,22 +107,24 @@ def main() -> None:
             if not args.no_trace:
                 os.environ["FTQUAD_TRACE_DIR"] = trace
             try:
-                run = run_scenario(params, overrides, record=None if args.no_record else os.path.join(tmp, "bag"))
+                with node_processes(composed):
+                    run = run_scenario(params, overrides, record=None if args.no_record else os.path.join(tmp, "bag"))
             finally:
                 os.environ.pop("FTQUAD_TRACE_DIR", None)
             load = os.getloadavg()[0]
             m = run.metrics
             if not run.ok:
-                print(f"  {name}: the run failed: {'; '.join(run.problems)[:400]}")
+                print(f"  {label}: the run failed: {'; '.join(run.problems)[:400]}")
                 continue
             late = m["late_command_fraction"]
             rtf = m["real_time_factor"]
             key = "transversal_error_max_last_third_m"
             ratio = m[key] / ref[key] if ref.get(key) else float("nan")
             ref_text = f"{ref[key]:.3g} m" if ref.get(key) else "n/a"
-            opts = f"--duration {args.duration:g} --configs {name}" + (" --no-record" if args.no_record else "")
+            opts = f"--duration {args.duration:g} --configs {name}" + (" --no-record" if args.no_record else "") \
+                + f" --processes {'composed' if composed else 'three'}"
             held = "met" if rtf >= RTF_TARGET else "NOT met"
-            figure(f"paced {name}.yaml, late commands", 100 * late, "% of ticks", f"≤ {100 * LATE_TARGET:g} %",
+            figure(f"paced {label}, late commands", 100 * late, "% of ticks", f"≤ {100 * LATE_TARGET:g} %",
                    late <= LATE_TARGET, command("bench_paced.py", opts),
                    note=f"real-time factor {rtf:.4f} (target ≥ {RTF_TARGET}: {held}), "
                         f"largest lag behind the wall clock {1e3 * m['max_lag_s']:.1f} ms, {m['late_commands']} late "

@@ -7,6 +7,8 @@ between two processes (bench/_pingpong.py MinPlant / MinFollower), as a real-tim
 per second × 2 ms). Also printed: a ping-pong of the pipeline's own messages between the same
 nodes with the same per-tick dependencies and no computation (what the protocol costs). All are
 measured in this run, interleaved, in each mode; the figure is pipeline / minimal. Target ≥ 70 %.
+As processes it also runs the pipeline with two (the plant; ``ftquad_nodes``: the fault manager and
+the follower in one process), interleaved with the others.
 
 A profile of one in-process pipeline run then splits the wall time between rclpy/middleware and
 ftquad's own code (node callbacks, message conversions, the plant and the follower).
@@ -113,7 +115,7 @@ def main() -> None:
     rclpy.init(args=[])
     try:
         for mode, in_process in (("in-process", True), ("separate processes", False)):
-            ratios, flow_ratios, limits, flows, rtfs = [], [], [], [], []
+            ratios, flow_ratios, limits, flows, rtfs, composed = [], [], [], [], [], []
             for _ in range(args.repeats):
                 limit = pingpong_minimal(ticks, args.executor)
                 flow = (pingpong_in_process if in_process else pingpong_processes)(ticks, args.executor)
@@ -126,6 +128,10 @@ def main() -> None:
                 print(f"  {mode} (load {os.getloadavg()[0]:.1f}): minimal exchange {limit:.3f}×, ping-pong of the "
                       f"pipeline's messages {flow:.3f}×, pipeline {rtf:.3f}× real time → {100 * rtf / limit:.0f} % "
                       f"of the minimal exchange, {100 * rtf / flow:.0f} % of the same-messages ping-pong")
+                if not in_process:
+                    composed.append(run_pipeline(args.duration, False, executor=args.executor, composed=True))
+                    print(f"  two processes (plant; fault manager + follower) (load {os.getloadavg()[0]:.1f}): "
+                          f"pipeline {composed[-1]:.3f}× → {100 * composed[-1] / limit:.0f} % of the minimal exchange")
             ratio = statistics.median(ratios)
             opts = f"--duration {args.duration:g}" + (f" --executor {args.executor}" if args.executor else "")
             figure(f"ROS pipeline {mode}, fraction of the minimal lockstep exchange", 100 * ratio, "%",
@@ -135,6 +141,12 @@ def main() -> None:
                         f"pipeline's own messages {statistics.median(flows):.3f}× "
                         f"({100 * statistics.median(flow_ratios):.0f} % of it); medians of {args.repeats}, "
                         f"interleaved, load average {os.getloadavg()[0]:.1f}")
+            if composed:
+                ratio2 = statistics.median(c / lim for c, lim in zip(composed, limits, strict=True))
+                figure("ROS pipeline, two processes (plant; ftquad_nodes), fraction of the minimal lockstep exchange",
+                       100 * ratio2, "%", f"≥ {100 * TARGET:.0f} %", ratio2 >= TARGET, command("bench_ros.py", opts),
+                       note=f"pipeline {statistics.median(composed):.3f}× real time (three processes "
+                            f"{statistics.median(rtfs):.3f}× in the same run); medians of {args.repeats}")
         if not args.no_profile:
             profile_in_process(min(args.duration, 2.0), args.executor)
     finally:

@@ -401,7 +401,8 @@ def test_fault_manager_on_demand_injection_recovery_and_reannouncement(ex, tmp_p
 
 def test_fault_manager_diagnoses_from_odometry_and_commands_only(ex, tmp_path):
     fm = fm_node(tmp_path, **{"diagnoser.announce": "diagnosed"})
-    topics = {s.topic_name for s in fm.subscriptions}
+    # (the rotor commands wait in its inbox, a node no executor spins: they wake nobody)
+    topics = {s.topic_name for s in fm.subscriptions} | {s.topic_name for s in fm._inbox.subscriptions}
     # The simulator status only says whether the run goes on (for the silent-plant watchdog).
     assert topics - {"/clock", "/parameter_events"} == {TOPICS["odom"].name, TOPICS["rotor_cmd"].name,
                                                          TOPICS["sim_status"].name}

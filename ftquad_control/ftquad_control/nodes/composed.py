@@ -1,7 +1,7 @@
 """``ftquad_nodes``: the fault manager and the path follower in one process, one executor.
 
-The same two nodes as ``ros2 run ftquad_sim fault_manager`` and ``ros2 run ftquad_control
-path_follower`` (same names, topics, services, parameters and results: a lockstep run is bit for
+The same two nodes as ``ros2 run ftquad_control path_follower`` and ``ros2 run ftquad_sim
+fault_manager`` (same names, topics, services, parameters and results: a lockstep run is bit for
 bit the same), spun by one executor. A tick then wakes two processes instead of three: the
 plant's odometry wakes this one once, and the diagnosis reaches the follower inside it (issue 13,
 the real-time loop; on a 2-core machine every process woken per tick counts).
@@ -36,15 +36,17 @@ NAME = "ftquad_nodes"
 
 
 def build_nodes(**kwargs) -> list:
-    """The fault manager and the path follower (in that order: the follower may take a minute to
-    compile its kernels on a cold cache, and says so), built with the same keyword arguments."""
+    """The path follower and the fault manager, built with the same keyword arguments. The follower
+    first, so its odometry reader is the older one (a paced follower's command is on the tick's
+    critical path, the fault manager's events are not; which reader the middleware serves first is
+    its business); on a cold cache it compiles its kernels for a minute, and says so (the plant waits)."""
     from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
 
     from ftquad_control.nodes.path_follower_node import PathFollowerNode
 
-    nodes = [FaultManagerNode(**kwargs)]
+    nodes = [PathFollowerNode(**kwargs)]
     try:
-        nodes.append(PathFollowerNode(**kwargs))
+        nodes.append(FaultManagerNode(**kwargs))
     except BaseException:
         nodes[0].destroy_node()
         raise

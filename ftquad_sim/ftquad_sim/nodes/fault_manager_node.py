@@ -34,9 +34,12 @@ evidence (best rotor, persistence) changes, both refreshed every ``EVENT_REFRESH
 for observers. That takes two messages per tick, and their wake-ups in the plant, the follower
 and the recorder, off a loaded machine.
 
+The rotor commands wait in an inbox (a node no executor spins) and are taken with each state: they
+wake nobody (issue 13). Tick k−1's command is normally in before tick k's state (the plant stepped on
+it first); in lockstep, a state that comes first has the inbox polled every 0.2 ms until it is.
+
 Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
-up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`; the commands wait in an
-inbox, a node no executor spins, and are taken with each state: they wake nobody), only the newest state
+up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
 is processed (older ones are stale work, counted in ``skipped_states``), and a state that does not
 follow the last one processed by exactly one tick is a gap for the diagnoser (its residual
 window restarts: its one-period prediction from the last rates does not span a gap).
@@ -81,6 +84,9 @@ __all__ = ["FaultManagerNode", "main"]
 #: at 2 ms ticks), so observers and a restarted plant or follower see them.
 EVENT_REFRESH_TICKS = 25
 
+#: Lockstep: how often the inbox is read for tick k-1's command when tick k's state came first, s.
+COMMAND_POLL_PERIOD = 0.0002
+
 LIVE_KEYS = {"fault.rotor", "fault.time", "fault.health", "fault.detection_delay", "fault.recovery_time",
              "diagnoser.announce"}
 
@@ -105,12 +111,16 @@ class FaultManagerNode(Node):
         # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
                                                   TOPICS["odom"].live_qos, raw=True)
-        # Lockstep waits for tick k-1's command: a callback. Paced takes the commands that came when it
-        # processes a state: they wait in an inbox, no callback and no wake-up of their own (issue 13).
-        self._inbox = None if self.lockstep else inbox_node(self)
-        self._command_sub = (self if self.lockstep else self._inbox).create_subscription(
-            TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
-            self._on_command if self.lockstep else (lambda _: None), TOPICS["rotor_cmd"].live_qos)
+        # The commands wait in an inbox (a node no executor spins) and are taken with each state:
+        # no callback, no wake-up of their own (issue 13). Tick k-1's command normally came before
+        # tick k's state (the plant steps on it first); in lockstep one that did not is polled for.
+        self._inbox = inbox_node(self)
+        self._command_sub = self._inbox.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
+                                                            lambda _: None, TOPICS["rotor_cmd"].live_qos)
+        self._command_poll = self.create_timer(COMMAND_POLL_PERIOD, self._on_command_poll,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._command_poll.cancel()
+        self.command_polls = 0  # lockstep: states that came before the previous tick's command
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         self.create_service(Trigger, "~/inject", self._srv_inject)
@@ -199,14 +209,17 @@ class FaultManagerNode(Node):
             self._inbox = None
         return super().destroy_node()
 
-    def _on_command(self, msg) -> None:
-        """Lockstep: one rotor command (a callback: the tick it completes is processed at once)."""
-        self._receive_command(msg)
-
     def _take_commands(self) -> None:
-        """Paced: every rotor command waiting in the inbox (cheap: each is stored by stamp)."""
+        """Every rotor command waiting in the inbox (cheap: each is stored by stamp)."""
         for m in take_pending(self._command_sub):
             self._receive_command(m, process=False)
+
+    def _on_command_poll(self) -> None:
+        """Lockstep, while a state waits for the previous tick's command."""
+        self._take_commands()
+        self._try_process()
+        if not self._odoms:
+            self._command_poll.cancel()
 
     def _receive_command(self, msg, process: bool = True) -> None:
         """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
@@ -232,7 +245,11 @@ class FaultManagerNode(Node):
             record = cv.record_from_message(msg, SimStatusRecord)
         except cv.ConversionError:
             return
-        self.run_ended = record.state == "ended"
+        ended = record.state == "ended"
+        if ended and not self.run_ended and self.command_polls:
+            self.get_logger().info(f"the run ended: {self.command_polls} of {self.processed} states came before the "
+                                   f"previous tick's command (waited for it)")
+        self.run_ended = ended
 
     def _on_watchdog(self) -> None:
         if self._last_odom_wall is None or self._silence_reported or self.run_ended:
@@ -255,12 +272,15 @@ class FaultManagerNode(Node):
         msg = self._odom_view(data)
         if msg is None:
             return
+        self._take_commands()  # the commands that came before this state
         if self.lockstep:
             self._receive_odom(msg)
+            if self._odoms and self._command_poll.is_canceled():  # tick k-1's command not in yet
+                self.command_polls += 1
+                self._command_poll.reset()
             return
         # Paced: the newest state waiting is the one to process (a refused one falls back on the
-        # state before it), with the commands that came before it.
-        self._take_commands()
+        # state before it).
         self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom, convert=self._odom_view)
 
     def _receive_odom(self, msg) -> bool:

@@ -34,6 +34,11 @@ run of an install: a minute or more) it publishes a holding ``/ftquad/controller
 second, and the plant keeps waiting for it, the timeout counting from the last of these, with a
 line every 10 s (``waiting for /path_follower: compiling numba kernels (first run), 42 s``).
 
+Per tick the plant wakes for the command only: the follower's status and (lockstep) the fault
+manager's health of the tick wait in an inbox, a node no executor spins, and are read when the command
+arrives (both were sent before it). A command that came before its tick's health has the inbox
+polled every 0.2 ms until it is in (counted; the run's end line says how often).
+
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
 ``sim.max_body_rate`` (``tumbling``, checked at every tick as the headless runner does), on a
@@ -94,6 +99,8 @@ MAX_CATCH_UP = 10
 MAX_LAG = 0.010
 #: While a path follower says it is still starting (compiling its kernels), one log line this often (s).
 STARTING_LOG_PERIOD = 10.0
+#: Lockstep: how often the inbox is read for a tick's health when its command came first, s of wall time.
+HEALTH_POLL_PERIOD = 0.0002
 
 
 class PlantSimulatorNode(Node):
@@ -120,16 +127,21 @@ class PlantSimulatorNode(Node):
                      for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
         self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                      self._on_command, TOPICS["rotor_cmd"].live_qos)
+        # Per-tick inputs that the plant needs only when the tick's command is in wait in an inbox
+        # (a node no executor spins) and are read then, in order: no callback, no wake-up of their
+        # own (issue 13). The follower's status (published before its command: a divergence ends
+        # the run first), and in lockstep the fault manager's health of the tick (sent before the
+        # follower even has the diagnosis). Also read by the pace timer and the watchdog.
         # Raw: the status records are read from their CDR bytes (ftquad_msgs_py.cdr).
-        self._health_sub = self.create_subscription(TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
-                                                    self._on_health, TOPICS["rotor_health"].live_qos, raw=True)
-        # The follower's status (one per tick) waits in an inbox and is read when the tick's command
-        # arrives (status first, then command: the same order as a callback of its own), by the
-        # pace timer and by the watchdog: no callback, no wake-up of its own (issue 13).
         self._inbox = inbox_node(self)
         self._status_sub = self._inbox.create_subscription(
             TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name, lambda _: None,
             TOPICS["controller_status"].live_qos, raw=True)
+        health_owner = self._inbox if self.wait_health else self
+        self._health_sub = health_owner.create_subscription(
+            TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
+            (lambda _: None) if self.wait_health else self._on_health, TOPICS["rotor_health"].live_qos, raw=True)
+        self.health_polls = 0  # lockstep: ticks whose command came before their health (polled for it)
 
         self._trace = tracer("plant_simulator")
         self.tick = 0
@@ -154,6 +166,9 @@ class PlantSimulatorNode(Node):
         self._start_requested = st.autostart
         self.create_service(Trigger, "~/start", self._srv_start)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, clock=steady)
+        # Lockstep: a command that came before its tick's health has the inbox polled until it is in.
+        self._health_poll = self.create_timer(HEALTH_POLL_PERIOD, self._on_health_poll, clock=steady)
+        self._health_poll.cancel()
         self._pace_timer = None
         self._pace_origin = (0.0, 0)  # paced: (wall time, tick) the pace counts from
         self._created = time.monotonic()
@@ -220,7 +235,7 @@ class PlantSimulatorNode(Node):
         return thrusts
 
     def _on_command(self, msg) -> None:
-        self._take_statuses()  # published before the command: a divergence ends the run first
+        self._take_inbox()  # published before the command: a divergence ends the run first
         if not self.lockstep:
             self._take_commands(msg)
             self._pace_steps()  # the tick waiting for this command steps now (if its time has come)
@@ -242,6 +257,9 @@ class PlantSimulatorNode(Node):
             return
         self._commands[stamp] = thrusts
         self._try_advance()
+        if self.wait_health and self._waiting_for_health() and self._health_poll.is_canceled():
+            self.health_polls += 1
+            self._health_poll.reset()
 
     def _take_commands(self, first=None) -> None:
         """Paced: ``first`` and every command still queued; keep the newest valid one.
@@ -306,6 +324,23 @@ class PlantSimulatorNode(Node):
             self._inbox = None
         return super().destroy_node()
 
+    def _take_inbox(self) -> None:
+        """Everything waiting in the inbox: the follower's statuses, then (lockstep) the healths."""
+        self._take_statuses()
+        if self.wait_health:
+            for data in take_pending(self._health_sub):
+                self._on_health(data)
+
+    def _on_health_poll(self) -> None:
+        self._take_inbox()
+        if not self._waiting_for_health():
+            self._health_poll.cancel()
+
+    def _waiting_for_health(self) -> bool:
+        """Lockstep: the current tick's command is in, its health not yet."""
+        s = self.stamp(self.tick)
+        return self.state == "running" and s in self._commands and s not in self._healths
+
     def _take_statuses(self) -> None:
         """The follower's statuses waiting in the inbox, in order (each as its own callback did)."""
         for data in take_pending(self._status_sub):
@@ -360,7 +395,7 @@ class PlantSimulatorNode(Node):
         return ""
 
     def _on_watchdog(self) -> None:
-        self._take_statuses()  # a follower starting up, or one that refuses states (no command)
+        self._take_inbox()  # a follower starting up, or one that refuses states (no command)
         now = time.monotonic()
         if self.state == "waiting":
             if not self._start_requested:
@@ -571,6 +606,8 @@ class PlantSimulatorNode(Node):
         wall = time.monotonic() - (self._wall_start or time.monotonic())
         paced = "" if self.lockstep else (f"; {self.late_commands} of {self.tick} steps without their tick's "
                                            f"command (late, the last one held)")
+        if self.health_polls:
+            paced += f"; {self.health_polls} commands came before their tick's health"
         log(f"run ended ({reason}): {detail}; {self.sim_time:.6g} s of sim time in {wall:.3g} s of wall time{paced}")
         self._publish_status()
 
