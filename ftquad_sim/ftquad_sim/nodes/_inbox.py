@@ -14,9 +14,12 @@ otherwise rename it too). The owner destroys it with itself.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 from rclpy.node import Node
 
-__all__ = ["inbox_node"]
+__all__ = ["POLL_BUDGET", "inbox_node", "poll"]
 
 
 def inbox_node(owner: Node) -> Node:
@@ -24,3 +27,25 @@ def inbox_node(owner: Node) -> Node:
     return Node(f"_{owner.get_name()}_inbox", context=owner.context, namespace=owner.get_namespace(),
                 use_global_arguments=False, enable_rosout=False, start_parameter_services=False,
                 parameter_overrides=[])
+
+
+#: How long a callback polls an inbox for a message it needs now (see :func:`poll`), s of wall time.
+POLL_BUDGET = 0.020
+POLL_INTERVAL = 0.0001
+
+
+def poll(take: Callable[[], None], done: Callable[[], bool], budget: float = POLL_BUDGET,
+         interval: float = POLL_INTERVAL) -> bool:
+    """Call ``take`` (read the inbox) until ``done()``, sleeping ``interval`` s between tries, for at
+    most ``budget`` s; True if done. For the rare message that arrives just after the one that needs
+    it (sent before it by another process): no timer (the EventsExecutor's timer cancel and reset
+    have known bugs), and past the budget the caller's watchdog or the plant's resend reads the inbox
+    again, so waiting longer only costs time, never a tick."""
+    deadline = time.monotonic() + budget
+    while True:
+        take()
+        if done():
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(interval)

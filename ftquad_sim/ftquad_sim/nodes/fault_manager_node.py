@@ -36,7 +36,8 @@ and the recorder, off a loaded machine.
 
 The rotor commands wait in an inbox (a node no executor spins) and are taken with each state: they
 wake nobody (issue 13). Tick k−1's command is normally in before tick k's state (the plant stepped on
-it first); in lockstep, a state that comes first has the inbox polled every 0.2 ms until it is.
+it first); in lockstep, a state that comes first has the inbox polled for it (every 0.1 ms for up to
+20 ms, then by the watchdog and at the plant's resend of the tick).
 
 Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
 up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
@@ -75,7 +76,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.diagnosis import ResidualDiagnoser
-from ftquad_sim.nodes._inbox import inbox_node
+from ftquad_sim.nodes._inbox import inbox_node, poll
 from ftquad_sim.world import validate
 
 __all__ = ["FaultManagerNode", "main"]
@@ -83,9 +84,6 @@ __all__ = ["FaultManagerNode", "main"]
 #: Paced: health and diagnosis are published on change and at least this often (ticks; 50 ms
 #: at 2 ms ticks), so observers and a restarted plant or follower see them.
 EVENT_REFRESH_TICKS = 25
-
-#: Lockstep: how often the inbox is read for tick k-1's command when tick k's state came first, s.
-COMMAND_POLL_PERIOD = 0.0002
 
 LIVE_KEYS = {"fault.rotor", "fault.time", "fault.health", "fault.detection_delay", "fault.recovery_time",
              "diagnoser.announce"}
@@ -117,9 +115,6 @@ class FaultManagerNode(Node):
         self._inbox = inbox_node(self)
         self._command_sub = self._inbox.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                             lambda _: None, TOPICS["rotor_cmd"].live_qos)
-        self._command_poll = self.create_timer(COMMAND_POLL_PERIOD, self._on_command_poll,
-                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._command_poll.cancel()
         self.command_polls = 0  # lockstep: states that came before the previous tick's command
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
@@ -214,12 +209,9 @@ class FaultManagerNode(Node):
         for m in take_pending(self._command_sub):
             self._receive_command(m, process=False)
 
-    def _on_command_poll(self) -> None:
-        """Lockstep, while a state waits for the previous tick's command."""
+    def _take_and_process(self) -> None:
         self._take_commands()
         self._try_process()
-        if not self._odoms:
-            self._command_poll.cancel()
 
     def _receive_command(self, msg, process: bool = True) -> None:
         """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
@@ -252,6 +244,8 @@ class FaultManagerNode(Node):
         self.run_ended = ended
 
     def _on_watchdog(self) -> None:
+        if self.lockstep and self._odoms:
+            self._take_and_process()  # a state still waiting for the previous tick's command
         if self._last_odom_wall is None or self._silence_reported or self.run_ended:
             return
         limit = max(self.settings.stale_timeout, 2.0 * self.settings.resend_period)
@@ -275,9 +269,9 @@ class FaultManagerNode(Node):
         self._take_commands()  # the commands that came before this state
         if self.lockstep:
             self._receive_odom(msg)
-            if self._odoms and self._command_poll.is_canceled():  # tick k-1's command not in yet
+            if self._odoms:  # tick k-1's command is not in yet: poll the inbox (then watchdog, resend)
                 self.command_polls += 1
-                self._command_poll.reset()
+                poll(self._take_and_process, lambda: not self._odoms)
             return
         # Paced: the newest state waiting is the one to process (a refused one falls back on the
         # state before it).

@@ -37,7 +37,8 @@ line every 10 s (``waiting for /path_follower: compiling numba kernels (first ru
 Per tick the plant wakes for the command only: the follower's status and (lockstep) the fault
 manager's health of the tick wait in an inbox, a node no executor spins, and are read when the command
 arrives (both were sent before it). A command that came before its tick's health has the inbox
-polled every 0.2 ms until it is in (counted; the run's end line says how often).
+polled for it, every 0.1 ms for up to 20 ms, then by the watchdog (counted; the run's end line
+says how often).
 
 The run ends at ``sim.duration`` (``completed``), when the path follower reports a transversal
 error beyond ``sim.divergence_distance`` (``diverged``), when a body rate exceeds
@@ -80,7 +81,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.engine import resolve_engine
-from ftquad_sim.nodes._inbox import inbox_node
+from ftquad_sim.nodes._inbox import inbox_node, poll
 from ftquad_sim.plant import Plant
 from ftquad_sim.world import validate
 
@@ -99,8 +100,6 @@ MAX_CATCH_UP = 10
 MAX_LAG = 0.010
 #: While a path follower says it is still starting (compiling its kernels), one log line this often (s).
 STARTING_LOG_PERIOD = 10.0
-#: Lockstep: how often the inbox is read for a tick's health when its command came first, s of wall time.
-HEALTH_POLL_PERIOD = 0.0002
 
 
 class PlantSimulatorNode(Node):
@@ -166,9 +165,6 @@ class PlantSimulatorNode(Node):
         self._start_requested = st.autostart
         self.create_service(Trigger, "~/start", self._srv_start)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, clock=steady)
-        # Lockstep: a command that came before its tick's health has the inbox polled until it is in.
-        self._health_poll = self.create_timer(HEALTH_POLL_PERIOD, self._on_health_poll, clock=steady)
-        self._health_poll.cancel()
         self._pace_timer = None
         self._pace_origin = (0.0, 0)  # paced: (wall time, tick) the pace counts from
         self._created = time.monotonic()
@@ -257,9 +253,11 @@ class PlantSimulatorNode(Node):
             return
         self._commands[stamp] = thrusts
         self._try_advance()
-        if self.wait_health and self._waiting_for_health() and self._health_poll.is_canceled():
+        if self.wait_health and self._waiting_for_health():
+            # The command came before its tick's health: poll the inbox for it (the watchdog reads
+            # it too, should it take longer than the poll's budget).
             self.health_polls += 1
-            self._health_poll.reset()
+            poll(self._take_inbox, lambda: not self._waiting_for_health())
 
     def _take_commands(self, first=None) -> None:
         """Paced: ``first`` and every command still queued; keep the newest valid one.
@@ -330,11 +328,6 @@ class PlantSimulatorNode(Node):
         if self.wait_health:
             for data in take_pending(self._health_sub):
                 self._on_health(data)
-
-    def _on_health_poll(self) -> None:
-        self._take_inbox()
-        if not self._waiting_for_health():
-            self._health_poll.cancel()
 
     def _waiting_for_health(self) -> bool:
         """Lockstep: the current tick's command is in, its health not yet."""
