@@ -19,7 +19,7 @@ optimum, with full knowledge of the state and the model, no noise); it is not a 
 finds local optima, from the controller's trajectory as initial guess. Needs CasADi
 (``pip install casadi``); not part of ``make test``.
 
-    .venv/bin/python bench/bench_recovery_optimum.py [--rotors 1,2,3,4] [--delays 0.05,0.017]
+    .venv/bin/python bench/bench_recovery_optimum.py [--rotors 1,2,3,4] [--delays 0.05,0.014]
 """
 
 from __future__ import annotations
@@ -269,7 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", default=str(CONFIG_DIR / "realistic.yaml"))
     ap.add_argument("--rotors", default="2", help="failed rotors, e.g. 1,2,3,4")
-    ap.add_argument("--delays", default="0.05,0.017", help="announcement delays, s (0.017: the diagnoser's median)")
+    ap.add_argument("--delays", default="0.05,0.014",
+                    help="announcement delays, s (0.014: the diagnoser's on realistic.yaml)")
     ap.add_argument("--horizon", type=float, default=3.0, help="s after the switch")
     ap.add_argument("--step", type=float, default=0.01, help="command interval, s")
     ap.add_argument("--max-tilt", type=float, default=0.0, help="deg, envelope over the horizon (0: none)")
