@@ -10,7 +10,11 @@ distance to the path over ``--horizon`` seconds, subject to
 * a terminal set the three-rotor law can take over from: body rates |(p, q)| ≤ 0.5 rad/s, tilt ≤
   0.25 rad, velocity within 0.15 m/s of the path's speed profile along the tangent;
 * optionally an envelope over the whole horizon, ``--max-tilt`` (deg) and ``--max-speed-error``
-  (m/s, |v − v_ref t|), to ask what is achievable while flying as tamely as the controller.
+  (m/s, |v − v_ref t|), to ask what is achievable while flying as tamely as the controller, and a
+  distance to the path at the end (``--terminal-distance``, m).
+
+Then the three-rotor law flies on from the replay's end state (:func:`hand_over`), so "whole" is the
+excursion of a complete recovery: the optimal phase, then the law.
 
 The commands found are then replayed in ftquad's own plant (``ftquad_sim.plant.Plant``, 1 ms RK4,
 lag, limits) and the true distance to the path is computed by dense sampling: the figure printed is
@@ -60,6 +64,8 @@ class Case:
 @dataclass
 class Outcome:
     controller_excursion: float  # m, after the failure, the controller's own run (true state)
+    controller_tilt_deg: float  # its largest tilt over the horizon after the switch
+    controller_speed_error: float  # m/s, its largest |v − v_ref t| over the horizon after the switch
     before_switch: float  # m, largest distance between the failure and the switch
     optimum: float  # m, the optimizer's value
     replayed: float  # m, the same commands in the plant: largest true distance over the horizon
@@ -176,7 +182,8 @@ def hand_over(scenario: Scenario, rotor: int, state: np.ndarray, thrusts: np.nda
     return float(d.max()), float(d[-1]), res.end[0].name.lower()
 
 
-def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_error: float) -> Outcome:
+def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_error: float,
+          terminal_distance: float = 0.0) -> Outcome:
     sc = case.scenario
     res = simulate(sc, 1, duration=sc.fault.time + case.delay + horizon + 2.0, engine="compiled")
     k_fault = int(np.argmax(res.time >= sc.fault.time))
@@ -196,6 +203,12 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
     v_ref = float(sc.speed.derivatives(np.array([res.arc_length[k_sw, 0]]))[0, 0])  # m/s, held over the horizon
 
     sigma, dsigma = path_function(sc)
+    window = slice(k_sw, int(np.searchsorted(res.time, res.time[k_sw] + horizon)) + 1)
+    st = res.state[window, 0]
+    ctl_tilt = float(np.degrees(np.arccos(np.clip(np.cos(st[:, 0]) * np.cos(st[:, 1]), -1, 1)).max()))
+    tangents = np.array([np.asarray(dsigma(v)).ravel() for v in res.lam[window, 0]])
+    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
+    ctl_speed_error = float(np.linalg.norm(st[:, 9:12] - v_ref * tangents, axis=1).max())
     step = step_function(plant_derivative(sc, health), h, max(1, int(round(h / 5e-3))))
     opti = ca.Opti()
     X, F, U, L = opti.variable(12, n + 1), opti.variable(4, n + 1), opti.variable(4, n), opti.variable(1, n + 1)
@@ -226,6 +239,8 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
     opti.subject_to(ca.sumsqr(X[9:12, n] - v_ref * tangent_end) <= TERMINAL_VELOCITY ** 2)
     opti.subject_to(ca.sumsqr(X[3:5, n]) <= TERMINAL_RATE ** 2)
     opti.subject_to(X[0, n] ** 2 + X[1, n] ** 2 <= TERMINAL_TILT ** 2)
+    if terminal_distance > 0:
+        opti.subject_to(ca.sumsqr(X[6:9, n] - sigma(L[n])) <= terminal_distance ** 2)
     opti.subject_to(e >= 0)
     smooth = ca.sumsqr(U[:, 1:] - U[:, :-1])
     opti.minimize(e + ENVELOPE_PENALTY * ca.sum2(ca.sum1(slack)) * h + 1e-5 * smooth
@@ -256,7 +271,8 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
     k_peak = int(np.argmax(dist))
     hand_max, hand_end, hand_status = hand_over(sc, case.rotor, x_end, np.atleast_2d(sol.value(F))[:, -1])
     return Outcome(
-        controller_excursion=controller, before_switch=before, optimum=float(sol.value(e)),
+        controller_excursion=controller, controller_tilt_deg=ctl_tilt, controller_speed_error=ctl_speed_error,
+        before_switch=before, optimum=float(sol.value(e)),
         replayed=max(before, float(dist.max())), replayed_end=float(dist[-1]),
         peak_time=k_peak * 5e-3, max_tilt_deg=float(np.degrees(tilt.max())),
         spin_at_peak=float(Xo[5, min(int(round(k_peak * 5e-3 / h)), n)]),
@@ -275,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--step", type=float, default=0.01, help="command interval, s")
     ap.add_argument("--max-tilt", type=float, default=0.0, help="deg, envelope over the horizon (0: none)")
     ap.add_argument("--max-speed-error", type=float, default=0.0, help="m/s, |v − v_ref t| envelope (0: none)")
+    ap.add_argument("--terminal-distance", type=float, default=0.0,
+                    help="m, the distance to the path at the end of the horizon (0: free)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, as ftquad_headless (e.g. fault.time=5)")
     ap.add_argument("--save", default="", help="directory: write each case's optimal trajectory (.npz) there")
@@ -284,28 +302,36 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     header("achievable excursion after a rotor failure (optimal control, replayed in the plant) vs the controller")
     print(f"#   horizon {args.horizon} s, commands every {args.step * 1e3:.0f} ms, envelope: tilt "
-          f"{args.max_tilt or 'free'} deg, speed error {args.max_speed_error or 'free'} m/s")
-    print(f"{'case':34} {'controller':>10} {'optimum':>8} {'replayed':>8} {'ratio':>6} {'peak s':>6} "
+          f"{args.max_tilt or 'free'} deg, speed error {args.max_speed_error or 'free'} m/s, terminal distance "
+          f"{args.terminal_distance or 'free'} m")
+    print("#   ratio = the controller's excursion / the whole recovery's (max of replayed and law max)")
+    print(f"{'case':34} {'controller':>10} {'tilt°':>6} {'v err':>6} {'optimum':>8} {'replayed':>8} {'ratio':>6} "
+          f"{'peak s':>6} "
           f"{'tilt°':>6} {'r@peak':>6} {'env.':>6} {'law max':>7} {'law end':>8} {'solve s':>7}  status")
     for rotor in (int(r) for r in args.rotors.split(",")):
         for delay in (float(d) for d in args.delays.split(",")):
             sc = Scenario.from_file(args.config, {**parse_overrides(args.set), "fault.rotor": rotor,
                                                   "fault.detection_delay": delay, "diagnoser.announce": "injected"})
             case = Case(f"M{rotor}, announced {delay * 1e3:.0f} ms late", sc, rotor, delay)
-            o = solve(case, args.horizon, args.step, args.max_tilt, args.max_speed_error)
-            print(f"{case.label:34} {o.controller_excursion:10.3f} {o.optimum:8.3f} {o.replayed:8.3f} "
-                  f"{o.controller_excursion / o.replayed:6.2f} {o.peak_time:6.2f} {o.max_tilt_deg:6.1f} "
+            o = solve(case, args.horizon, args.step, args.max_tilt, args.max_speed_error, args.terminal_distance)
+            whole = max(o.replayed, o.handover_max)  # the optimal 3 s, then the law: the whole recovery
+            print(f"{case.label:34} {o.controller_excursion:10.3f} {o.controller_tilt_deg:6.1f} "
+                  f"{o.controller_speed_error:6.2f} {o.optimum:8.3f} {o.replayed:8.3f} "
+                  f"{o.controller_excursion / whole:6.2f} {o.peak_time:6.2f} {o.max_tilt_deg:6.1f} "
                   f"{o.spin_at_peak:6.2f} {o.envelope_violation:6.3f} {o.handover_max:7.3f} {o.handover_end:8.1e} "
                   f"{o.solve_s:7.1f}  {o.status}, then {o.handover_status}", flush=True)
             if args.save:
                 Path(args.save).mkdir(parents=True, exist_ok=True)
                 np.savez(Path(args.save) / f"M{rotor}_{delay * 1e3:.0f}ms.npz", **o.trajectory)
-            figure(f"achievable excursion, {case.label}", o.replayed, "m", target="≤ 0.3 m",
-                   met=o.replayed <= 0.3,
+            figure(f"achievable excursion (optimal 3 s, then the law), {case.label}", whole, "m",
+                   target="≤ 0.3 m", met=whole <= 0.3,
                    reproduce=command("bench_recovery_optimum.py", "--rotors", str(rotor), "--delays", str(delay),
                                      *(["--max-tilt", str(args.max_tilt)] if args.max_tilt else []),
                                      *(["--max-speed-error", str(args.max_speed_error)]
                                        if args.max_speed_error else []),
+                                     *(["--horizon", str(args.horizon)] if args.horizon != 3.0 else []),
+                                     *(["--terminal-distance", str(args.terminal_distance)]
+                                       if args.terminal_distance else []),
                                      *[f"--set {item}" for item in args.set]))
     return 0
 
