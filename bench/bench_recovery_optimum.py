@@ -24,12 +24,12 @@ finds local optima, from the controller's trajectory as initial guess. Needs Cas
 (``pip install casadi``); not part of ``make test``.
 
     .venv/bin/python bench/bench_recovery_optimum.py [--rotors 1,2,3,4] [--delays 0.05,0.014]
+        [--max-tilt 30] [--max-speed-error 2.0] [--horizon 3] [--terminal-distance 0] [--save DIR]
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -289,17 +289,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="announcement delays, s (0.014: the diagnoser's on realistic.yaml)")
     ap.add_argument("--horizon", type=float, default=3.0, help="s after the switch")
     ap.add_argument("--step", type=float, default=0.01, help="command interval, s")
-    ap.add_argument("--max-tilt", type=float, default=0.0, help="deg, envelope over the horizon (0: none)")
-    ap.add_argument("--max-speed-error", type=float, default=0.0, help="m/s, |v − v_ref t| envelope (0: none)")
+    ap.add_argument("--max-tilt", type=float, default=30.0, help="deg, envelope over the horizon (0: none)")
+    ap.add_argument("--max-speed-error", type=float, default=2.0,
+                    help="m/s, |v − v_ref t| envelope (0: none; 2.0: about the controller's own on realistic.yaml)")
     ap.add_argument("--terminal-distance", type=float, default=0.0,
                     help="m, the distance to the path at the end of the horizon (0: free)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="scenario override, as ftquad_headless (e.g. fault.time=5)")
     ap.add_argument("--save", default="", help="directory: write each case's optimal trajectory (.npz) there")
     args = ap.parse_args(argv)
-    if ca is None:
-        print("bench_recovery_optimum needs CasADi: .venv/bin/pip install casadi", file=sys.stderr)
-        return 2
+    if ca is None:  # an optional dependency: make bench goes on without it
+        print("SKIPPED bench_recovery_optimum: needs CasADi (.venv/bin/pip install casadi)")
+        return 0
     header("achievable excursion after a rotor failure (optimal control, replayed in the plant) vs the controller")
     print(f"#   horizon {args.horizon} s, commands every {args.step * 1e3:.0f} ms, envelope: tilt "
           f"{args.max_tilt or 'free'} deg, speed error {args.max_speed_error or 'free'} m/s, terminal distance "
@@ -326,9 +327,7 @@ def main(argv: list[str] | None = None) -> int:
             figure(f"achievable excursion (optimal 3 s, then the law), {case.label}", whole, "m",
                    target="≤ 0.3 m", met=whole <= 0.3,
                    reproduce=command("bench_recovery_optimum.py", "--rotors", str(rotor), "--delays", str(delay),
-                                     *(["--max-tilt", str(args.max_tilt)] if args.max_tilt else []),
-                                     *(["--max-speed-error", str(args.max_speed_error)]
-                                       if args.max_speed_error else []),
+                                     "--max-tilt", str(args.max_tilt), "--max-speed-error", str(args.max_speed_error),
                                      *(["--horizon", str(args.horizon)] if args.horizon != 3.0 else []),
                                      *(["--terminal-distance", str(args.terminal_distance)]
                                        if args.terminal_distance else []),
