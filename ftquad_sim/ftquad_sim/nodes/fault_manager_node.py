@@ -39,11 +39,14 @@ wake nobody (issue 13). Tick k−1's command is normally in before tick k's stat
 it first); in lockstep, a state that comes first has the inbox polled for it (every 0.1 ms for up to
 20 ms, then by the watchdog and at the plant's resend of the tick).
 
-Paced (``sim.lockstep: false``) it is a real-time consumer: the odometry and commands that piled
-up while it was busy are taken at once (:func:`ftquad_msgs_py.take_pending`), only the newest state
-is processed (older ones are stale work, counted in ``skipped_states``), and a state that does not
-follow the last one processed by exactly one tick is a gap for the diagnoser (its residual
-window restarts: its one-period prediction from the last rates does not span a gap).
+Paced (``sim.lockstep: false``) nobody waits for it: the odometry waits in the inbox too, and a timer
+takes it in batches every ``PACED_BATCH_PERIOD`` (4 ms of wall time: one wake-up per two ticks, not
+one per tick, off the follower's and the plant's cores), processing the states in order with the
+commands in by then; a backlog longer than ``PACED_BATCH_MAX`` states is stale work (only the
+newest are processed, the rest counted in ``skipped_states``). A state that does not follow the last
+one processed by exactly one tick is a gap for the diagnoser (its residual window restarts: its
+one-period prediction from the last rates does not span a gap). The health and the diagnosis
+thus go out up to 4 ms later than a callback per state would send them.
 
 Watchdog: no odometry at all (not even a resend) for ``controller.stale_timeout`` (at least two
 ``lockstep.resend_period``) of wall time while the run has not ended means the plant is silent:
@@ -70,7 +73,6 @@ from ftquad_msgs_py import (
     RotorHealthRecord,
     SimStatusRecord,
     cdr,
-    handle_newest,
     run_node,
     take_pending,
 )
@@ -84,6 +86,12 @@ __all__ = ["FaultManagerNode", "main"]
 #: Paced: health and diagnosis are published on change and at least this often (ticks; 50 ms
 #: at 2 ms ticks), so observers and a restarted plant or follower see them.
 EVENT_REFRESH_TICKS = 25
+
+#: Paced: the states are taken from the inbox every this many s of wall time (two 2 ms ticks), and
+#: at most PACED_BATCH_MAX of them (the newest) per batch. The health and diagnosis it publishes go
+#: out up to this much later than with a callback per state.
+PACED_BATCH_PERIOD = 0.004
+PACED_BATCH_MAX = 10
 
 LIVE_KEYS = {"fault.rotor", "fault.time", "fault.health", "fault.detection_delay", "fault.recovery_time",
              "diagnoser.announce"}
@@ -106,13 +114,19 @@ class FaultManagerNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_health", "diagnosis", "fault_status")}
-        # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
-        self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
-                                                  TOPICS["odom"].live_qos, raw=True)
         # The commands wait in an inbox (a node no executor spins) and are taken with each state:
         # no callback, no wake-up of their own (issue 13). Tick k-1's command normally came before
         # tick k's state (the plant steps on it first); in lockstep one that did not is polled for.
         self._inbox = inbox_node(self)
+        # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
+        # Lockstep: a callback per state (the tick waits for its diagnosis). Paced (nobody waits for
+        # it): the states wait in the inbox and a timer takes them in batches, every
+        # PACED_BATCH_PERIOD s of wall time: one wake-up per batch instead of one per tick.
+        self._odom_sub = (self if self.lockstep else self._inbox).create_subscription(
+            TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom if self.lockstep else (lambda _: None),
+            TOPICS["odom"].live_qos, raw=True)
+        if not self.lockstep:
+            self.create_timer(PACED_BATCH_PERIOD, self._on_paced_batch, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._command_sub = self._inbox.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                             lambda _: None, TOPICS["rotor_cmd"].live_qos)
         self.command_polls = 0  # lockstep: states that came before the previous tick's command
@@ -263,19 +277,29 @@ class FaultManagerNode(Node):
         return msg
 
     def _on_odom(self, data: bytes) -> None:
+        """Lockstep: one state (with the commands that came before it)."""
         msg = self._odom_view(data)
         if msg is None:
             return
         self._take_commands()  # the commands that came before this state
-        if self.lockstep:
-            self._receive_odom(msg)
-            if self._odoms:  # tick k-1's command is not in yet: poll the inbox (then watchdog, resend)
-                self.command_polls += 1
-                poll(self._take_and_process, lambda: not self._odoms)
+        self._receive_odom(msg)
+        if self._odoms:  # tick k-1's command is not in yet: poll the inbox (then watchdog, resend)
+            self.command_polls += 1
+            poll(self._take_and_process, lambda: not self._odoms)
+
+    def _on_paced_batch(self) -> None:
+        """Paced: the states that came since the last batch, in order (consecutive ticks: no gap for
+        the diagnoser), each with the commands in by now; more than PACED_BATCH_MAX is a backlog,
+        only the newest PACED_BATCH_MAX are processed (the others counted in skipped_states)."""
+        batch = take_pending(self._odom_sub, convert=self._odom_view)
+        if not batch:
             return
-        # Paced: the newest state waiting is the one to process (a refused one falls back on the
-        # state before it).
-        self.skipped_states += handle_newest(msg, self._odom_sub, self._receive_odom, convert=self._odom_view)
+        self._take_commands()
+        if len(batch) > PACED_BATCH_MAX:
+            self.skipped_states += len(batch) - PACED_BATCH_MAX
+            batch = batch[-PACED_BATCH_MAX:]
+        for msg in batch:
+            self._receive_odom(msg)
 
     def _receive_odom(self, msg) -> bool:
         """Handle one odometry message; True if it was taken (processed or answered from the cache)."""
