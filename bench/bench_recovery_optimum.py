@@ -21,7 +21,7 @@ lag, limits) and the true distance to the path is computed by dense sampling: th
 that replay, not the optimizer's own value. It is an achievable excursion (an upper bound on the
 optimum, with full knowledge of the state and the model, no noise); it is not a lower bound: IPOPT
 finds local optima, from the controller's trajectory as initial guess. Needs CasADi
-(``pip install casadi``); not part of ``make test``.
+(``.venv/bin/pip install casadi==3.8.2``, the version measured); not part of ``make test``.
 
     .venv/bin/python bench/bench_recovery_optimum.py [--rotors 1,2,3,4] [--delays 0.05,0.014]
         [--max-tilt 30] [--max-speed-error 2.0] [--horizon 3] [--terminal-distance 0] [--save DIR]
@@ -299,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save", default="", help="directory: write each case's optimal trajectory (.npz) there")
     args = ap.parse_args(argv)
     if ca is None:  # an optional dependency: make bench goes on without it
-        print("SKIPPED bench_recovery_optimum: needs CasADi (.venv/bin/pip install casadi)")
+        print("SKIPPED bench_recovery_optimum: needs CasADi (.venv/bin/pip install casadi==3.8.2)")
         return 0
     header("achievable excursion after a rotor failure (optimal control, replayed in the plant) vs the controller")
     print(f"#   horizon {args.horizon} s, commands every {args.step * 1e3:.0f} ms, envelope: tilt "
