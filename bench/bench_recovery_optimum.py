@@ -324,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.save:
                 Path(args.save).mkdir(parents=True, exist_ok=True)
                 np.savez(Path(args.save) / f"M{rotor}_{delay * 1e3:.0f}ms.npz", **o.trajectory)
-            figure(f"achievable excursion (optimal 3 s, then the law), {case.label}", whole, "m",
+            figure(f"achievable excursion (optimal {args.horizon:g} s, then the law), {case.label}", whole, "m",
                    target="≤ 0.3 m", met=whole <= 0.3,
                    reproduce=command("bench_recovery_optimum.py", "--rotors", str(rotor), "--delays", str(delay),
                                      "--max-tilt", str(args.max_tilt), "--max-speed-error", str(args.max_speed_error),
