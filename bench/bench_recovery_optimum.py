@@ -185,7 +185,8 @@ def hand_over(scenario: Scenario, rotor: int, state: np.ndarray, thrusts: np.nda
 def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_error: float,
           terminal_distance: float = 0.0) -> Outcome:
     sc = case.scenario
-    res = simulate(sc, 1, duration=sc.fault.time + case.delay + horizon + 2.0, engine="compiled")
+    # the whole run: the controller's excursion is its largest after the failure, not the horizon's
+    res = simulate(sc, 1, duration=max(sc.duration, sc.fault.time + case.delay + horizon + 2.0), engine="compiled")
     k_fault = int(np.argmax(res.time >= sc.fault.time))
     switched = np.flatnonzero(res.mode[:, 0] != 0)
     if len(switched) == 0:

@@ -56,7 +56,13 @@ def _clear_stale_cache() -> None:
             if cache_dir.is_dir():
                 for entry in list(cache_dir.glob("*.nbi")) + list(cache_dir.glob("*.nbc")):
                     entry.unlink(missing_ok=True)
-                stamp.write_text(stamp_value)
+            elif cache_dir == _HERE / "__pycache__":
+                # No cache yet (a fresh install, or PYTHONDONTWRITEBYTECODE): stamp it now, or the
+                # next import would take numba's freshly written cache for a stale one and clear it.
+                cache_dir.mkdir()
+            else:
+                continue
+            stamp.write_text(stamp_value)
         except OSError:  # read-only install: sources cannot change there either
             pass
 
