@@ -149,7 +149,7 @@ def replay(scenario: Scenario, health: np.ndarray, x0: np.ndarray, f0: np.ndarra
 
 
 def true_distance(scenario: Scenario, positions: np.ndarray, lam_guess: np.ndarray) -> np.ndarray:
-    """Distance (m) of each position to the path, by dense sampling around the optimizer's λ (then refined)."""
+    """Distance (m) of each position to the path: the nearest σ sampled every 2·10⁻⁴ in λ near the optimum's λ."""
     sigma = sympy.lambdify(sympy.Symbol("lam", real=True),
                            [e.subs({s: sympy.Symbol("lam", real=True) for s in e.free_symbols})
                             for e in scenario.path.sigma_expr], "numpy")
@@ -167,8 +167,9 @@ def hand_over(scenario: Scenario, rotor: int, state: np.ndarray, thrusts: np.nda
     """The feasible controller's three-rotor law flying on from ``state`` (the failure announced at t = 0).
 
     Returns the largest and the final true distance to the path (m) and how the run ended. The
-    simulator restarts the rotors' lag states at τf/4 each (τf = the sum of ``thrusts``), not at the
-    optimizer's per-rotor thrusts: a small jolt the real hand-over would not have.
+    simulator restarts the rotors' lag states at τf/4 each (τf = the sum of the applied ``thrusts``, N),
+    not at the optimizer's per-rotor thrusts, and the law's own states (dynamic extension, lead filter,
+    projection) restart too: a jolt the real hand-over would not have (docs/feasible_control.md §6b).
     """
     v = scenario.vehicle
     sc = Scenario.from_params({
@@ -270,7 +271,8 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
     dist = true_distance(sc, positions[::5], Lo)
     tilt = np.arccos(np.clip(np.cos(Xo[0]) * np.cos(Xo[1]), -1, 1))
     k_peak = int(np.argmax(dist))
-    hand_max, hand_end, hand_status = hand_over(sc, case.rotor, x_end, np.atleast_2d(sol.value(F))[:, -1])
+    applied_end = np.atleast_2d(sol.value(F))[:, -1] * health
+    hand_max, hand_end, hand_status = hand_over(sc, case.rotor, x_end, applied_end)
     return Outcome(
         controller_excursion=controller, controller_tilt_deg=ctl_tilt, controller_speed_error=ctl_speed_error,
         before_switch=before, optimum=float(sol.value(e)),
