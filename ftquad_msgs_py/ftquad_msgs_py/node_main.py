@@ -52,12 +52,16 @@ def make_executor(kind: str | None = None, context=None):
 def run_node(name: str, factory: Callable[[], object],
              parameter_error: type[Exception] | tuple[type[Exception], ...],
              args: list[str] | None = None, done: Callable[[object], bool] | None = None,
-             exit_code: Callable[[object], int] | None = None, error_label: str = "invalid parameters") -> int:
-    """Run one node until Ctrl-C / SIGTERM (or until ``done(node)``); return the exit status.
+             exit_code: Callable[[object], int] | None = None, error_label: str = "invalid parameters",
+             description: str | None = None) -> int:
+    """Run one node (or several in one executor) until Ctrl-C / SIGTERM (or until ``done(node)``);
+    return the exit status.
 
     Args:
         name: executable name, for messages.
-        factory: builds the node (after ``rclpy.init``).
+        factory: builds the node (after ``rclpy.init``), or a list of nodes spun by one executor
+            (``done`` and ``exit_code`` are then given the first).
+        description: the ``--help`` text (default: "ftquad <name> node").
         parameter_error: the exception type(s) meaning "invalid parameters" (exit status 2).
         error_label: how the message printed for those begins.
         args: command line (default ``sys.argv``).
@@ -69,7 +73,8 @@ def run_node(name: str, factory: Callable[[], object],
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if args is None else args)
-    parser = argparse.ArgumentParser(prog=name, description=f"ftquad {name} node (ROS 2 arguments after --ros-args)")
+    parser = argparse.ArgumentParser(
+        prog=name, description=f"{description or f'ftquad {name} node'} (ROS 2 arguments after --ros-args)")
     parser.add_argument("--executor", choices=EXECUTORS, default=None,
                         help="events (EventsExecutor, default) or single (SingleThreadedExecutor)")
     own = parser.parse_args(remove_ros_args(args=argv)[1:])
@@ -85,12 +90,16 @@ def run_node(name: str, factory: Callable[[], object],
         signal.signal(sig, stop.on_signal)  # before rclpy.init, which chains to it
     rclpy.init(args=argv)
     node = None
+    nodes: list = []
     code = 0
     executor = None
     try:
         executor = make_executor(own.executor)
-        node = factory()
-        executor.add_node(node)
+        built = factory()
+        nodes = list(built) if isinstance(built, (list, tuple)) else [built]
+        node = nodes[0]
+        for each in nodes:
+            executor.add_node(each)
         stop.spinning = True
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
         # does not return on SIGINT and never ran callbacks in a separate process.
@@ -120,8 +129,8 @@ def run_node(name: str, factory: Callable[[], object],
                 executor.shutdown()
             except Exception:  # noqa: BLE001 - shutting down anyway
                 pass
-        if node is not None:
-            node.destroy_node()
+        for each in nodes:
+            each.destroy_node()
         rclpy.try_shutdown()
         _disarm_shutdown_watchdog()
         # The interpreter's own exit destroys what is left of DDS: watched the same way.

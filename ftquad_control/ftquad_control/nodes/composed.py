@@ -16,18 +16,9 @@ both the same name); ``--executor events|single`` as for every node. It runs unt
 
 from __future__ import annotations
 
-import argparse
-import atexit
-import signal
 import sys
 
-from ftquad_msgs_py.node_main import (
-    EXECUTORS,
-    _arm_shutdown_watchdog,
-    _disarm_shutdown_watchdog,
-    _StopRequest,
-    make_executor,
-)
+from ftquad_msgs_py.node_main import run_node
 from ftquad_msgs_py.param_schema import RosParameterError
 
 __all__ = ["NAME", "build_nodes", "main"]
@@ -54,55 +45,9 @@ def build_nodes(**kwargs) -> list:
 
 
 def main(args: list[str] | None = None) -> int:
-    """As :func:`ftquad_msgs_py.run_node` (signals, exit status, shutdown watchdog), for two nodes."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.utilities import remove_ros_args
-
-    argv = list(sys.argv if args is None else args)
-    parser = argparse.ArgumentParser(prog=NAME, description="ftquad fault_manager + path_follower in one process "
-                                                            "(ROS 2 arguments after --ros-args)")
-    parser.add_argument("--executor", choices=EXECUTORS, default=None,
-                        help="events (EventsExecutor, default) or single (SingleThreadedExecutor)")
-    own = parser.parse_args(remove_ros_args(args=argv)[1:])
-    stop = _StopRequest()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, stop.on_signal)
-    rclpy.init(args=argv)
-    nodes: list = []
-    code = 0
-    executor = None
-    try:
-        executor = make_executor(own.executor)
-        nodes = build_nodes()
-        for node in nodes:
-            executor.add_node(node)
-        stop.spinning = True
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except RosParameterError as exc:
-        print(f"{NAME}: invalid parameters: {exc}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok() and not stop.requested:
-            raise
-    finally:
-        failing = sys.exc_info()[0] not in (None, KeyboardInterrupt, ExternalShutdownException)
-        status = 1 if failing else code
-        _arm_shutdown_watchdog(status)
-        if executor is not None:
-            try:
-                executor.shutdown()
-            except Exception:  # noqa: BLE001 - shutting down anyway
-                pass
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        _disarm_shutdown_watchdog()
-        atexit.register(_arm_shutdown_watchdog, status)
-    return code
+    """As :func:`ftquad_msgs_py.run_node` (signals, exit status, shutdown watchdog), for the two nodes."""
+    return run_node(NAME, build_nodes, RosParameterError, args=args,
+                    description="ftquad fault_manager + path_follower in one process")
 
 
 if __name__ == "__main__":
