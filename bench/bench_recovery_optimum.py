@@ -17,7 +17,8 @@ Then the three-rotor law flies on from the replay's end state (:func:`hand_over`
 excursion of a complete recovery: the optimal phase, then the law.
 
 The commands found are then replayed in ftquad's own plant (``ftquad_sim.plant.Plant``, 1 ms RK4,
-lag, limits) and the true distance to the path is computed by dense sampling: the figure printed is
+lag, limits) and the true distance to the path is taken every ms as the runs' metrics take it
+(``headless.true_distance``): the figure printed is
 that replay, not the optimizer's own value. It is an achievable excursion (an upper bound on the
 optimum, with full knowledge of the state and the model, no noise); it is not a lower bound: IPOPT
 finds local optima, from the controller's trajectory as initial guess. Needs CasADi
@@ -37,9 +38,10 @@ from pathlib import Path
 import numpy as np
 import sympy
 from _common import command, figure, header
-from ftquad_control.headless import simulate
+from ftquad_control.headless import simulate, true_distance
 from ftquad_control.scenario import CONFIG_DIR, Scenario
 from ftquad_control.tools.cli_common import parse_overrides
+from ftquad_sim.mixing import mixer_matrix
 from ftquad_sim.plant import Plant
 
 try:
@@ -97,10 +99,7 @@ def plant_derivative(scenario: Scenario, health: np.ndarray):
     """ẋ, ḟ of the plant (dynamics.state_derivative with the mixer, rotors.py's lag) in CasADi."""
     v, rot = scenario.vehicle, scenario.rotors
     x, f, u = ca.SX.sym("x", 12), ca.SX.sym("f", 4), ca.SX.sym("u", 4)
-    fa = f * ca.DM(health)
-    arm, d = v.arm_length, v.drag_thrust_ratio
-    tf, tp, tq, tr = (fa[0] + fa[1] + fa[2] + fa[3], arm * (fa[3] - fa[1]), arm * (fa[2] - fa[0]),
-                      d * (fa[0] - fa[1] + fa[2] - fa[3]))
+    tf, tp, tq, tr = ca.vertsplit(ca.DM(mixer_matrix(v)) @ (f * ca.DM(health)))  # eq. (2), health applied
     phi, th, psi, p, q, r = (x[i] for i in range(6))
     c1, s1, c2, s2, c3, s3 = ca.cos(phi), ca.sin(phi), ca.cos(th), ca.sin(th), ca.cos(psi), ca.sin(psi)
     a = q * s1 + r * c1
@@ -146,20 +145,6 @@ def replay(scenario: Scenario, health: np.ndarray, x0: np.ndarray, f0: np.ndarra
             plant.step(c[None], 1e-3)
             positions.append(plant.state[0, 6:9].copy())
     return np.array(positions), plant.state[0].copy()
-
-
-def true_distance(scenario: Scenario, positions: np.ndarray, lam_guess: np.ndarray) -> np.ndarray:
-    """Distance (m) of each position to the path: the nearest σ sampled every 2·10⁻⁴ in λ near the optimum's λ."""
-    sigma = sympy.lambdify(sympy.Symbol("lam", real=True),
-                           [e.subs({s: sympy.Symbol("lam", real=True) for s in e.free_symbols})
-                            for e in scenario.path.sigma_expr], "numpy")
-    lo, hi = float(np.min(lam_guess)) - 2.0, float(np.max(lam_guess)) + 2.0
-    grid = np.linspace(lo, hi, int((hi - lo) / 2e-4) + 1)
-    pts = np.stack([np.broadcast_to(np.asarray(c, dtype=float), grid.shape) for c in sigma(grid)], axis=1)
-    out = np.empty(len(positions))
-    for i, p in enumerate(positions):
-        out[i] = np.sqrt(((pts - p) ** 2).sum(axis=1)).min()
-    return out
 
 
 def hand_over(scenario: Scenario, rotor: int, state: np.ndarray, thrusts: np.ndarray,
@@ -268,7 +253,9 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
     solve_s = time.perf_counter() - start
     Xo, Uo, Lo = sol.value(X), np.atleast_2d(sol.value(U)), np.atleast_1d(sol.value(L))
     positions, x_end = replay(sc, health, x0, f0, Uo.T, h)
-    dist = true_distance(sc, positions[::5], Lo)
+    # the true distance as the runs' own metrics take it (Newton projection), warm-started at the optimizer's λ
+    sample_t = np.arange(len(positions)) * 1e-3
+    dist = true_distance(sc.path, positions, np.interp(sample_t, np.arange(n + 1) * h, Lo))
     tilt = np.arccos(np.clip(np.cos(Xo[0]) * np.cos(Xo[1]), -1, 1))
     k_peak = int(np.argmax(dist))
     applied_end = np.atleast_2d(sol.value(F))[:, -1] * health
@@ -277,8 +264,8 @@ def solve(case: Case, horizon: float, h: float, max_tilt_deg: float, max_speed_e
         controller_excursion=controller, controller_tilt_deg=ctl_tilt, controller_speed_error=ctl_speed_error,
         before_switch=before, optimum=float(sol.value(e)),
         replayed=max(before, float(dist.max())), replayed_end=float(dist[-1]),
-        peak_time=k_peak * 5e-3, max_tilt_deg=float(np.degrees(tilt.max())),
-        spin_at_peak=float(Xo[5, min(int(round(k_peak * 5e-3 / h)), n)]),
+        peak_time=k_peak * 1e-3, max_tilt_deg=float(np.degrees(tilt.max())),
+        spin_at_peak=float(Xo[5, min(int(round(k_peak * 1e-3 / h)), n)]),
         envelope_violation=float(np.max(sol.value(slack))), handover_max=hand_max, handover_end=hand_end,
         handover_status=hand_status, solve_s=solve_s, status=status,
         trajectory={"state": Xo, "thrust": sol.value(F), "command": Uo, "lam": Lo, "h": h, "x0": x0, "f0": f0})
