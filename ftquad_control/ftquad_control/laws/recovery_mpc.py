@@ -1,0 +1,300 @@
+"""The recovery phase after a rotor failure: a receding-horizon optimal controller (real-time iteration).
+
+Why this module exists. In the first second after a mid-flight failure the vehicle has almost no spin,
+so the three-rotor law's one-sided torque has no gyroscopic authority yet; its commands saturate and
+the excursion is set by that transient (0.85 m on realistic.yaml, docs/feasible_control.md §6b). The
+optimal open-loop recovery from the same state is 2–4× smaller, and the strategy it finds (both
+adjacent rotors at f_max for the fastest spin-up, then the pair's difference pitching into the
+gyroscopic brake, the opposite rotor near 0 N) is not a law of the seed's form. So for ``duration``
+seconds after the announcement the follower hands the rotors to this controller, which re-plans the
+live rotors' commands every ``interval`` seconds over a ``horizon``, from the measured state, and then
+hands back to the three-rotor law.
+
+The problem solved at each re-plan, over n = horizon/interval intervals with the commands u_k held
+(zero-order hold) through the motor lag:
+
+    min  Σ_k h (w_d |p_k − σ(λ*(p_k))|² + w_v |v_k − v_d t_k|² + w_ω (p_k² + q_k²)) + w_s Σ_k |u_k − u_{k−1}|²
+    s.t. (x, f)_{k+1} = Φ((x, f)_k, u_k)   (RK4 of the plant's eq. (1) and rotor lag, ``substep`` s)
+         f_min ≤ u_k ≤ f_max, the failed rotor at f_min
+
+with λ*(p) the closest point, t_k the unit tangent there and v_d the speed profile. It is solved by a
+real-time iteration (Diehl et al. 2005): each re-plan linearizes once (forward differences of Φ, all
+intervals batched), condenses by single shooting and solves the box-constrained Gauss–Newton QP
+exactly (projected Newton, :func:`box_qp`), warm-started from the previous plan shifted by one
+interval. Every command it returns is within [f_min, f_max] by construction (the QP's bounds).
+
+The model assumes the announced rotor dead (health 0): the follower is told which rotor failed, not
+how much of it is left; a residual thrust acts as a disturbance the re-plans absorb. The rotors' lag
+states are the controller's own estimate, its past commands run through the lag model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from ftquad_sim.dynamics import state_derivative
+from ftquad_sim.mixing import mixer_matrix
+from ftquad_sim.rotors import RotorParams
+from ftquad_sim.vehicle import ParameterError, VehicleParams
+
+from ftquad_control.geometry.paths import Path
+from ftquad_control.geometry.speed_profile import SpeedProfile
+
+__all__ = ["RecoverySettings", "RecoveryMPC", "box_qp", "interval_map"]
+
+STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states), N
+
+
+@dataclass(frozen=True)
+class RecoverySettings:
+    """The recovery phase (``controller.recovery.*``).
+
+    Attributes:
+        duration: how long after the announcement the recovery flies, s (0: no recovery phase, the
+            three-rotor law at once as the seed).
+        horizon: planning horizon, s.
+        interval: re-plan interval and command hold, s (a multiple of the control period).
+        substep: RK4 step of the prediction model, s.
+        distance_weight: w_d, 1/(m²·s).
+        velocity_weight: w_v, s/m² (per (m/s)² per s).
+        rate_weight: w_ω, per (rad/s)² per s.
+        slew_weight: w_s, per N².
+    """
+
+    duration: float = 0.0
+    horizon: float = 1.2
+    interval: float = 0.03
+    substep: float = 0.01
+    distance_weight: float = 100.0
+    velocity_weight: float = 1.0
+    rate_weight: float = 0.1
+    slew_weight: float = 1e-4
+
+    def __post_init__(self):
+        ranges = {"duration": (0.0, 60.0), "horizon": (1e-3, 10.0), "interval": (1e-3, 1.0),
+                  "substep": (1e-4, 0.1), "distance_weight": (0.0, 1e9), "velocity_weight": (0.0, 1e9),
+                  "rate_weight": (0.0, 1e9), "slew_weight": (0.0, 1e9)}
+        for name, (lo, hi) in ranges.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
+                raise ParameterError(f"controller.recovery.{name}: expected a number in [{lo:g}, {hi:g}], "
+                                     f"got {value!r}")
+        if self.horizon < self.interval:
+            raise ParameterError(f"controller.recovery.horizon: must be at least the interval "
+                                 f"({self.interval:g} s), got {self.horizon:g} s")
+
+    @property
+    def enabled(self) -> bool:
+        return self.duration > 0.0
+
+    @property
+    def steps(self) -> int:
+        """n, the number of intervals in the horizon."""
+        return max(1, int(round(self.horizon / self.interval)))
+
+
+def interval_map(z: np.ndarray, u: np.ndarray, vehicle: VehicleParams, mixer_t: np.ndarray, health: np.ndarray,
+                 time_constant: float, interval: float, substep: float) -> np.ndarray:
+    """Φ: the extended states z (..., 16) after ``interval`` s with rotor commands u (..., 4), N, held.
+
+    RK4 in ⌈interval/substep⌉ equal steps of eq. (1) with the wrench of the rotors' thrusts times their
+    health, and the first-order lag ḟ = (u − f)/τ_m (τ_m = 0: the thrust is the command).
+    """
+    steps = max(1, int(math.ceil(interval / substep - 1e-9)))
+    dt = interval / steps
+
+    def derivative(zz: np.ndarray) -> np.ndarray:
+        thrust = zz[..., 12:16] if time_constant > 0.0 else u
+        out = np.empty_like(zz)
+        out[..., :12] = state_derivative(zz[..., :12], (thrust * health) @ mixer_t, vehicle)
+        out[..., 12:16] = (u - zz[..., 12:16]) / time_constant if time_constant > 0.0 else 0.0
+        return out
+
+    for _ in range(steps):
+        k1 = derivative(z)
+        k2 = derivative(z + 0.5 * dt * k1)
+        k3 = derivative(z + 0.5 * dt * k2)
+        k4 = derivative(z + dt * k3)
+        z = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if time_constant == 0.0:
+        z = z.copy()
+        z[..., 12:16] = u
+    return z
+
+
+def box_qp(hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+           iterations: int = 100, tolerance: float = 1e-10) -> np.ndarray:
+    """argmin ½ dᵀ H d + gᵀ d subject to lower ≤ d ≤ upper (H symmetric positive definite).
+
+    Projected Newton (Bertsekas 1982): the variables at a bound whose gradient pushes outwards are held,
+    Newton's step is taken on the others and projected back onto the box with an Armijo backtrack. For a
+    strictly convex QP it ends at the unique minimizer in finitely many active-set changes.
+    """
+    d = np.clip(np.zeros_like(gradient), lower, upper)
+
+    def cost(v: np.ndarray) -> float:
+        return float(0.5 * v @ hessian @ v + gradient @ v)
+
+    for _ in range(iterations):
+        g = hessian @ d + gradient
+        span = np.maximum(upper - lower, 1.0)
+        at_lower = (d <= lower + 1e-12 * span) & (g > 0.0)
+        at_upper = (d >= upper - 1e-12 * span) & (g < 0.0)
+        free = ~(at_lower | at_upper)
+        step = np.zeros_like(d)
+        if np.any(free):
+            h_ff = hessian[np.ix_(free, free)]
+            step[free] = -np.linalg.solve(h_ff, g[free])
+        alpha, c0 = 1.0, cost(d)
+        while True:
+            trial = np.clip(d + alpha * step, lower, upper)
+            if cost(trial) <= c0 + 1e-4 * g @ (trial - d) or alpha < 1e-10:
+                break
+            alpha *= 0.5
+        moved = np.max(np.abs(trial - d)) if d.size else 0.0
+        d = trial
+        if moved <= tolerance * (1.0 + np.max(np.abs(d))):
+            break
+    return d
+
+
+class RecoveryMPC:
+    """The recovery controller of one vehicle after rotor ``rotor`` (1..4) failed.
+
+    Args:
+        vehicle, rotors: the controller's model (rotor limits and motor lag).
+        path, speed: the path σ and its speed profile v_d(π).
+        rotor: the announced failed rotor (modelled dead).
+        settings: horizon, interval, weights.
+    """
+
+    def __init__(self, vehicle: VehicleParams, rotors: RotorParams, path: Path, speed: SpeedProfile, rotor: int,
+                 settings: RecoverySettings):
+        if rotor not in (1, 2, 3, 4):
+            raise ValueError(f"rotor: expected 1..4, got {rotor!r}")
+        self.vehicle, self.rotors, self.path, self.speed = vehicle, rotors, path, speed
+        self.settings = settings
+        self.rotor = rotor
+        self.health = np.ones(4)
+        self.health[rotor - 1] = 0.0
+        self.mixer_t = mixer_matrix(vehicle).T
+        self.n = settings.steps
+        self.lower = np.full(4, float(rotors.thrust_min))
+        self.upper = np.full(4, float(rotors.thrust_max))
+        self.upper[rotor - 1] = self.lower[rotor - 1] = max(float(rotors.thrust_min), 0.0) if math.isfinite(
+            rotors.thrust_min) else 0.0
+        self.live = np.flatnonzero(self.health > 0.0)
+        self.plan: np.ndarray | None = None  # (n, 4) commands, N
+        self.lam: np.ndarray | None = None  # (n + 1,) projection warm starts
+        self.previous_command: np.ndarray | None = None
+
+    def _phi(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        s = self.settings
+        return interval_map(z, u, self.vehicle, self.mixer_t, self.health, self.rotors.time_constant,
+                            s.interval, s.substep)
+
+    def rollout(self, z0: np.ndarray, plan: np.ndarray) -> np.ndarray:
+        """Predicted extended states (n + 1, 16) from z0 (16,) under the plan (n, 4)."""
+        out = np.empty((len(plan) + 1, STATE))
+        out[0] = z0
+        for k, u in enumerate(plan):
+            out[k + 1] = self._phi(out[k], u)
+        return out
+
+    def jacobians(self, z: np.ndarray, plan: np.ndarray, epsilon: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """A_k = ∂Φ/∂z (n, 16, 16) and B_k = ∂Φ/∂u (n, 16, 4) at (z_k, u_k), by forward differences
+        (all intervals and directions in one batched evaluation)."""
+        n = len(plan)
+        size = STATE + 4
+        zz = np.repeat(z[:n, None, :], size + 1, axis=1)
+        uu = np.repeat(plan[:, None, :], size + 1, axis=1)
+        hz = epsilon * np.maximum(1.0, np.abs(z[:n]))
+        hu = epsilon * np.maximum(1.0, np.abs(plan))
+        idx = np.arange(STATE)
+        zz[:, 1 + idx, idx] += hz
+        iu = np.arange(4)
+        uu[:, 1 + STATE + iu, iu] += hu
+        out = self._phi(zz, uu)
+        base = out[:, :1, :]
+        a = ((out[:, 1:1 + STATE, :] - base) / hz[:, :, None]).transpose(0, 2, 1)
+        b = ((out[:, 1 + STATE:, :] - base) / hu[:, :, None]).transpose(0, 2, 1)
+        return a, b
+
+    def _residuals(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stage residuals (n, 8) at nodes 1..n and their Jacobians (n, 8, 16) with respect to z_k."""
+        s = self.settings
+        h = s.interval
+        nodes = z[1:]
+        self.lam[1:] = self.path.project(nodes[:, 6:9].T, self.lam[1:])
+        sig = self.path.sample(self.lam[1:])
+        d1 = np.stack(np.broadcast_arrays(self.lam[1:], *self.path.dsigma(self.lam[1:]))[1:], axis=-1)
+        tangent = d1 / np.linalg.norm(d1, axis=1, keepdims=True)
+        v_ref = self.speed.derivatives(self.path.arc_length(self.lam[1:]))[0]
+        wd, wv, ww = (math.sqrt(h * w) for w in (s.distance_weight, s.velocity_weight, s.rate_weight))
+        res = np.concatenate([wd * (nodes[:, 6:9] - sig), wv * (nodes[:, 9:12] - v_ref[:, None] * tangent),
+                              ww * nodes[:, 3:5]], axis=1)
+        jac = np.zeros((len(nodes), 8, STATE))
+        # d|p − σ(λ*(p))|²/2 / dp = p − σ(λ*): the normal projector is the distance residual's Jacobian
+        jac[:, 0:3, 6:9] = wd * (np.eye(3)[None] - tangent[:, :, None] * tangent[:, None, :])
+        jac[:, 3:6, 9:12] = wv * np.eye(3)[None]
+        jac[:, 6, 3] = ww
+        jac[:, 7, 4] = ww
+        return res, jac
+
+    def start(self, z0: np.ndarray, lam0: float, command: np.ndarray) -> None:
+        """Begin a recovery from the extended state z0 (16,), the projection warm start λ0 and the last
+        rotor commands (4,), N, which the first plan holds."""
+        held = np.clip(np.asarray(command, dtype=float), self.lower, self.upper)
+        self.plan = np.repeat(held[None], self.n, axis=0)
+        self.previous_command = held.copy()
+        self.lam = np.full(self.n + 1, float(lam0))
+
+    def replan(self, z0: np.ndarray) -> np.ndarray:
+        """One real-time iteration from the (estimated) extended state z0 (16,): the commands (4,), N,
+        to hold over the next interval, each within [f_min, f_max]. The plan shifts by one interval."""
+        if self.plan is None:
+            raise RuntimeError("RecoveryMPC.replan before start")
+        s = self.settings
+        n = self.n
+        plan = self.plan
+        z = self.rollout(z0, plan)
+        if not np.all(np.isfinite(z)):
+            z = self.rollout(z0, np.repeat(self.previous_command[None], n, axis=0))
+            plan = np.repeat(self.previous_command[None], n, axis=0)
+        a, b = self.jacobians(z, plan)
+        live = self.live
+        m = len(live)
+        # single shooting: S_k = ∂z_k/∂U (over the live rotors' commands), S_0 = 0
+        sens = np.zeros((n + 1, STATE, n * m))
+        for k in range(n):
+            sens[k + 1] = a[k] @ sens[k]
+            sens[k + 1][:, k * m:(k + 1) * m] += b[k][:, live]
+        res, jac = self._residuals(z)
+        rows = [res.reshape(-1)]
+        jac_u = [np.einsum("kij,kjc->kic", jac, sens[1:]).reshape(-1, n * m)]
+        if s.slew_weight > 0.0:
+            ws = math.sqrt(s.slew_weight)
+            full = np.vstack([self.previous_command[live][None], plan[:, live]])
+            rows.append(ws * (full[1:] - full[:-1]).reshape(-1))
+            diff = np.zeros((n * m, n * m))
+            diff[np.arange(n * m), np.arange(n * m)] = ws
+            diff[np.arange(m, n * m), np.arange(n * m - m)] = -ws
+            jac_u.append(diff)
+        r = np.concatenate(rows)
+        jm = np.vstack(jac_u)
+        hessian = jm.T @ jm + 1e-9 * np.eye(n * m)
+        gradient = jm.T @ r
+        current = plan[:, live].reshape(-1)
+        lower = np.tile(self.lower[live], n) - current
+        upper = np.tile(self.upper[live], n) - current
+        step = box_qp(hessian, gradient, lower, upper)
+        new = plan.copy()
+        new[:, live] = np.clip(current + step, np.tile(self.lower[live], n),
+                               np.tile(self.upper[live], n)).reshape(n, m)
+        command = new[0].copy()
+        self.plan = np.vstack([new[1:], new[-1:]])
+        self.lam = np.concatenate([self.lam[1:], self.lam[-1:]])
+        self.previous_command = command.copy()
+        return command
