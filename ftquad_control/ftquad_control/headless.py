@@ -136,8 +136,15 @@ class RunResult:
 
 def scenario_engine(scenario: Scenario, engine: str | None = None) -> str:
     """The engine to use: ``engine`` if given, else the scenario's ``sim.engine`` (default: compiled
-    when numba imports). Raises EngineError for an unknown engine or compiled without numba."""
-    return resolve_engine(engine if engine is not None else scenario.params.get("sim.engine"))
+    when numba imports; numpy with the recovery phase on, which only numpy runs). Raises EngineError for
+    an unknown engine, compiled without numba, or compiled asked for with the recovery phase on."""
+    asked = engine if engine is not None else scenario.params.get("sim.engine")
+    if scenario.recovery.enabled:
+        if asked == "compiled":
+            raise EngineError("sim.engine: the recovery phase (controller.recovery_duration > 0) runs in the numpy "
+                              "engine only; use sim.engine numpy")
+        return resolve_engine("numpy" if asked in (None, "auto") else asked)
+    return resolve_engine(asked)
 
 
 def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None) -> PathFollower:
@@ -159,6 +166,7 @@ def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None)
         lag_bandwidth=scenario.lag_lead_bandwidth,
         allocation=scenario.allocation,
         position_filter_bandwidth=scenario.position_filter_bandwidth,
+        recovery=scenario.recovery,
     )
 
 

@@ -49,6 +49,7 @@ from ftquad_control.geometry.speed_profile import SpeedProfile, SpeedProfileErro
 from ftquad_control.laws.allocation import check_allocation
 from ftquad_control.laws.coning import ConingSettings
 from ftquad_control.laws.gains import Gains
+from ftquad_control.laws.recovery_mpc import RECOVERY_KEYS, RecoverySettings
 from ftquad_control.laws.transverse_feedback import SingularityLimits
 
 __all__ = ["ScenarioError", "Scenario", "FaultSpec", "check_rotor_limits", "load_params_file", "flatten_params",
@@ -97,6 +98,7 @@ class Scenario:
     lag_lead_bandwidth: float = 100.0
     allocation: str = "priority"
     position_filter_bandwidth: float = 0.0
+    recovery: RecoverySettings = field(default_factory=RecoverySettings)
     law: str = "fault_tolerant"
     plant_step: float = 0.001
     control_period: float = 0.002
@@ -149,6 +151,15 @@ class Scenario:
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
         position_filter_bandwidth = read_number(params, "controller.position_filter_bandwidth", 0.0, 0.0, 100.0)
+        try:
+            recovery = RecoverySettings(**{name: params[key] for name, key in RECOVERY_KEYS.items() if key in params})
+        except ParameterError as exc:
+            raise ScenarioError(str(exc)) from None
+        if recovery.enabled:
+            periods = recovery.interval / world.control_period
+            if abs(periods - round(periods)) > 1e-9 * periods:
+                raise ScenarioError(f"controller.recovery_interval: must be a whole multiple of controller.period "
+                                    f"({world.control_period:g} s), got {recovery.interval:g} s")
         return cls(
             vehicle=world.vehicle,
             rotors=world.rotors,
@@ -162,6 +173,7 @@ class Scenario:
             lag_lead_bandwidth=lag_lead_bandwidth,
             allocation=allocation,
             position_filter_bandwidth=position_filter_bandwidth,
+            recovery=recovery,
             initial_state=world.initial_state,
             initial_thrust=world.initial_thrust,
             fault=world.fault,

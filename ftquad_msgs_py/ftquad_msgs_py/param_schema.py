@@ -214,6 +214,23 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("controller.position_filter_bandwidth", _D, None, "Bandwidth of the complementary filter (measured "
        "velocity carried, measured position correcting) whose position the laws see, rad/s (default 0: the "
        "measured position, the seed's law).", 0.0, 100.0, "in [0, 100]"),
+    _p("controller.recovery_duration", _D, None, "How long after an announced failure the recovery controller "
+       "(receding-horizon optimal commands, laws/recovery_mpc.py) flies before the three-rotor law takes over, s "
+       "(default 0: the three-rotor law at once, as the seed; numpy engine only).", 0.0, 60.0, "in [0, 60]"),
+    _p("controller.recovery_horizon", _D, None, "The recovery controller's planning horizon, s (default 1.2).",
+       1e-3, 10.0, "in [0.001, 10], at least recovery_interval"),
+    _p("controller.recovery_interval", _D, None, "Its re-plan interval and command hold, s (default 0.03; a whole "
+       "multiple of controller.period).", 1e-3, 1.0, "in [0.001, 1]"),
+    _p("controller.recovery_substep", _D, None, "RK4 step of its prediction model, s (default 0.01).", 1e-4, 0.1,
+       "in [0.0001, 0.1]"),
+    _p("controller.recovery_distance_weight", _D, None, "Its weight on the squared distance to the path, "
+       "1/(m² s) (default 100).", 0.0, 1e9, "in [0, 1e9]"),
+    _p("controller.recovery_velocity_weight", _D, None, "Its weight on the squared velocity error from the speed "
+       "profile along the tangent, s/m² (default 1).", 0.0, 1e9, "in [0, 1e9]"),
+    _p("controller.recovery_rate_weight", _D, None, "Its weight on the squared roll and pitch rates, s/rad² "
+       "(default 0.1).", 0.0, 1e9, "in [0, 1e9]"),
+    _p("controller.recovery_slew_weight", _D, None, "Its weight on the squared command change per interval, "
+       "1/N² (default 1e-4).", 0.0, 1e9, "in [0, 1e9]"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

@@ -23,6 +23,7 @@ from ftquad_control.laws.allocation import allocate, check_allocation
 from ftquad_control.laws.coning import ConingSettings
 from ftquad_control.laws.gains import Gains
 from ftquad_control.laws.nominal_law import NominalLaw
+from ftquad_control.laws.recovery_mpc import RecoveryMPC, RecoverySettings
 from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
 from ftquad_control.laws.transverse_feedback import Linearization, SingularityLimits
 
@@ -56,6 +57,10 @@ class PathFollower:
             no limit binds.
         engine: "compiled" (numba kernels, :mod:`ftquad_control.compiled`) or "numpy" (the laws'
             reference code); default compiled when numba imports. Both give the same commands.
+        recovery: the recovery phase after an announced failure (:mod:`ftquad_control.laws.recovery_mpc`):
+            for ``recovery.duration`` s the rotors fly the receding-horizon plan, then the three-rotor law,
+            its compensator restarted at the rotors' thrust. None or duration 0: the three-rotor law at once.
+            Numpy engine only (for now).
     """
 
     def __init__(
@@ -76,8 +81,10 @@ class PathFollower:
         lag_bandwidth: float = 100.0,
         allocation: str = "priority",
         position_filter_bandwidth: float = 0.0,
+        recovery: RecoverySettings | None = None,
     ):
         self.vehicle = vehicle
+        self.speed = speed
         self.path = path
         self.rotors = rotors
         self.period = float(control_period)
@@ -97,7 +104,21 @@ class PathFollower:
         self.thrust_rate = np.zeros(size)
         self.mode = np.zeros(size, dtype=np.int64)
         self.lam = np.full(size, np.nan)  # warm start of the projection; NaN: search globally
+        self.recovery = recovery or RecoverySettings()
+        # The rotors' thrusts as the controller knows them: its own commands through the lag model, N.
+        self.thrust_estimate = np.full((size, 4), float(initial_thrust) / 4.0)
+        self.recovery_left = np.zeros(size, dtype=np.int64)  # control periods of recovery still to fly
+        self.recovery_tick = np.zeros(size, dtype=np.int64)  # periods until the next re-plan
+        self.recovery_hold = np.zeros((size, 4))  # the command held until then, N
+        self._recovery_mpcs: dict[int, RecoveryMPC] = {}
+        self._recovery_periods = int(round(self.recovery.duration / self.period))
+        self._replan_periods = max(1, int(round(self.recovery.interval / self.period)))
         self.engine = resolve_engine(engine, field="engine")
+        if self.recovery.enabled and self.engine == "compiled":
+            if engine == "compiled":
+                raise EngineError("engine: the recovery phase (controller.recovery_duration > 0) runs in the numpy "
+                                  "engine only; use engine numpy")
+            self.engine = "numpy"
         self._compiled = None
         if self.engine == "compiled":
             from ftquad_control.compiled.api import CompiledFollowerCore
@@ -121,8 +142,23 @@ class PathFollower:
             raise ValueError(f"rotor: expected 0..4, got {rotor!r}")
         if not self.fault_tolerant and rotor != 0:
             return
-        sel = slice(None) if which is None else which
+        sel = np.zeros(self.size, dtype=bool)
+        sel[slice(None) if which is None else which] = True
+        if self.recovery.enabled:
+            for i in np.flatnonzero(sel):
+                self._recovery_mpcs.pop(int(i), None)
+                starting = rotor != 0 and int(self.mode[i]) != rotor
+                self.recovery_left[i] = self._recovery_periods if starting else 0
+                self.recovery_tick[i] = 0
+                if starting:
+                    self._recovery_mpcs[int(i)] = RecoveryMPC(self.vehicle, self.rotors, self.path, self.speed, rotor,
+                                                              self.recovery)
         self.mode[sel] = rotor
+
+    @property
+    def recovering(self) -> np.ndarray:
+        """(N,) bool: which vehicles the recovery controller flies this period."""
+        return self.recovery_left > 0
 
     def filter_position(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         """The complementary filter's p̂ (N, 3), m, from measured position (m) and velocity (m/s); advances it.
@@ -196,6 +232,19 @@ class PathFollower:
             thrusts = np.where(known, thrusts + self.lead * self.thrust_step, thrusts)
         thrusts, saturated = allocate(thrusts, self.mode, self.rotors.thrust_min, self.rotors.thrust_max,
                                       self.allocation)
+        recovering = self.recovery_left > 0
+        if np.any(recovering):
+            self._fly_recovery(x, thrusts, wrench, inputs, saturated)
+        if self.rotors.time_constant > 0.0:
+            decay = np.exp(-T / self.rotors.time_constant)  # the lag over one period, the command held
+            self.thrust_estimate = thrusts + (self.thrust_estimate - thrusts) * decay
+        else:
+            self.thrust_estimate = thrusts.copy()
+        if np.any(recovering):
+            # the three-rotor law takes over with its compensator at the rotors' total thrust, at rest
+            live = np.arange(4)[None, :] != (self.mode[:, None] - 1)
+            self.thrust[recovering] = np.sum(self.thrust_estimate * live, axis=1)[recovering]
+            self.thrust_rate[recovering] = 0.0
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
         with np.errstate(invalid="ignore", divide="ignore"):  # non-finite states: the status says so
             yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
@@ -213,3 +262,29 @@ class PathFollower:
             det=det,
             linearizations=lins,
         )
+
+    def _fly_recovery(self, x: np.ndarray, thrusts: np.ndarray, wrench: np.ndarray, inputs: np.ndarray,
+                      saturated: np.ndarray) -> None:
+        """Replace the law's commands of the recovering vehicles by the recovery plan (in place), and keep
+        the three-rotor law ready to take over: its compensator at the rotors' thrust, the lead restarted."""
+        for i in np.flatnonzero(self.recovery_left > 0):
+            mpc = self._recovery_mpcs[int(i)]
+            failed = int(self.mode[i]) - 1
+            if self.recovery_tick[i] == 0:
+                z = np.concatenate([x[i, :12], self.thrust_estimate[i]])
+                if mpc.plan is None:
+                    mpc.start(z, self.lam[i] if np.isfinite(self.lam[i]) else np.nan, self.thrust_estimate[i])
+                command = mpc.replan(z) if np.all(np.isfinite(z)) else self.recovery_hold[i]
+                self.recovery_hold[i] = command
+                self.recovery_tick[i] = self._replan_periods
+            self.recovery_tick[i] -= 1
+            self.recovery_left[i] -= 1
+            thrusts[i] = self.recovery_hold[i]
+            saturated[i] = False
+            live = np.arange(4) != failed
+            wrench[i] = mpc.mixer_t.T @ (thrusts[i] * live)
+            inputs[i] = 0.0
+            self.thrust_prev[i] = np.nan
+            self.thrust_step[i] = 0.0
+            if self.recovery_left[i] == 0:
+                self._recovery_mpcs.pop(int(i), None)

@@ -42,14 +42,19 @@ from ftquad_sim.vehicle import ParameterError, VehicleParams
 from ftquad_control.geometry.paths import Path
 from ftquad_control.geometry.speed_profile import SpeedProfile
 
-__all__ = ["RecoverySettings", "RecoveryMPC", "box_qp", "interval_map"]
+__all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "interval_map"]
 
 STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states), N
 
 
+#: RecoverySettings field → its params-file key
+RECOVERY_KEYS = {name: f"controller.recovery_{name}" for name in (
+    "duration", "horizon", "interval", "substep", "distance_weight", "velocity_weight", "rate_weight", "slew_weight")}
+
+
 @dataclass(frozen=True)
 class RecoverySettings:
-    """The recovery phase (``controller.recovery.*``).
+    """The recovery phase (``controller.recovery_*`` in a params file).
 
     Attributes:
         duration: how long after the announcement the recovery flies, s (0: no recovery phase, the
@@ -79,10 +84,11 @@ class RecoverySettings:
         for name, (lo, hi) in ranges.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
-                raise ParameterError(f"controller.recovery.{name}: expected a number in [{lo:g}, {hi:g}], "
+                raise ParameterError(f"{RECOVERY_KEYS[name]}: expected a number in [{lo:g}, {hi:g}], "
                                      f"got {value!r}")
+            object.__setattr__(self, name, float(value))
         if self.horizon < self.interval:
-            raise ParameterError(f"controller.recovery.horizon: must be at least the interval "
+            raise ParameterError(f"controller.recovery_horizon: must be at least the interval "
                                  f"({self.interval:g} s), got {self.horizon:g} s")
 
     @property
