@@ -136,15 +136,8 @@ class RunResult:
 
 def scenario_engine(scenario: Scenario, engine: str | None = None) -> str:
     """The engine to use: ``engine`` if given, else the scenario's ``sim.engine`` (default: compiled
-    when numba imports; numpy with the recovery phase on, which only numpy runs). Raises EngineError for
-    an unknown engine, compiled without numba, or compiled asked for with the recovery phase on."""
-    asked = engine if engine is not None else scenario.params.get("sim.engine")
-    if scenario.recovery.enabled:
-        if asked == "compiled":
-            raise EngineError("sim.engine: the recovery phase (controller.recovery_duration > 0) runs in the numpy "
-                              "engine only; use sim.engine numpy")
-        return resolve_engine("numpy" if asked in (None, "auto") else asked)
-    return resolve_engine(asked)
+    when numba imports). Raises EngineError for an unknown engine or compiled without numba."""
+    return resolve_engine(engine if engine is not None else scenario.params.get("sim.engine"))
 
 
 def build_follower(scenario: Scenario, size: int = 1, engine: str | None = None) -> PathFollower:
@@ -256,7 +249,10 @@ def simulate(
                                     dparams, plants, keep_history, threads, noise_seeds)
         result.plant_vehicles = None if own_models is None else own_models[0]
         return result
-    follower = build_follower(scenario, size, engine="numpy")
+    # the Python loop is the numpy reference; with a recovery phase it is also the compiled engine's loop
+    # (the follower's law and the planner's model compiled)
+    follower = build_follower(scenario, size, engine=scenario_engine(scenario, engine) if scenario.recovery.enabled
+                              else "numpy")
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
     switch_time = np.full(size, np.nan)
@@ -406,7 +402,7 @@ def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
     """Whether the compiled loop runs; without an explicit engine a path the kernels cannot compile
     falls back to numpy with a warning."""
     chosen = scenario_engine(scenario, engine)
-    if chosen != "compiled":
+    if chosen != "compiled" or scenario.recovery.enabled:  # the recovery's planner is Python: the loop too
         return False
     from .compiled.tape import TapeError, check_law_supported
 

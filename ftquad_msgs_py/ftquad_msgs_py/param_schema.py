@@ -224,9 +224,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("controller.recovery_substep", _D, None, "RK4 step of its prediction model, s (default 0.01).", 1e-4, 0.1,
        "in [0.0001, 0.1]"),
     _p("controller.recovery_distance_weight", _D, None, "Its weight on the squared distance to the path, "
-       "1/(m² s) (default 100).", 0.0, 1e9, "in [0, 1e9]"),
+       "1/(m² s) (default 300).", 0.0, 1e9, "in [0, 1e9]"),
     _p("controller.recovery_velocity_weight", _D, None, "Its weight on the squared velocity error from the speed "
-       "profile along the tangent, s/m² (default 1).", 0.0, 1e9, "in [0, 1e9]"),
+       "profile along the tangent, s/m² (default 0.3).", 0.0, 1e9, "in [0, 1e9]"),
     _p("controller.recovery_rate_weight", _D, None, "Its weight on the squared roll and pitch rates, s/rad² "
        "(default 0.1).", 0.0, 1e9, "in [0, 1e9]"),
     _p("controller.recovery_slew_weight", _D, None, "Its weight on the squared command change per interval, "

@@ -60,7 +60,7 @@ class PathFollower:
         recovery: the recovery phase after an announced failure (:mod:`ftquad_control.laws.recovery_mpc`):
             for ``recovery.duration`` s the rotors fly the receding-horizon plan, then the three-rotor law,
             its compensator restarted at the rotors' thrust. None or duration 0: the three-rotor law at once.
-            Numpy engine only (for now).
+            The plan is numpy on either engine; its prediction model runs on the follower's engine.
     """
 
     def __init__(
@@ -114,11 +114,6 @@ class PathFollower:
         self._recovery_periods = int(round(self.recovery.duration / self.period))
         self._replan_periods = max(1, int(round(self.recovery.interval / self.period)))
         self.engine = resolve_engine(engine, field="engine")
-        if self.recovery.enabled and self.engine == "compiled":
-            if engine == "compiled":
-                raise EngineError("engine: the recovery phase (controller.recovery_duration > 0) runs in the numpy "
-                                  "engine only; use engine numpy")
-            self.engine = "numpy"
         self._compiled = None
         if self.engine == "compiled":
             from ftquad_control.compiled.api import CompiledFollowerCore
@@ -152,7 +147,7 @@ class PathFollower:
                 self.recovery_tick[i] = 0
                 if starting:
                     self._recovery_mpcs[int(i)] = RecoveryMPC(self.vehicle, self.rotors, self.path, self.speed, rotor,
-                                                              self.recovery)
+                                                              self.recovery, engine=self.engine)
         self.mode[sel] = rotor
 
     @property
@@ -180,7 +175,13 @@ class PathFollower:
     def step(self, state: np.ndarray) -> FollowerCommand:
         """Compute the command for the next period from measured states (N, 12) and advance ζ."""
         if self._compiled is not None:
-            return self._compiled.step(self, state)
+            cmd = self._compiled.step(self, state)
+            if self.recovery.enabled:
+                x = np.atleast_2d(np.asarray(state, dtype=float)).copy()
+                if self.position_gain > 0.0:
+                    x[:, 6:9] = self.position_estimate
+                self._finish(x, cmd.rotor_thrusts, cmd.wrench, cmd.inputs, cmd.saturated)
+            return cmd
         x = self.extended_state(state)
         if self.position_gain > 0.0:
             x[:, 6:9] = self.filter_position(x[:, 6:9], x[:, 9:12])
@@ -232,19 +233,8 @@ class PathFollower:
             thrusts = np.where(known, thrusts + self.lead * self.thrust_step, thrusts)
         thrusts, saturated = allocate(thrusts, self.mode, self.rotors.thrust_min, self.rotors.thrust_max,
                                       self.allocation)
-        recovering = self.recovery_left > 0
-        if np.any(recovering):
-            self._fly_recovery(x, thrusts, wrench, inputs, saturated)
-        if self.rotors.time_constant > 0.0:
-            decay = np.exp(-T / self.rotors.time_constant)  # the lag over one period, the command held
-            self.thrust_estimate = thrusts + (self.thrust_estimate - thrusts) * decay
-        else:
-            self.thrust_estimate = thrusts.copy()
-        if np.any(recovering):
-            # the three-rotor law takes over with its compensator at the rotors' total thrust, at rest
-            live = np.arange(4)[None, :] != (self.mode[:, None] - 1)
-            self.thrust[recovering] = np.sum(self.thrust_estimate * live, axis=1)[recovering]
-            self.thrust_rate[recovering] = 0.0
+        if self.recovery.enabled:
+            self._finish(x, thrusts, wrench, inputs, saturated)
         phi, theta, q, r = x[:, 0], x[:, 1], x[:, 4], x[:, 5]
         with np.errstate(invalid="ignore", divide="ignore"):  # non-finite states: the status says so
             yaw_rate = (q * np.sin(phi) + r * np.cos(phi)) / np.cos(theta)
@@ -262,6 +252,24 @@ class PathFollower:
             det=det,
             linearizations=lins,
         )
+
+    def _finish(self, x: np.ndarray, thrusts: np.ndarray, wrench: np.ndarray, inputs: np.ndarray,
+                saturated: np.ndarray) -> None:
+        """With a recovery phase configured: the recovering vehicles' commands (in place), then the
+        estimate of the rotors' thrusts advanced by this period's commands."""
+        recovering = self.recovery_left > 0
+        if np.any(recovering):
+            self._fly_recovery(x, thrusts, wrench, inputs, saturated)
+        if self.rotors.time_constant > 0.0:
+            decay = np.exp(-self.period / self.rotors.time_constant)  # the lag over one period, the command held
+            self.thrust_estimate = thrusts + (self.thrust_estimate - thrusts) * decay
+        else:
+            self.thrust_estimate = np.array(thrusts, dtype=float)
+        if np.any(recovering):
+            # the three-rotor law takes over with its compensator at the rotors' total thrust, at rest
+            live = np.arange(4)[None, :] != (self.mode[:, None] - 1)
+            self.thrust[recovering] = np.sum(self.thrust_estimate * live, axis=1)[recovering]
+            self.thrust_rate[recovering] = 0.0
 
     def _fly_recovery(self, x: np.ndarray, thrusts: np.ndarray, wrench: np.ndarray, inputs: np.ndarray,
                       saturated: np.ndarray) -> None:

@@ -49,7 +49,8 @@ STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states
 
 #: RecoverySettings field → its params-file key
 RECOVERY_KEYS = {name: f"controller.recovery_{name}" for name in (
-    "duration", "horizon", "interval", "substep", "distance_weight", "velocity_weight", "rate_weight", "slew_weight")}
+    "duration", "horizon", "interval", "substep", "distance_weight", "velocity_weight", "rate_weight", "slew_weight",
+    "tilt_weight", "distance_scale", "step_limit")}
 
 
 @dataclass(frozen=True)
@@ -72,15 +73,19 @@ class RecoverySettings:
     horizon: float = 1.2
     interval: float = 0.03
     substep: float = 0.01
-    distance_weight: float = 100.0
-    velocity_weight: float = 1.0
+    distance_weight: float = 300.0
+    velocity_weight: float = 0.3
     rate_weight: float = 0.1
     slew_weight: float = 1e-4
+    tilt_weight: float = 0.0
+    distance_scale: float = 1e9
+    step_limit: float = 1e9
 
     def __post_init__(self):
         ranges = {"duration": (0.0, 60.0), "horizon": (1e-3, 10.0), "interval": (1e-3, 1.0),
                   "substep": (1e-4, 0.1), "distance_weight": (0.0, 1e9), "velocity_weight": (0.0, 1e9),
-                  "rate_weight": (0.0, 1e9), "slew_weight": (0.0, 1e9)}
+                  "rate_weight": (0.0, 1e9), "slew_weight": (0.0, 1e9), "tilt_weight": (0.0, 1e9),
+                  "distance_scale": (1e-3, 1e9), "step_limit": (1e-3, 1e9)}
         for name, (lo, hi) in ranges.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
@@ -174,10 +179,12 @@ class RecoveryMPC:
         path, speed: the path σ and its speed profile v_d(π).
         rotor: the announced failed rotor (modelled dead).
         settings: horizon, interval, weights.
+        engine: "numpy" (:func:`interval_map`) or "compiled" (its numba twin,
+            :mod:`ftquad_control.compiled.recovery_kernel`) for the prediction model; the rest is numpy.
     """
 
     def __init__(self, vehicle: VehicleParams, rotors: RotorParams, path: Path, speed: SpeedProfile, rotor: int,
-                 settings: RecoverySettings):
+                 settings: RecoverySettings, engine: str = "numpy"):
         if rotor not in (1, 2, 3, 4):
             raise ValueError(f"rotor: expected 1..4, got {rotor!r}")
         self.vehicle, self.rotors, self.path, self.speed = vehicle, rotors, path, speed
@@ -195,23 +202,64 @@ class RecoveryMPC:
         self.plan: np.ndarray | None = None  # (n, 4) commands, N
         self.lam: np.ndarray | None = None  # (n + 1,) projection warm starts
         self.previous_command: np.ndarray | None = None
+        self.nodes: np.ndarray | None = None  # (n + 1, 16) the prediction (multiple-shooting nodes)
+        self.engine = engine
+        self._substeps = max(1, int(math.ceil(settings.interval / settings.substep - 1e-9)))
+        if engine == "compiled":
+            from ftquad_sim.compiled_plant import PC_THRUST_MAX, PC_THRUST_MIN, plant_constants
+
+            from ftquad_control.compiled.recovery_kernel import interval_map_batch, rollout_batch
+
+            self._pc = plant_constants(vehicle, rotors)
+            self._pc[PC_THRUST_MIN], self._pc[PC_THRUST_MAX] = -math.inf, math.inf  # the model, not the clip
+            self._kernels = interval_map_batch, rollout_batch
+        elif engine != "numpy":
+            raise ValueError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
 
     def _phi(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         s = self.settings
+        if self.engine == "compiled":
+            shape = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+            zz = np.ascontiguousarray(np.broadcast_to(z, shape + (STATE,)).reshape(-1, STATE), dtype=float)
+            uu = np.ascontiguousarray(np.broadcast_to(u, shape + (4,)).reshape(-1, 4), dtype=float)
+            out = np.empty_like(zz)
+            self._kernels[0](self._pc, self.health, zz, uu, s.interval, self._substeps, out)
+            return out.reshape(shape + (STATE,))
         return interval_map(z, u, self.vehicle, self.mixer_t, self.health, self.rotors.time_constant,
                             s.interval, s.substep)
 
     def rollout(self, z0: np.ndarray, plan: np.ndarray) -> np.ndarray:
-        """Predicted extended states (n + 1, 16) from z0 (16,) under the plan (n, 4)."""
-        out = np.empty((len(plan) + 1, STATE))
-        out[0] = z0
-        for k, u in enumerate(plan):
-            out[k + 1] = self._phi(out[k], u)
+        """Predicted extended states (..., n + 1, 16) from z0 (16,) under plans (..., n, 4)."""
+        n = plan.shape[-2]
+        if self.engine == "compiled":
+            plans = np.ascontiguousarray(plan.reshape(-1, n, 4), dtype=float)
+            out = np.empty((len(plans), n + 1, STATE))
+            self._kernels[1](self._pc, self.health, np.ascontiguousarray(z0, dtype=float), plans,
+                             self.settings.interval, self._substeps, out)
+            return out.reshape(plan.shape[:-2] + (n + 1, STATE))
+        out = np.empty(plan.shape[:-2] + (n + 1, STATE))
+        out[..., 0, :] = z0
+        for k in range(n):
+            out[..., k + 1, :] = self._phi(out[..., k, :], plan[..., k, :])
         return out
 
-    def jacobians(self, z: np.ndarray, plan: np.ndarray, epsilon: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-        """A_k = ∂Φ/∂z (n, 16, 16) and B_k = ∂Φ/∂u (n, 16, 4) at (z_k, u_k), by forward differences
-        (all intervals and directions in one batched evaluation)."""
+    def cost(self, nodes: np.ndarray, plan: np.ndarray) -> np.ndarray:
+        """The objective (...,) of predictions (..., n + 1, 16) under their plans (..., n, 4)."""
+        batch = nodes.shape[:-2]
+        flat = nodes.reshape((-1,) + nodes.shape[-2:])
+        lam = np.broadcast_to(self.lam, (len(flat), self.n + 1)).copy()
+        res, _, _ = self._residuals(flat[:, 1:, :].reshape(-1, STATE), lam[:, 1:].reshape(-1))
+        total = np.sum(res.reshape(len(flat), -1) ** 2, axis=1).reshape(batch)
+        if self.settings.slew_weight > 0.0:
+            full = np.concatenate([np.broadcast_to(self.previous_command, batch + (1, 4)), plan], axis=-2)
+            total = total + self.settings.slew_weight * np.sum(np.diff(full[..., self.live], axis=-2) ** 2,
+                                                               axis=(-2, -1))
+        return total
+
+    def linearize(self, z: np.ndarray, plan: np.ndarray, epsilon: float = 1e-6
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Φ(z_k, u_k) (n, 16), A_k = ∂Φ/∂z (n, 16, 16) and B_k = ∂Φ/∂u (n, 16, 4) at the nodes z (n, 16)
+        and commands (n, 4), by forward differences (all intervals and directions in one batched call)."""
         n = len(plan)
         size = STATE + 4
         zz = np.repeat(z[:n, None, :], size + 1, axis=1)
@@ -226,28 +274,37 @@ class RecoveryMPC:
         base = out[:, :1, :]
         a = ((out[:, 1:1 + STATE, :] - base) / hz[:, :, None]).transpose(0, 2, 1)
         b = ((out[:, 1 + STATE:, :] - base) / hu[:, :, None]).transpose(0, 2, 1)
-        return a, b
+        return base[:, 0, :], a, b
 
-    def _residuals(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stage residuals (n, 8) at nodes 1..n and their Jacobians (n, 8, 16) with respect to z_k."""
+    def _residuals(self, nodes: np.ndarray, lam_guess: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stage residuals (K, 9) at nodes (K, 16), their Jacobians (K, 9, 16) with respect to the nodes,
+        and the nodes' closest points λ* (K,) from the warm starts ``lam_guess``."""
         s = self.settings
         h = s.interval
-        nodes = z[1:]
-        self.lam[1:] = self.path.project(nodes[:, 6:9].T, self.lam[1:])
-        sig = self.path.sample(self.lam[1:])
-        d1 = np.stack(np.broadcast_arrays(self.lam[1:], *self.path.dsigma(self.lam[1:]))[1:], axis=-1)
+        lam = self.path.project(nodes[:, 6:9].T, lam_guess)
+        sig = self.path.sample(lam)
+        d1 = np.stack(np.broadcast_arrays(lam, *self.path.dsigma(lam))[1:], axis=-1)
         tangent = d1 / np.linalg.norm(d1, axis=1, keepdims=True)
-        v_ref = self.speed.derivatives(self.path.arc_length(self.lam[1:]))[0]
-        wd, wv, ww = (math.sqrt(h * w) for w in (s.distance_weight, s.velocity_weight, s.rate_weight))
-        res = np.concatenate([wd * (nodes[:, 6:9] - sig), wv * (nodes[:, 9:12] - v_ref[:, None] * tangent),
-                              ww * nodes[:, 3:5]], axis=1)
-        jac = np.zeros((len(nodes), 8, STATE))
+        v_ref = self.speed.derivatives(self.path.arc_length(lam))[0]
+        wd, wv, ww, wt = (math.sqrt(h * w) for w in (s.distance_weight, s.velocity_weight, s.rate_weight,
+                                                      s.tilt_weight))
+        error = nodes[:, 6:9] - sig
+        # Huber by reweighting: beyond distance_scale the distance costs linearly, not quadratically
+        distance = np.linalg.norm(error, axis=1)
+        huber = np.sqrt(np.minimum(1.0, s.distance_scale / np.maximum(distance, 1e-300)))[:, None]
+        cos_tilt = np.cos(nodes[:, 0]) * np.cos(nodes[:, 1])
+        res = np.concatenate([wd * huber * error, wv * (nodes[:, 9:12] - v_ref[:, None] * tangent),
+                              ww * nodes[:, 3:5], wt * (1.0 - cos_tilt)[:, None]], axis=1)
+        jac = np.zeros((len(nodes), 9, STATE))
         # d|p − σ(λ*(p))|²/2 / dp = p − σ(λ*): the normal projector is the distance residual's Jacobian
-        jac[:, 0:3, 6:9] = wd * (np.eye(3)[None] - tangent[:, :, None] * tangent[:, None, :])
+        jac[:, 0:3, 6:9] = wd * huber[:, :, None] * (np.eye(3)[None] - tangent[:, :, None] * tangent[:, None, :])
         jac[:, 3:6, 9:12] = wv * np.eye(3)[None]
         jac[:, 6, 3] = ww
         jac[:, 7, 4] = ww
-        return res, jac
+        jac[:, 8, 0] = wt * np.sin(nodes[:, 0]) * np.cos(nodes[:, 1])
+        jac[:, 8, 1] = wt * np.cos(nodes[:, 0]) * np.sin(nodes[:, 1])
+        return res, jac, lam
 
     def start(self, z0: np.ndarray, lam0: float, command: np.ndarray) -> None:
         """Begin a recovery from the extended state z0 (16,), the projection warm start λ0 and the last
@@ -256,29 +313,25 @@ class RecoveryMPC:
         self.plan = np.repeat(held[None], self.n, axis=0)
         self.previous_command = held.copy()
         self.lam = np.full(self.n + 1, float(lam0))
+        self.nodes = None
 
     def replan(self, z0: np.ndarray) -> np.ndarray:
         """One real-time iteration from the (estimated) extended state z0 (16,): the commands (4,), N,
-        to hold over the next interval, each within [f_min, f_max]. The plan shifts by one interval."""
+        to hold over the next interval, each within [f_min, f_max]. The plan shifts by one interval
+        (:meth:`condense`, then the Gauss–Newton QP on the stage residuals, solved by :func:`box_qp`)."""
         if self.plan is None:
             raise RuntimeError("RecoveryMPC.replan before start")
         s = self.settings
         n = self.n
         plan = self.plan
-        z = self.rollout(z0, plan)
-        if not np.all(np.isfinite(z)):
-            z = self.rollout(z0, np.repeat(self.previous_command[None], n, axis=0))
-            plan = np.repeat(self.previous_command[None], n, axis=0)
-        a, b = self.jacobians(z, plan)
+        condensed = self.condense(z0)
+        if condensed is None:
+            return self._hold()
+        nodes, sens, affine = condensed
         live = self.live
         m = len(live)
-        # single shooting: S_k = ∂z_k/∂U (over the live rotors' commands), S_0 = 0
-        sens = np.zeros((n + 1, STATE, n * m))
-        for k in range(n):
-            sens[k + 1] = a[k] @ sens[k]
-            sens[k + 1][:, k * m:(k + 1) * m] += b[k][:, live]
-        res, jac = self._residuals(z)
-        rows = [res.reshape(-1)]
+        res, jac, self.lam[1:] = self._residuals(nodes[1:], self.lam[1:])
+        rows = [(res + np.einsum("kij,kj->ki", jac, affine[1:])).reshape(-1)]
         jac_u = [np.einsum("kij,kjc->kic", jac, sens[1:]).reshape(-1, n * m)]
         if s.slew_weight > 0.0:
             ws = math.sqrt(s.slew_weight)
@@ -293,14 +346,57 @@ class RecoveryMPC:
         hessian = jm.T @ jm + 1e-9 * np.eye(n * m)
         gradient = jm.T @ r
         current = plan[:, live].reshape(-1)
-        lower = np.tile(self.lower[live], n) - current
-        upper = np.tile(self.upper[live], n) - current
-        step = box_qp(hessian, gradient, lower, upper)
-        new = plan.copy()
-        new[:, live] = np.clip(current + step, np.tile(self.lower[live], n),
-                               np.tile(self.upper[live], n)).reshape(n, m)
+        lo, hi = np.tile(self.lower[live], n), np.tile(self.upper[live], n)
+        limit = s.step_limit  # a trust region: no command moves more than this per re-plan
+        step = box_qp(hessian, gradient, np.maximum(lo - current, -limit), np.minimum(hi - current, limit))
+        if not np.all(np.isfinite(step)):
+            return self._hold()
+        # a line search on the nonlinear prediction from z0: the step, or a fraction of it, or none
+        fractions = np.array([1.0, 0.5, 0.25, 0.0])
+        plans = np.repeat(plan[None], len(fractions), axis=0)
+        plans[:, :, live] = np.clip(current[None] + fractions[:, None] * step[None], lo, hi).reshape(-1, n, m)
+        predictions = self.rollout(z0, plans)
+        costs = self.cost(predictions, plans)
+        costs = np.where(np.isfinite(costs), costs, np.inf)
+        best = int(np.argmin(costs))
+        new, nodes = plans[best], predictions[best]
         command = new[0].copy()
+        last = self._phi(nodes[-1], new[-1])
+        self.nodes = np.vstack([nodes[1:], last[None]])
         self.plan = np.vstack([new[1:], new[-1:]])
         self.lam = np.concatenate([self.lam[1:], self.lam[-1:]])
         self.previous_command = command.copy()
         return command
+
+    def condense(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The prediction linearized about the current plan, from z0 (16,): nodes z̄ (n + 1, 16), S
+        (n + 1, 16, n·m) and s (n + 1, 16) with z_k ≈ z̄_k + S_k δU + s_k for a change δU of the live
+        rotors' commands (m of them, interval-major); None where the linearization is not finite.
+
+        Multiple shooting: the nodes are the previous iteration's, shifted, the first replaced by z0;
+        s carries the defects Φ(z̄_k, u_k) − z̄_{k+1}, so one batched evaluation of Φ linearizes the
+        whole horizon. Nodes that are not finite restart from a rollout.
+        """
+        n, plan = self.n, self.plan
+        if self.nodes is None or not np.all(np.isfinite(self.nodes)):
+            self.nodes = self.rollout(z0, plan)
+        nodes = self.nodes.copy()
+        nodes[0] = z0
+        base, a, b = self.linearize(nodes[:-1], plan)
+        if not (np.all(np.isfinite(base)) and np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            return None
+        live = self.live
+        m = len(live)
+        sens = np.zeros((n + 1, STATE, n * m))
+        affine = np.zeros((n + 1, STATE))
+        for k in range(n):
+            affine[k + 1] = a[k] @ affine[k] + (base[k] - nodes[k + 1])
+            sens[k + 1] = a[k] @ sens[k]
+            sens[k + 1][:, k * m:(k + 1) * m] += b[k][:, live]
+        return nodes, sens, affine
+
+    def _hold(self) -> np.ndarray:
+        """The previous command again, the plan restarted from it (a linearization that is not finite)."""
+        self.plan = np.repeat(self.previous_command[None], self.n, axis=0)
+        self.nodes = None
+        return self.previous_command.copy()
