@@ -6,13 +6,14 @@ draws): failed rotor, fault time 5–15 s, initial offset ±0.5 m, initial attit
 happens or by the residual diagnoser in the loop. "seed" is the seed's law clipped to the limits; "coning + prio"
 the coning law (δ = 0.5 N) with the motor-lag lead and the priority allocation (laws/allocation.py), flying the
 four-rotor poles after the failure (session 4's controller); "feasible" the same with the faster fault poles
-(controller.fault_*_poles), as config/realistic.yaml ships.
+(controller.fault_*_poles, session 5); "+ recovery" that with the recovery controller flying the first 3.5 s after
+the announcement (laws/recovery_mpc.py, controller.recovery_duration), as config/realistic.yaml ships.
 "Recovered" = completed and ≤ 5 mm from the path at the end, as the law measures it, and "rec.(true)" the same on
 the true state's distance (they differ only with sensor noise); "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
 Then the two single scenarios of the issue.
 
-    .venv/bin/python bench/bench_feasible.py [--vehicles 256]
+    .venv/bin/python bench/bench_feasible.py [--vehicles 256] [--laws feasible,+ recovery] [--cases 0,1]
 """
 
 from __future__ import annotations
@@ -43,8 +44,9 @@ SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "co
 CONING = {**SEED, "controller.coning_bias": 0.5, "controller.lag_compensation": True}
 PRIORITY = {**CONING, "controller.allocation": "priority"}
 FEASIBLE = {**PRIORITY, "controller.fault_transversal_poles": [-3.0, -3.5, -4.0, -4.5],
-            "controller.fault_tangential_poles": [-5.0, -5.5, -6.0]}
-LAWS = (("seed (clipped)", SEED), ("coning + prio", PRIORITY), ("feasible", FEASIBLE))
+            "controller.fault_tangential_poles": [-5.0, -5.5, -6.0], "controller.recovery_duration": 0.0}
+RECOVERY = {**FEASIBLE, "controller.recovery_duration": 3.5}  # as realistic.yaml ships
+LAWS = (("seed (clipped)", SEED), ("coning + prio", PRIORITY), ("feasible", FEASIBLE), ("+ recovery", RECOVERY))
 
 
 def recovered(row: dict, error: str = "transversal_error_final_m") -> bool:
@@ -101,15 +103,22 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, default=256)
     parser.add_argument("--singles-only", action="store_true", help="only the single scenarios, not the sweeps")
+    parser.add_argument("--laws", default=",".join(name for name, _ in LAWS),
+                        help="comma-separated columns to fly (default all: " + ", ".join(n for n, _ in LAWS) + ")")
+    parser.add_argument("--cases", default=",".join(str(i) for i in range(len(CASES))),
+                        help="comma-separated row indices (default all: " + "; ".join(
+                            f"{i} {c[0]}" for i, c in enumerate(CASES)) + ")")
     args = parser.parse_args()
+    laws = [(name, settings) for name, settings in LAWS if name in args.laws.split(",")]
+    cases = [CASES[int(i)] for i in args.cases.split(",")]
     header("Issue 9: the seed's law (clipped) vs the coning law, real rotors")
     params = str(CONFIG_DIR / "realistic.yaml")
     print(f"\n{args.vehicles} vehicles per row; draws {', '.join(DRAWS)}; seed 0\n")
     columns = f"{'recovered':>9s} {'rec.(true)':>10s} {'completed':>9s} {'median exc.':>11s} {'p95 exc.':>9s}  limits"
     print(f"  {'case':36s} {'law':15s} {columns}  recovered M1/M2/M3/M4")
-    for name, overrides, rotors in ([] if args.singles_only else CASES):
+    for name, overrides, rotors in ([] if args.singles_only else cases):
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
-        for law, settings in LAWS:
+        for law, settings in laws:
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
                                batch=64)
             rate, true_rate, completed, median, p95, limits = outcome(report)
@@ -117,12 +126,15 @@ def main() -> None:
             by_rotor = "/".join(by_failed_rotor(report, rotor) for rotor in (1, 2, 3, 4))
             print(f"  {name:36s} {law:15s} {rate:9.1%} {true_rate:10.1%} {completed:9.1%} {median:10.3g}m "
                   f"{p95:8.3g}m  {within}  {by_rotor}", flush=True)
-            if settings is FEASIBLE and overrides.get("diagnoser.announce") == "diagnosed":
+            if settings in (FEASIBLE, RECOVERY) and overrides.get("diagnoser.announce") == "diagnosed":
                 print(f"  {'':36s} {'':15s} {detection_summary(report)}", flush=True)
-            if settings is FEASIBLE:
-                figure(f"recovered, {name}", 100 * rate, "%", reproduce=command("bench_feasible.py"))
+            if settings is RECOVERY:
+                figure(f"p95 excursion, {name}", p95, "m", target="≤ 0.5 m", met=p95 <= 0.5,
+                       reproduce=command("bench_feasible.py"))
+            if settings in (FEASIBLE, RECOVERY):
+                figure(f"recovered, {name}, {law}", 100 * rate, "%", reproduce=command("bench_feasible.py"))
                 if true_rate != rate:
-                    figure(f"recovered on the true state, {name}", 100 * true_rate, "%",
+                    figure(f"recovered on the true state, {name}, {law}", 100 * true_rate, "%",
                            reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),

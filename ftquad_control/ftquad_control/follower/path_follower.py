@@ -126,6 +126,8 @@ class PathFollower:
                     raise EngineError(f"engine: the compiled engine cannot run this path: {exc}") from None
                 warnings.warn(f"compiled engine unavailable for this path ({exc}); using numpy", stacklevel=2)
                 self.engine = "numpy"
+        if self.recovery.enabled and self.engine == "compiled":
+            RecoveryMPC(vehicle, rotors, path, speed, 1, self.recovery, engine="compiled").warm_up()
 
     @property
     def size(self) -> int:

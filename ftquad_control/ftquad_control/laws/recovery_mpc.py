@@ -216,6 +216,13 @@ class RecoveryMPC:
         elif engine != "numpy":
             raise ValueError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
 
+    def warm_up(self) -> None:
+        """Compile (or load from numba's cache) the model's kernels now, so the first re-plan after a
+        failure does not wait for them (a node calls this at start-up)."""
+        z = np.zeros(STATE)
+        self._phi(z[None], np.zeros((1, 4)))
+        self.rollout(z, np.zeros((1, 1, 4)))
+
     def _phi(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         s = self.settings
         if self.engine == "compiled":
