@@ -249,10 +249,16 @@ def simulate(
                                     dparams, plants, keep_history, threads, noise_seeds)
         result.plant_vehicles = None if own_models is None else own_models[0]
         return result
-    # the Python loop is the numpy reference; with a recovery phase it is also the compiled engine's loop
-    # (the follower's law and the planner's model compiled)
-    follower = build_follower(scenario, size, engine=scenario_engine(scenario, engine) if scenario.recovery.enabled
-                              else "numpy")
+    # The Python loop is the numpy reference; with a recovery phase it is also the compiled engine's loop:
+    # the follower's law, the planner's model and the plant compiled, as the ROS nodes run them (the plan
+    # amplifies the engines' last-bit differences, so lockstep ROS equals this loop only on the same engine).
+    loop_engine = scenario_engine(scenario, engine) if scenario.recovery.enabled else "numpy"
+    if loop_engine == "compiled" and own_models is None:
+        from ftquad_sim.compiled_plant import CompiledPlant
+
+        plant = CompiledPlant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise,
+                              noise_seeds=noise_seeds)
+    follower = build_follower(scenario, size, engine=loop_engine)
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
     switch_time = np.full(size, np.nan)
@@ -291,6 +297,11 @@ def simulate(
     end = [RunEnd.COMPLETED] * size
     end_step = np.full(size, -1, dtype=np.int64)
     alive = np.ones(size, dtype=bool)
+    # With a recovery phase the follower sees each state as the ROS follower does, through the odometry
+    # message (a few ulp on the attitude and velocity): the plan amplifies last-bit differences, and so
+    # lockstep ROS still equals this run.
+    through_odometry = scenario.recovery.enabled
+    yaw_reference = np.array(x0[:, 2], dtype=float)
     time = np.arange(steps + 1) * T
     last = steps
     eps = 1e-9 * T
@@ -318,7 +329,13 @@ def simulate(
                 false_alarm[i] = not injected[i] or detected_rotor[i] != f_rotor[i]
         if diagnosed:
             _announce(follower, now & ~announced, detected_rotor, t, announced, switch_time)
+        if through_odometry:
+            measured_sent = measured
+            measured = _as_received(measured, yaw_reference)
+            yaw_reference = np.where(np.isfinite(measured[:, 2]), measured[:, 2], yaw_reference)
         cmd = follower.step(measured)
+        if through_odometry:
+            measured = measured_sent
         previous_command = cmd.rotor_thrusts.copy()
         row = k % rows
         hist["state"][row] = plant.state
@@ -384,6 +401,24 @@ def true_distance(path, position: np.ndarray, lam: np.ndarray) -> np.ndarray:
     if np.any(ok):
         lam[ok] = path.project(position[ok].T, lam[ok])
         out[ok] = np.linalg.norm(position[ok] - path.sample(lam[ok]), axis=1)
+    return out
+
+
+def _as_received(measured: np.ndarray, yaw_reference: np.ndarray) -> np.ndarray:
+    """The states (N, 12) as the path follower node reads them from its odometry messages (encoded by
+    ``ftquad_msgs_py.cdr.odometry_bytes``, decoded by ``converters.state_from_odometry`` with yaw unwrapped
+    next to ``yaw_reference`` (N,), rad); a state the message cannot carry is passed on as it is."""
+    from ftquad_msgs_py import cdr
+    from ftquad_msgs_py import converters as cv
+
+    out = np.array(measured, dtype=float)
+    for i in range(out.shape[0]):
+        if np.all(np.isfinite(out[i])):
+            try:
+                out[i] = cv.state_from_odometry(cdr.odometry_view(cdr.odometry_bytes(out[i], 0)),
+                                                float(yaw_reference[i]))
+            except cv.ConversionError:
+                pass
     return out
 
 
