@@ -77,6 +77,14 @@
       lag_compensation: true      # lead the rotor commands by rotors.time_constant
       lag_lead_bandwidth: 100.0   # rad/s: low-pass of the lead (its gain on measurement noise)
       allocation: priority        # commands within the rotor limits: keep τf, then the two-sided torque (clip: each rotor on its own)
+      # For 3.5 s after the announcement a receding-horizon plan flies the rotors (re-planned every 30 ms
+      # over 1.2 s, one real-time iteration each), then the three-rotor law: the spin-up transient no law
+      # of the seed's form flies well (docs/feasible_control.md §6c). 0: the three-rotor law at once.
+      recovery_duration: 3.5      # s
+      recovery_horizon: 1.2       # s
+      recovery_interval: 0.03     # s, re-plan interval and command hold
+      recovery_distance_weight: 300.0
+      recovery_velocity_weight: 0.3
     sim:
       step: 0.001                 # s, RK4
       duration: 40.0              # s
