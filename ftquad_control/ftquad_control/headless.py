@@ -264,8 +264,12 @@ def simulate(
     switch_time = np.full(size, np.nan)
     # One reference diagnoser per vehicle: the very class the fault manager runs. Its thrust model
     # starts where the plant's rotors start (hover), as the fault manager's does.
-    diagnosers = [ResidualDiagnoser(scenario.vehicle, scenario.rotors, T, dparams,
-                                    initial_thrust=scenario.vehicle.hover_thrust / 4.0) for _ in range(size)]
+    # (On the compiled engine its compiled twin, as the compiled loop runs.)
+    diagnoser_class = ResidualDiagnoser
+    if loop_engine == "compiled":
+        from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser as diagnoser_class
+    diagnosers = [diagnoser_class(scenario.vehicle, scenario.rotors, T, dparams,
+                                  initial_thrust=scenario.vehicle.hover_thrust / 4.0) for _ in range(size)]
     detected_rotor = np.zeros(size, dtype=np.int64)
     detection_time = np.full(size, np.nan)
     false_alarm = np.zeros(size, dtype=bool)
