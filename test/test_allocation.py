@@ -86,6 +86,7 @@ def test_with_unbounded_rotors_the_priority_allocation_is_the_seeds_law():
 
 def test_the_engines_agree_in_closed_loop_with_the_allocation_binding():
     sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"fault.time": 0.2, "fault.detection_delay": 0.014,
+                                                           "controller.recovery_duration": 0.0,
                                                            "sim.duration": 0.8})
     a, b = simulate(sc, engine="numpy"), simulate(sc, engine="compiled")
     assert a.saturated.any()  # the allocation did change commands: the check below covers it

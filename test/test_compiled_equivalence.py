@@ -276,7 +276,8 @@ def both_engines(scenario, **kwargs):
     ("paper.yaml", {}),
     ("midflight_fault.yaml", {}),
     ("midflight_fault.yaml", {"fault.time": 1.5}),  # the switch to the three-rotor law inside the run
-    ("realistic.yaml", {"fault.time": 1.0, "noise.position": 0.01, "noise.attitude": 0.002, "noise.seed": 4}),
+    ("realistic.yaml", {"fault.time": 1.0, "noise.position": 0.01, "noise.attitude": 0.002, "noise.seed": 4,
+                        "controller.recovery_duration": 0.0}),  # the recovery's engines: test_recovery_mpc.py
 ])
 def test_headless_runs_match_reference(name, overrides):
     scenario = Scenario.from_file(CONFIG_DIR / name, overrides)

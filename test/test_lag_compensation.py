@@ -47,6 +47,7 @@ def test_without_lag_compensation_the_follower_is_unchanged():
 def test_the_engines_agree_with_lag_compensation_in_closed_loop():
     sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml",
                             {"controller.coning_bias": 0.5, "controller.lag_compensation": True, "fault.time": 0.2,
+                             "controller.recovery_duration": 0.0,
                              "fault.detection_delay": 0.014, "sim.duration": 0.8})
     a, b = simulate(sc, engine="numpy"), simulate(sc, engine="compiled")
     assert np.max(np.abs(a.state[:, :, 6:9] - b.state[:, :, 6:9])) < 1e-9
@@ -69,7 +70,7 @@ def test_realistic_recovers_announced_by_the_diagnoser_and_50_ms_late_but_not_wi
         assert run.distance[-1, 0] <= 1e-3
         assert np.all(run.rotor_command >= 0.0) and np.all(run.rotor_command <= 30.0)
     seed_poles = {"controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],
-                  "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]}
+                  "controller.fault_tangential_poles": [-1.5, -2.0, -2.5], "controller.recovery_duration": 0.0}
     late = simulate(Scenario.from_file(CONFIG_DIR / "realistic.yaml", seed_poles))
     assert late.end[0].label == "diverged"
 

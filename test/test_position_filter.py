@@ -69,7 +69,7 @@ def test_a_non_finite_measurement_restarts_the_filter_from_the_next_one():
 def test_the_engines_agree_with_the_filter_and_noise():
     sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {**NOISE, "controller.position_filter_bandwidth": 2.0,
                                                            "fault.time": 0.3, "fault.detection_delay": 0.014,
-                                                           "sim.duration": 0.8})
+                                                           "sim.duration": 0.8, "controller.recovery_duration": 0.0})
     a, b = simulate(sc, engine="numpy"), simulate(sc, engine="compiled")
     assert np.max(np.abs(a.state[:, :, 6:9] - b.state[:, :, 6:9])) < 1e-9
     assert np.max(np.abs(a.rotor_command - b.rotor_command)) < 1e-7

@@ -11,6 +11,9 @@ from ftquad_control.follower.path_follower import PathFollower
 from ftquad_control.headless import build_follower, simulate
 from ftquad_control.laws.recovery_mpc import RecoveryMPC, RecoverySettings, box_qp, interval_map
 from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError
+from ftquad_control.tools.metrics import METRIC_KEYS
+from ftquad_control.tools.run_report import result_metrics
+from ftquad_control.tools.sweep import parse_variation, run_sweep
 from ftquad_sim.mixing import mixer_matrix
 from ftquad_sim.plant import Plant
 from hypothesis import given, settings
@@ -268,3 +271,16 @@ def test_both_engines_fly_the_same_recovery(switch_state):
 def test_bad_recovery_parameters_are_refused_by_name(overrides, field):
     with pytest.raises(ScenarioError, match=field.replace(".", r"\.")):
         Scenario.from_file(REALISTIC, overrides)
+
+
+def test_sweep_rows_with_the_recovery_phase_equal_their_single_runs():
+    """Issue 12's exactness with the recovery phase (the Python loop, compiled follower, plant and model):
+    each vehicle's row, drawn plant mass included, equals its single headless run for every metric."""
+    speed = 0.3 / np.sqrt(2.0)
+    overrides = {"initial.position": [0.0, 1.0, 3.0], "initial.velocity": [speed, 0.0, speed]}
+    vary = [parse_variation(v) for v in ("fault.rotor=1,2,3,4", "fault.time=1:1.5", "plant.vehicle.mass=±3%")]
+    report = run_sweep(str(REALISTIC), 3, vary, seed=2, overrides=overrides, duration=3.0, chunk=3)
+    for row in report["per_vehicle"]:
+        single = result_metrics(simulate(Scenario.from_file(REALISTIC, {**overrides, **row["drawn"]}), duration=3.0))
+        for key in METRIC_KEYS:
+            assert row[key] == single[key], (row["drawn"], key, row[key], single[key])

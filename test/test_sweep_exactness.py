@@ -11,7 +11,7 @@ from ftquad_control.tools.metrics import METRIC_KEYS, accumulate_history, fault_
 from ftquad_control.tools.run_report import result_metrics
 from ftquad_control.tools.sweep import parse_variation, run_sweep
 
-SEED_LAW = {"controller.coning_bias": 0.0, "controller.lag_compensation": False}
+SEED_LAW = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.recovery_duration": 0.0}
 DURATION = 30.0
 #: name: (params file, --set, --vary, vehicles, the exit statuses the draws give)
 CASES = {

@@ -12,7 +12,7 @@ from ftquad_control.tools.sweep_report import campaign_data, outcome, write_camp
 
 PARAMS = str(CONFIG_DIR / "realistic.yaml")
 VARY = ["fault.rotor=0,2,4", "fault.time=3:12", "initial.position=±0.3"]
-SEED_LAW = {"controller.coning_bias": 0.0, "controller.lag_compensation": False}
+SEED_LAW = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.recovery_duration": 0.0}
 
 
 @pytest.fixture(scope="module")

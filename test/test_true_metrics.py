@@ -48,7 +48,8 @@ def test_with_noise_the_true_distance_is_the_true_positions_distance(engine):
 def test_the_engines_agree_on_the_true_distance():
     if not numba_available():
         pytest.skip("numba not installed")
-    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {**NOISE, "fault.time": 0.5, "sim.duration": 1.0})
+    sc = Scenario.from_file(CONFIG_DIR / "realistic.yaml", {**NOISE, "fault.time": 0.5, "sim.duration": 1.0,
+                                                           "controller.recovery_duration": 0.0})
     a, b = simulate(sc, engine="numpy"), simulate(sc, engine="compiled")
     np.testing.assert_allclose(a.true_distance, b.true_distance, rtol=0, atol=1e-9)
 

@@ -253,11 +253,13 @@ def simulate(
     # the follower's law, the planner's model and the plant compiled, as the ROS nodes run them (the plan
     # amplifies the engines' last-bit differences, so lockstep ROS equals this loop only on the same engine).
     loop_engine = scenario_engine(scenario, engine) if scenario.recovery.enabled else "numpy"
-    if loop_engine == "compiled" and own_models is None:
-        from ftquad_sim.compiled_plant import CompiledPlant
+    if loop_engine == "compiled":
+        from ftquad_sim.compiled_plant import CompiledPlant, plant_constants
 
-        plant = CompiledPlant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise,
-                              noise_seeds=noise_seeds)
+        constants = None if own_models is None else \
+            np.stack([plant_constants(v, r) for v, r in zip(*own_models, strict=True)])
+        plant = CompiledPlant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise, models=models,
+                              noise_seeds=noise_seeds, constants=constants)
     follower = build_follower(scenario, size, engine=loop_engine)
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)

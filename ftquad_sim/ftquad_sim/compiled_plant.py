@@ -137,12 +137,25 @@ def plant_step_batch(pc, states, rotor_thrust, health, commands, dt, saturated_s
         plant_step(pc, states[n], rotor_thrust[n], health[n], commands[n], dt, saturated_steps[n], ws)
 
 
-class CompiledPlant(Plant):
-    """:class:`~ftquad_sim.plant.Plant` with the RK4 step compiled (same arguments and state)."""
+@jit
+def plant_step_each(pcs, states, rotor_thrust, health, commands, dt, saturated_steps):
+    """plant_step_batch with each vehicle's own plant constants, pcs (N, PLANT_CONSTANTS_SIZE)."""
+    ws = new_plant_scratch()
+    for n in range(states.shape[0]):
+        plant_step(pcs[n], states[n], rotor_thrust[n], health[n], commands[n], dt, saturated_steps[n], ws)
 
-    def __init__(self, *args, **kwargs):
+
+class CompiledPlant(Plant):
+    """:class:`~ftquad_sim.plant.Plant` with the RK4 step compiled (same arguments and state).
+
+    ``constants``: (N, PLANT_CONSTANTS_SIZE) rows of :func:`plant_constants`, each vehicle flying its own
+    plant model (model mismatch); default the one model of ``vehicle`` and ``rotors``.
+    """
+
+    def __init__(self, *args, constants: np.ndarray | None = None, **kwargs):
         super().__init__(*args, **kwargs)
-        self._constants = plant_constants(self.vehicle, self.rotors)
+        self._constants = plant_constants(self.vehicle, self.rotors) if constants is None else \
+            np.ascontiguousarray(constants, dtype=float)
 
     def step(self, command: np.ndarray, dt: float) -> None:
         command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (self.size, 4)))
@@ -152,6 +165,9 @@ class CompiledPlant(Plant):
         state = np.array(self.state, dtype=float)
         thrust = np.array(self.rotor_thrust, dtype=float)
         health = np.ascontiguousarray(self.health, dtype=float)
-        plant_step_batch(self._constants, state, thrust, health, command, float(dt), self.saturated_steps)
+        if self._constants.ndim == 2:
+            plant_step_each(self._constants, state, thrust, health, command, float(dt), self.saturated_steps)
+        else:
+            plant_step_batch(self._constants, state, thrust, health, command, float(dt), self.saturated_steps)
         self.state, self.rotor_thrust = state, thrust
         self.steps += 1
