@@ -38,8 +38,9 @@ CONTROLLERS = {
                    "controller.allocation": "clip", "controller.position_filter_bandwidth": 0.0,
                    # the four-rotor poles after the failure too, as the seed
                    "controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],
-                   "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]},
-    "feasible controller": {},
+                   "controller.fault_tangential_poles": [-1.5, -2.0, -2.5], "controller.recovery_duration": 0.0},
+    # session 5's controller (the README's table); as shipped it adds the recovery phase (docs §6c)
+    "feasible controller": {"controller.recovery_duration": 0.0},
 }
 
 

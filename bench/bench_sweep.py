@@ -152,7 +152,8 @@ def main() -> None:
     with_history, without = _history_gain(scenario)
     print(f"  step: per-period histories dropped (256 × 20 s, one simulate call): {with_history:.0f} → {without:.0f} "
           f"vehicle-s per s ({without / with_history:.2f}×)")
-    seed_law = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip"}
+    seed_law = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip",
+                "controller.recovery_duration": 0.0}
     failing = Scenario.from_file(CONFIG_DIR / "realistic.yaml", seed_law)
     kept, bare = _history_gain(failing, fault_rotor=np.tile([0, 2, 4, 2], 64), fault_time=5.0)
     print(f"  step: the same on realistic.yaml with the seed's law, M2/M4 failing at 5 s in 3 of 4 vehicles (they "
