@@ -12,9 +12,16 @@ from __future__ import annotations
 import numpy as np
 from ftquad_sim.compiled_plant import new_plant_scratch, plant_step
 
-from ._numba import jit
+from ._numba import jit, kernel
 
 __all__ = ["interval_map_batch", "rollout_batch"]
+
+
+@kernel
+def _interval(pc, health, x, f, u, dt, steps, saturated, ws):
+    """Advance the 12-state x and the rotor thrusts f (in place) ``steps`` plant steps of dt s under u."""
+    for _ in range(steps):
+        plant_step(pc, x, f, health, u, dt, saturated, ws)
 
 
 @jit
@@ -25,12 +32,10 @@ def interval_map_batch(pc, health, z, u, interval, steps, out):
     saturated = np.zeros(4, dtype=np.int64)
     x = np.empty(12)
     f = np.empty(4)
-    dt = interval / steps
     for k in range(z.shape[0]):
         x[:] = z[k, :12]
         f[:] = z[k, 12:]
-        for _ in range(steps):
-            plant_step(pc, x, f, health, u[k], dt, saturated, ws)
+        _interval(pc, health, x, f, u[k], interval / steps, steps, saturated, ws)
         out[k, :12] = x
         out[k, 12:] = f
 
@@ -42,14 +47,12 @@ def rollout_batch(pc, health, z0, plans, interval, steps, out):
     saturated = np.zeros(4, dtype=np.int64)
     x = np.empty(12)
     f = np.empty(4)
-    dt = interval / steps
     for c in range(plans.shape[0]):
         x[:] = z0[:12]
         f[:] = z0[12:]
         out[c, 0, :12] = x
         out[c, 0, 12:] = f
         for k in range(plans.shape[1]):
-            for _ in range(steps):
-                plant_step(pc, x, f, health, plans[c, k], dt, saturated, ws)
+            _interval(pc, health, x, f, plans[c, k], interval / steps, steps, saturated, ws)
             out[c, k + 1, :12] = x
             out[c, k + 1, 12:] = f
