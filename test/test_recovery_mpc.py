@@ -208,7 +208,7 @@ def test_a_mid_flight_failure_recovers_with_a_smaller_excursion_than_the_law_alo
     speed = 0.3 / np.sqrt(2.0)  # σ′(0) = (1, 0, 1)
     base = {"fault.time": 1.0, "sim.duration": 5.0, "initial.position": [0.0, 1.0, 3.0],
             "initial.velocity": [speed, 0.0, speed]}
-    alone = simulate(Scenario.from_file(REALISTIC, base), 1, engine="compiled")
+    alone = simulate(Scenario.from_file(REALISTIC, {**base, "controller.recovery_duration": 0.0}), 1, engine="compiled")
     sc = Scenario.from_file(REALISTIC, {**base, "controller.recovery_duration": 2.5})
     res = simulate(sc, 1)
     k = int(np.argmax(res.time >= 1.0))
@@ -219,7 +219,10 @@ def test_a_mid_flight_failure_recovers_with_a_smaller_excursion_than_the_law_alo
     assert res.rotor_command.min() >= 0.0 and res.rotor_command.max() <= 30.0
 
 
-def test_duration_zero_is_the_follower_without_a_recovery_phase(scenario):
+def test_duration_zero_is_the_follower_without_a_recovery_phase():
+    """realistic.yaml with controller.recovery_duration 0 (it ships 3.5 s) flies the follower built without
+    a recovery phase, command for command."""
+    scenario = Scenario.from_file(REALISTIC, {"fault.rotor": 2, "controller.recovery_duration": 0.0})
     a = build_follower(scenario, 1, engine="numpy")
     b = PathFollower(scenario.vehicle, scenario.path, scenario.speed, scenario.gains, scenario.rotors,
                      scenario.control_period, scenario.initial_thrust, engine="numpy", coning=scenario.coning,
@@ -258,6 +261,35 @@ def test_both_engines_fly_the_same_recovery(switch_state):
         assert np.allclose(a.rotor_thrusts, b.rotor_thrusts, rtol=0, atol=1e-5), k
         assert a.mode[0] == b.mode[0] == 2
     assert not followers[1].recovering[0]
+
+
+def test_the_compiled_replan_is_the_reference_within_its_own_rounding_sensitivity(scenario, switch_state):
+    """Eight re-plans from the switch state (each from the previous prediction's next node): the compiled
+    re-plan (recovery_kernel.replan_compiled, one call) against the numpy reference. The Gauss-Newton QP is
+    ill-conditioned in the plan's tail, so rounding differences are amplified; the bound is the reference's
+    own change when its state is perturbed by 1e-15 (relative), times 10 (measured: commands 7.7e-6 N against
+    8.3e-6 N, plans 1.8e-4 N against 1.6e-4 N). A wrong formula moves the commands by newtons."""
+    z, lam, u0 = switch_state
+    settings_ = RecoverySettings(duration=3.0)
+    reference, perturbed, compiled = (
+        RecoveryMPC(scenario.vehicle, scenario.rotors, scenario.path, scenario.speed, 2, settings_, engine=e)
+        for e in ("numpy", "numpy", "compiled"))
+    for mpc in (reference, perturbed, compiled):
+        mpc.start(z, lam, u0)
+    worst = np.zeros((2, 2))  # rows: compiled, perturbed; columns: command, plan (max |difference|, N)
+    state = z.copy()
+    moved = 0.0
+    for _ in range(8):
+        a = reference.replan(state)
+        b = compiled.replan(state)
+        c = perturbed.replan(state * (1.0 + 1e-15))
+        worst[0] = np.maximum(worst[0], [np.max(np.abs(b - a)), np.max(np.abs(compiled.plan - reference.plan))])
+        worst[1] = np.maximum(worst[1], [np.max(np.abs(c - a)), np.max(np.abs(perturbed.plan - reference.plan))])
+        assert np.all(b >= compiled.lower) and np.all(b <= compiled.upper)
+        moved = max(moved, float(np.max(np.abs(a - u0))))
+        state = reference.nodes[0].copy()
+    assert moved > 1.0  # the plans do move the rotors
+    assert np.all(worst[0] <= 10.0 * worst[1] + 1e-9), worst
 
 
 @pytest.mark.parametrize("overrides, field", [

@@ -122,4 +122,6 @@ W_FSTATE = 93  # (FSTATE_SIZE columns) one vehicle's follower state (F_*)
 W_WANTED = 94  # (4 columns) the rotor thrusts the law wants, before the allocation
 W_ALLOCATED = 95  # (4 columns) the rotor commands the allocation gives
 W_TRUE_POINT = 96  # (3 columns) the true position the closed loop projects for the true-state metrics
-W_TAPE = 97  # tape work rows start here (one per tape node)
+W_RECOVERY_POINT = 97  # (3 columns) the node position the recovery controller projects
+W_RECOVERY_FRAME = 98  # (6 columns) σ(λ*) and the unit tangent there, for the recovery's stage residuals
+W_TAPE = 99  # tape work rows start here (one per tape node)

@@ -9,12 +9,17 @@ time: here they are one compiled call for all candidate plans.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from ftquad_sim.compiled_plant import new_plant_scratch, plant_step
 
+from . import layout as L
 from ._numba import jit, kernel
+from .metrics_kernel import desired_speed
+from .path_kernel import arc_length, project, sigma_coefficients
 
-__all__ = ["interval_map_batch", "rollout_batch"]
+__all__ = ["interval_map_batch", "rollout_batch", "replan_compiled", "box_qp_compiled", "RC_SIZE"]
 
 
 @kernel
@@ -56,3 +61,307 @@ def rollout_batch(pc, health, z0, plans, interval, steps, out):
             _interval(pc, health, x, f, plans[c, k], interval / steps, steps, saturated, ws)
             out[c, k + 1, :12] = x
             out[c, k + 1, 12:] = f
+
+
+# --- one real-time iteration (laws/recovery_mpc.RecoveryMPC.replan), compiled ---------------------------
+
+#: Recovery constants rc (RC_SIZE,): the interval (s) and its plant steps, the raw weights, the Huber scale
+#: (m), the trust region (N) and the forward-difference step of the linearization.
+RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT, RC_EPSILON = range(10)
+RC_SIZE = 10
+STATE = 16
+RESIDUALS = 9  # per stage: distance (3), velocity (3), roll and pitch rate (2), tilt (1)
+
+
+@kernel
+def _advance(pc, health, z, u, interval, steps, out, x, f, saturated, ws):
+    """out (16,) = Φ(z, u): the extended state z (16,) after ``interval`` s of u (4,), N."""
+    for j in range(12):
+        x[j] = z[j]
+    for j in range(4):
+        f[j] = z[12 + j]
+    _interval(pc, health, x, f, u, interval / steps, steps, saturated, ws)
+    for j in range(12):
+        out[j] = x[j]
+    for j in range(4):
+        out[12 + j] = f[j]
+
+
+@kernel
+def _rollout(pc, health, z0, plan, interval, steps, out, x, f, saturated, ws):
+    """out (n + 1, 16): the prediction from z0 (16,) under plan (n, 4)."""
+    for j in range(STATE):
+        out[0, j] = z0[j]
+    for k in range(plan.shape[0]):
+        _advance(pc, health, out[k], plan[k], interval, steps, out[k + 1], x, f, saturated, ws)
+
+
+@kernel
+def _stage(law, rc, node, lam_guess, res, jac, with_jacobian, W):
+    """The stage residuals res (9,) at the extended state node (16,) and, ``with_jacobian``, their Jacobian
+    jac (9, 16) with respect to it (RecoveryMPC._residuals for one node); returns the closest point λ*."""
+    h = rc[RC_INTERVAL]
+    wd, wv = math.sqrt(h * rc[RC_WD]), math.sqrt(h * rc[RC_WV])
+    ww, wt = math.sqrt(h * rc[RC_WW]), math.sqrt(h * rc[RC_WT])
+    y = W[L.W_RECOVERY_POINT]
+    for j in range(3):
+        y[j] = node[6 + j]
+    lam = project(law, y[:3], lam_guess, W)
+    sigma_coefficients(law, lam, np.int64(2), W)
+    sig = W[L.W_RECOVERY_FRAME]  # σ(λ*) in columns 0..2, the unit tangent in 3..5
+    norm = 0.0
+    for j in range(3):
+        row = W[L.W_TAPE + law.info[L.SIGMA_OUT + j]]
+        sig[j] = row[0]
+        sig[3 + j] = row[1]
+        norm += row[1] * row[1]
+    norm = math.sqrt(norm)
+    for j in range(3):
+        sig[3 + j] /= norm
+    v_ref = desired_speed(law, arc_length(law, lam, W), W)
+    distance = 0.0
+    for j in range(3):
+        distance += (node[6 + j] - sig[j]) ** 2
+    distance = math.sqrt(distance)
+    huber = math.sqrt(min(1.0, rc[RC_SCALE] / max(distance, 1e-300)))
+    for j in range(3):
+        res[j] = wd * huber * (node[6 + j] - sig[j])
+        res[3 + j] = wv * (node[9 + j] - v_ref * sig[3 + j])
+    res[6] = ww * node[3]
+    res[7] = ww * node[4]
+    res[8] = wt * (1.0 - math.cos(node[0]) * math.cos(node[1]))
+    if with_jacobian:
+        for a in range(RESIDUALS):
+            for b in range(STATE):
+                jac[a, b] = 0.0
+        for a in range(3):
+            for b in range(3):
+                # d|p − σ(λ*(p))|²/2 / dp = p − σ(λ*): the normal projector is the distance residual's Jacobian
+                jac[a, 6 + b] = wd * huber * ((1.0 if a == b else 0.0) - sig[3 + a] * sig[3 + b])
+            jac[3 + a, 9 + a] = wv
+        jac[6, 3] = ww
+        jac[7, 4] = ww
+        jac[8, 0] = wt * math.sin(node[0]) * math.cos(node[1])
+        jac[8, 1] = wt * math.cos(node[0]) * math.sin(node[1])
+    return lam
+
+
+@jit
+def _objective(law, rc, live, nodes, plan, lam, previous, W):
+    """RecoveryMPC.cost of one prediction nodes (n + 1, 16) under its plan (n, 4)."""
+    res = np.empty(RESIDUALS)
+    unused = np.empty((RESIDUALS, STATE))
+    total = 0.0
+    for k in range(1, nodes.shape[0]):
+        _stage(law, rc, nodes[k], lam[k], res, unused, False, W)
+        for a in range(RESIDUALS):
+            total += res[a] * res[a]
+    if rc[RC_SLEW] > 0.0:
+        slew = 0.0
+        for k in range(plan.shape[0]):
+            for j in live:
+                before = previous[j] if k == 0 else plan[k - 1, j]
+                slew += (plan[k, j] - before) ** 2
+        total += rc[RC_SLEW] * slew
+    return total
+
+
+@jit
+def box_qp_compiled(hessian, gradient, lower, upper, iterations, tolerance):
+    """laws/recovery_mpc.box_qp: argmin ½ dᵀ H d + gᵀ d on lower ≤ d ≤ upper, by projected Newton."""
+    size = gradient.shape[0]
+    d = np.minimum(np.maximum(np.zeros(size), lower), upper)
+    free = np.empty(size, dtype=np.bool_)
+    step = np.empty(size)
+    trial = np.empty(size)
+    for _ in range(iterations):
+        g = hessian @ d + gradient
+        count = 0
+        for a in range(size):
+            span = max(upper[a] - lower[a], 1.0)
+            held = (d[a] <= lower[a] + 1e-12 * span and g[a] > 0.0) or (d[a] >= upper[a] - 1e-12 * span and g[a] < 0.0)
+            free[a] = not held
+            count += free[a]
+            step[a] = 0.0
+        if count > 0:
+            index = np.flatnonzero(free)
+            h_ff = np.empty((count, count))
+            g_f = np.empty(count)
+            for a in range(count):
+                g_f[a] = g[index[a]]
+                for b in range(count):
+                    h_ff[a, b] = hessian[index[a], index[b]]
+            solution = np.linalg.solve(h_ff, g_f)
+            for a in range(count):
+                step[index[a]] = -solution[a]
+        c0 = 0.5 * (d @ (hessian @ d)) + gradient @ d
+        alpha = 1.0
+        while True:
+            for a in range(size):
+                trial[a] = min(max(d[a] + alpha * step[a], lower[a]), upper[a])
+            cost = 0.5 * (trial @ (hessian @ trial)) + gradient @ trial
+            if cost <= c0 + 1e-4 * (g @ (trial - d)) or alpha < 1e-10:
+                break
+            alpha *= 0.5
+        moved = 0.0
+        largest = 0.0
+        for a in range(size):
+            moved = max(moved, abs(trial[a] - d[a]))
+            largest = max(largest, abs(trial[a]))
+            d[a] = trial[a]
+        if moved <= tolerance * (1.0 + largest):
+            break
+    return d
+
+
+@jit
+def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, lam, previous, W):
+    """One real-time iteration from the extended state z0 (16,) (RecoveryMPC.replan); returns the commands
+    (4,), N, to hold over the next interval.
+
+    The vehicle's recovery state is updated in place as the reference updates its attributes: plan (n, 4),
+    N; nodes (n + 1, 16), the multiple-shooting nodes (any non-finite entry: none, start from a rollout);
+    lam (n + 1,), the nodes' projection warm starts; previous (4,), the last command, N. ``pc`` is the
+    model's plant constants (limits lifted), ``live`` the live rotors' indices, lower/upper (4,) the
+    command bounds, N.
+    """
+    n = plan.shape[0]
+    m = live.shape[0]
+    nm = n * m
+    interval = rc[RC_INTERVAL]
+    steps = np.int64(rc[RC_STEPS])
+    epsilon = rc[RC_EPSILON]
+    ws = new_plant_scratch()
+    saturated = np.zeros(4, dtype=np.int64)
+    x = np.empty(12)
+    f = np.empty(4)
+    if not np.all(np.isfinite(nodes)):
+        _rollout(pc, health, z0, plan, interval, steps, nodes, x, f, saturated, ws)
+    work = nodes.copy()
+    work[0] = z0
+    # Linearize: Φ and its forward differences at every node (RecoveryMPC.linearize).
+    base = np.empty((n, STATE))
+    a_mat = np.empty((n, STATE, STATE))
+    b_mat = np.empty((n, STATE, 4))
+    zz = np.empty(STATE)
+    uu = np.empty(4)
+    out = np.empty(STATE)
+    finite = True
+    for k in range(n):
+        _advance(pc, health, work[k], plan[k], interval, steps, base[k], x, f, saturated, ws)
+        for j in range(STATE + 4):
+            zz[:] = work[k]
+            uu[:] = plan[k]
+            if j < STATE:
+                step = epsilon * max(1.0, abs(work[k, j]))
+                zz[j] += step
+            else:
+                step = epsilon * max(1.0, abs(plan[k, j - STATE]))
+                uu[j - STATE] += step
+            _advance(pc, health, zz, uu, interval, steps, out, x, f, saturated, ws)
+            for i in range(STATE):
+                value = (out[i] - base[k, i]) / step
+                finite = finite and math.isfinite(value)
+                if j < STATE:
+                    a_mat[k, i, j] = value
+                else:
+                    b_mat[k, i, j - STATE] = value
+        for i in range(STATE):
+            finite = finite and math.isfinite(base[k, i])
+    if not finite:
+        return _hold(plan, nodes, previous)
+    # Condense (RecoveryMPC.condense): z_k ≈ z̄_k + S_k δU + s_k.
+    sens = np.zeros((n + 1, STATE, nm))
+    affine = np.zeros((n + 1, STATE))
+    for k in range(n):
+        affine[k + 1] = a_mat[k] @ affine[k]
+        for i in range(STATE):
+            affine[k + 1, i] += base[k, i] - work[k + 1, i]
+        if k > 0:
+            sens[k + 1, :, :k * m] = a_mat[k] @ np.ascontiguousarray(sens[k, :, :k * m])
+        for i in range(STATE):
+            for c in range(m):
+                sens[k + 1, i, k * m + c] += b_mat[k, i, live[c]]
+    # The Gauss-Newton QP of the stage residuals (and the slew), H = Σ GᵀG, g = Σ Gᵀ r.
+    res = np.empty(RESIDUALS)
+    jac = np.empty((RESIDUALS, STATE))
+    hessian = np.zeros((nm, nm))
+    gradient = np.zeros(nm)
+    for k in range(1, n + 1):
+        lam[k] = _stage(law, rc, work[k], lam[k], res, jac, True, W)
+        r_k = res + jac @ affine[k]
+        cols = k * m
+        g_k = jac @ np.ascontiguousarray(sens[k, :, :cols])
+        hessian[:cols, :cols] += g_k.T @ g_k
+        gradient[:cols] += g_k.T @ r_k
+    current = np.empty(nm)
+    lo = np.empty(nm)
+    hi = np.empty(nm)
+    for k in range(n):
+        for c in range(m):
+            current[k * m + c] = plan[k, live[c]]
+            lo[k * m + c] = lower[live[c]]
+            hi[k * m + c] = upper[live[c]]
+    if rc[RC_SLEW] > 0.0:
+        ws2 = rc[RC_SLEW]  # (√w_s)²: D is √w_s times the first difference of the live commands
+        slew = np.empty(nm)
+        for a in range(nm):
+            slew[a] = math.sqrt(ws2) * (current[a] - (previous[live[a % m]] if a < m else current[a - m]))
+        for a in range(nm):
+            hessian[a, a] += ws2
+            gradient[a] += math.sqrt(ws2) * slew[a]
+            if a + m < nm:
+                hessian[a, a] += ws2
+                hessian[a, a + m] -= ws2
+                hessian[a + m, a] -= ws2
+                gradient[a] -= math.sqrt(ws2) * slew[a + m]
+    for a in range(nm):
+        hessian[a, a] += 1e-9
+    limit = rc[RC_LIMIT]
+    step_lo = np.maximum(lo - current, -limit)
+    step_hi = np.minimum(hi - current, limit)
+    delta = box_qp_compiled(hessian, gradient, step_lo, step_hi, 100, 1e-10)
+    if not np.all(np.isfinite(delta)):
+        return _hold(plan, nodes, previous)
+    # A line search on the nonlinear prediction from z0: the step, or a fraction of it, or none.
+    fractions = np.array([1.0, 0.5, 0.25, 0.0])
+    best, best_cost = 0, math.inf
+    candidate = np.empty((n, 4))
+    prediction = np.empty((n + 1, STATE))
+    chosen = plan.copy()
+    chosen_nodes = np.empty((n + 1, STATE))
+    for c in range(fractions.shape[0]):
+        candidate[:] = plan
+        for k in range(n):
+            for j in range(m):
+                a = k * m + j
+                candidate[k, live[j]] = min(max(current[a] + fractions[c] * delta[a], lo[a]), hi[a])
+        _rollout(pc, health, z0, candidate, interval, steps, prediction, x, f, saturated, ws)
+        cost = _objective(law, rc, live, prediction, candidate, lam, previous, W)
+        if not math.isfinite(cost):
+            cost = math.inf
+        if cost < best_cost or c == 0:
+            best, best_cost = c, cost
+            chosen[:] = candidate
+            chosen_nodes[:] = prediction
+    command = chosen[0].copy()
+    # Shift by one interval: the plan's last command held once more, the prediction extended by it.
+    for k in range(n):
+        nodes[k] = chosen_nodes[k + 1]
+    _advance(pc, health, chosen_nodes[n], chosen[n - 1], interval, steps, nodes[n], x, f, saturated, ws)
+    for k in range(n - 1):
+        plan[k] = chosen[k + 1]
+    plan[n - 1] = chosen[n - 1]
+    for k in range(n):
+        lam[k] = lam[k + 1]
+    previous[:] = command
+    return command
+
+
+@jit
+def _hold(plan, nodes, previous):
+    """The previous command again, the plan restarted from it and no nodes (RecoveryMPC._hold)."""
+    for k in range(plan.shape[0]):
+        plan[k] = previous
+    nodes[0, 0] = math.nan
+    return previous.copy()

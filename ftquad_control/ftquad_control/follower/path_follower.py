@@ -60,7 +60,7 @@ class PathFollower:
         recovery: the recovery phase after an announced failure (:mod:`ftquad_control.laws.recovery_mpc`):
             for ``recovery.duration`` s the rotors fly the receding-horizon plan, then the three-rotor law,
             its compensator restarted at the rotors' thrust. None or duration 0: the three-rotor law at once.
-            The plan is numpy on either engine; its prediction model runs on the follower's engine.
+            Each re-plan runs on the follower's engine.
     """
 
     def __init__(
@@ -127,7 +127,8 @@ class PathFollower:
                 warnings.warn(f"compiled engine unavailable for this path ({exc}); using numpy", stacklevel=2)
                 self.engine = "numpy"
         if self.recovery.enabled and self.engine == "compiled":
-            RecoveryMPC(vehicle, rotors, path, speed, 1, self.recovery, engine="compiled").warm_up()
+            RecoveryMPC(vehicle, rotors, path, speed, 1, self.recovery, engine="compiled",
+                        law_data=self._compiled.data).warm_up()
 
     @property
     def size(self) -> int:
@@ -148,8 +149,9 @@ class PathFollower:
                 self.recovery_left[i] = self._recovery_periods if starting else 0
                 self.recovery_tick[i] = 0
                 if starting:
-                    self._recovery_mpcs[int(i)] = RecoveryMPC(self.vehicle, self.rotors, self.path, self.speed, rotor,
-                                                              self.recovery, engine=self.engine)
+                    self._recovery_mpcs[int(i)] = RecoveryMPC(
+                        self.vehicle, self.rotors, self.path, self.speed, rotor, self.recovery, engine=self.engine,
+                        law_data=self._compiled.data if self._compiled is not None else None)
         self.mode[sel] = rotor
 
     @property

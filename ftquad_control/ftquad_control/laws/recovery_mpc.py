@@ -45,6 +45,7 @@ from ftquad_control.geometry.speed_profile import SpeedProfile
 __all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "interval_map"]
 
 STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states), N
+LINEARIZATION_STEP = 1e-6  # relative forward-difference step of the linearization
 
 
 #: RecoverySettings field → its params-file key
@@ -179,12 +180,14 @@ class RecoveryMPC:
         path, speed: the path σ and its speed profile v_d(π).
         rotor: the announced failed rotor (modelled dead).
         settings: horizon, interval, weights.
-        engine: "numpy" (:func:`interval_map`) or "compiled" (its numba twin,
-            :mod:`ftquad_control.compiled.recovery_kernel`) for the prediction model; the rest is numpy.
+        engine: "numpy" (this module: the reference) or "compiled" (each re-plan is one call of its numba
+            twin, :func:`ftquad_control.compiled.recovery_kernel.replan_compiled`; same steps and formulas).
+        law_data: the compiled engine's path and speed tables (a follower's
+            :class:`~ftquad_control.compiled.law_kernel.LawData`); None: built here.
     """
 
     def __init__(self, vehicle: VehicleParams, rotors: RotorParams, path: Path, speed: SpeedProfile, rotor: int,
-                 settings: RecoverySettings, engine: str = "numpy"):
+                 settings: RecoverySettings, engine: str = "numpy", law_data=None):
         if rotor not in (1, 2, 3, 4):
             raise ValueError(f"rotor: expected 1..4, got {rotor!r}")
         self.vehicle, self.rotors, self.path, self.speed = vehicle, rotors, path, speed
@@ -210,9 +213,22 @@ class RecoveryMPC:
 
             from ftquad_control.compiled.recovery_kernel import interval_map_batch, rollout_batch
 
+            from ftquad_control.compiled import recovery_kernel as rk
+            from ftquad_control.compiled.law_kernel import law_data as build_law_data
+            from ftquad_control.compiled.law_kernel import new_scratch
+            from ftquad_control.laws.gains import Gains
+
             self._pc = plant_constants(vehicle, rotors)
             self._pc[PC_THRUST_MIN], self._pc[PC_THRUST_MAX] = -math.inf, math.inf  # the model, not the clip
-            self._kernels = interval_map_batch, rollout_batch
+            self._kernels = interval_map_batch, rollout_batch, rk.replan_compiled
+            self._law = law_data if law_data is not None else build_law_data(vehicle, path, speed, Gains())
+            self._scratch = new_scratch(self._law)
+            self._rc = np.zeros(rk.RC_SIZE)
+            self._rc[[rk.RC_INTERVAL, rk.RC_STEPS, rk.RC_WD, rk.RC_WV, rk.RC_WW, rk.RC_WT, rk.RC_SLEW, rk.RC_SCALE,
+                      rk.RC_LIMIT, rk.RC_EPSILON]] = (
+                settings.interval, self._substeps, settings.distance_weight, settings.velocity_weight,
+                settings.rate_weight, settings.tilt_weight, settings.slew_weight, settings.distance_scale,
+                settings.step_limit, LINEARIZATION_STEP)
         elif engine != "numpy":
             raise ValueError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
 
@@ -222,6 +238,11 @@ class RecoveryMPC:
         z = np.zeros(STATE)
         self._phi(z[None], np.zeros((1, 4)))
         self.rollout(z, np.zeros((1, 1, 4)))
+        if self.engine == "compiled":
+            z[8] = 1.0
+            self.start(z, math.nan, np.zeros(4))
+            self.replan(z)
+            self.plan = None
 
     def _phi(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         s = self.settings
@@ -263,7 +284,7 @@ class RecoveryMPC:
                                                                axis=(-2, -1))
         return total
 
-    def linearize(self, z: np.ndarray, plan: np.ndarray, epsilon: float = 1e-6
+    def linearize(self, z: np.ndarray, plan: np.ndarray, epsilon: float = LINEARIZATION_STEP
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Φ(z_k, u_k) (n, 16), A_k = ∂Φ/∂z (n, 16, 16) and B_k = ∂Φ/∂u (n, 16, 4) at the nodes z (n, 16)
         and commands (n, 4), by forward differences (all intervals and directions in one batched call)."""
@@ -328,6 +349,8 @@ class RecoveryMPC:
         (:meth:`condense`, then the Gauss–Newton QP on the stage residuals, solved by :func:`box_qp`)."""
         if self.plan is None:
             raise RuntimeError("RecoveryMPC.replan before start")
+        if self.engine == "compiled":
+            return self._replan_compiled(z0)
         s = self.settings
         n = self.n
         plan = self.plan
@@ -373,6 +396,17 @@ class RecoveryMPC:
         self.plan = np.vstack([new[1:], new[-1:]])
         self.lam = np.concatenate([self.lam[1:], self.lam[-1:]])
         self.previous_command = command.copy()
+        return command
+
+    def _replan_compiled(self, z0: np.ndarray) -> np.ndarray:
+        nodes = np.full((self.n + 1, STATE), np.nan) if self.nodes is None else np.array(self.nodes, dtype=float)
+        plan, lam = np.array(self.plan, dtype=float), np.array(self.lam, dtype=float)
+        previous = np.array(self.previous_command, dtype=float)
+        command = self._kernels[2](self._pc, self.health, self._law, self._rc, self.live.astype(np.int64),
+                                   self.lower, self.upper, np.ascontiguousarray(z0, dtype=float), plan, nodes, lam,
+                                   previous, self._scratch)
+        self.plan, self.lam, self.previous_command = plan, lam, previous
+        self.nodes = nodes if np.all(np.isfinite(nodes)) else None
         return command
 
     def condense(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
