@@ -231,6 +231,12 @@ PARAMS: tuple[ParamSpec, ...] = (
        "(default 0.1).", 0.0, 1e9, "in [0, 1e9]"),
     _p("controller.recovery_slew_weight", _D, None, "Its weight on the squared command change per interval, "
        "1/N² (default 1e-4).", 0.0, 1e9, "in [0, 1e9]"),
+    _p("controller.recovery_tilt_weight", _D, None, "Its weight on the squared tilt term 1 − cos φ cos θ, 1/s "
+       "(default 0: off).", 0.0, 1e9, "in [0, 1e9]"),
+    _p("controller.recovery_distance_scale", _D, None, "Beyond this distance to the path its distance cost grows "
+       "linearly instead of quadratically (Huber), m (default 1e9: quadratic).", 1e-3, 1e9, "in [0.001, 1e9]"),
+    _p("controller.recovery_step_limit", _D, None, "Its trust region: no command moves more than this per re-plan, "
+       "N (default 1e9: none).", 1e-3, 1e9, "in [0.001, 1e9]"),
     _p("controller.min_thrust_fraction", _D, None, "LOW_THRUST below τf/(m g) (default 0.05).", 0.0, 1.0),
     _p("controller.min_cos", _D, None, "ATTITUDE_SINGULAR below |cos θ|, |cos φ| (default 0.05).", 0.0, 1.0),
     _p("controller.min_tube_margin", _D, None, "OUTSIDE_TUBE below this margin (default 0.1).", 0.0, 1.0),

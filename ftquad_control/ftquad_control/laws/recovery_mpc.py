@@ -211,11 +211,10 @@ class RecoveryMPC:
         if engine == "compiled":
             from ftquad_sim.compiled_plant import PC_THRUST_MAX, PC_THRUST_MIN, plant_constants
 
-            from ftquad_control.compiled.recovery_kernel import interval_map_batch, rollout_batch
-
             from ftquad_control.compiled import recovery_kernel as rk
             from ftquad_control.compiled.law_kernel import law_data as build_law_data
             from ftquad_control.compiled.law_kernel import new_scratch
+            from ftquad_control.compiled.recovery_kernel import interval_map_batch, rollout_batch
             from ftquad_control.laws.gains import Gains
 
             self._pc = plant_constants(vehicle, rotors)
