@@ -249,28 +249,14 @@ def simulate(
                                     dparams, plants, keep_history, threads, noise_seeds)
         result.plant_vehicles = None if own_models is None else own_models[0]
         return result
-    # The Python loop is the numpy reference; with a recovery phase it is also the compiled engine's loop:
-    # the follower's law, the planner's model and the plant compiled, as the ROS nodes run them (the plan
-    # amplifies the engines' last-bit differences, so lockstep ROS equals this loop only on the same engine).
-    loop_engine = scenario_engine(scenario, engine) if scenario.recovery.enabled else "numpy"
-    if loop_engine == "compiled":
-        from ftquad_sim.compiled_plant import CompiledPlant, plant_constants
-
-        constants = None if own_models is None else \
-            np.stack([plant_constants(v, r) for v, r in zip(*own_models, strict=True)])
-        plant = CompiledPlant(scenario.plant_vehicle, scenario.plant_rotors, x0, scenario.noise, models=models,
-                              noise_seeds=noise_seeds, constants=constants)
-    follower = build_follower(scenario, size, engine=loop_engine)
+    # The Python loop: the numpy reference.
+    follower = build_follower(scenario, size, engine="numpy")
     injected = np.zeros(size, dtype=bool)
     announced = np.zeros(size, dtype=bool)
     switch_time = np.full(size, np.nan)
     # One reference diagnoser per vehicle: the very class the fault manager runs. Its thrust model
     # starts where the plant's rotors start (hover), as the fault manager's does.
-    # (On the compiled engine its compiled twin, as the compiled loop runs.)
-    diagnoser_class = ResidualDiagnoser
-    if loop_engine == "compiled":
-        from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser as diagnoser_class
-    diagnosers = [diagnoser_class(scenario.vehicle, scenario.rotors, T, dparams,
+    diagnosers = [ResidualDiagnoser(scenario.vehicle, scenario.rotors, T, dparams,
                                   initial_thrust=scenario.vehicle.hover_thrust / 4.0) for _ in range(size)]
     detected_rotor = np.zeros(size, dtype=np.int64)
     detection_time = np.full(size, np.nan)
@@ -305,7 +291,7 @@ def simulate(
     alive = np.ones(size, dtype=bool)
     # With a recovery phase the follower sees each state as the ROS follower does, through the odometry
     # message (a few ulp on the attitude and velocity): the plan amplifies last-bit differences, and so
-    # lockstep ROS still equals this run.
+    # lockstep ROS still equals a headless run (the compiled loop does the same round trip).
     through_odometry = scenario.recovery.enabled
     yaw_reference = np.array(x0[:, 2], dtype=float)
     time = np.arange(steps + 1) * T
@@ -443,7 +429,7 @@ def _use_compiled(scenario: Scenario, engine: str | None) -> bool:
     """Whether the compiled loop runs; without an explicit engine a path the kernels cannot compile
     falls back to numpy with a warning."""
     chosen = scenario_engine(scenario, engine)
-    if chosen != "compiled" or scenario.recovery.enabled:  # the recovery's planner is Python: the loop too
+    if chosen != "compiled":
         return False
     from .compiled.tape import TapeError, check_law_supported
 

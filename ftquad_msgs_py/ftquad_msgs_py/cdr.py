@@ -29,7 +29,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .converters import ConversionError, _encode, _rotation, quaternion_from_euler
+from .converters import ConversionError, _encode, _rotate, quaternion_from_euler
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
 __all__ = ["odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view", "joint_state_view",
@@ -67,7 +67,7 @@ def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_
         raise ConversionError(
             f"state: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
     q = quaternion_from_euler(x[0], x[1], x[2])
-    v_body = _rotation(x[0], x[1], x[2]).T @ x[9:12]
+    v_body = _rotate(x[0], x[1], x[2], x[9], x[10], x[11], transpose=True)
     buf = bytearray(_HEADER_LE)
     _stamp(buf, stamp_ns, frame_id)
     _string(buf, child_frame_id)

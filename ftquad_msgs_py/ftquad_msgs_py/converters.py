@@ -149,6 +149,21 @@ def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     ])
 
 
+def _rotate(phi: float, theta: float, psi: float, v0: float, v1: float, v2: float,
+            transpose: bool) -> tuple[float, float, float]:
+    """R v (world from body) or, ``transpose``, Rᵀ v (body from world), R = Rz(ψ) Ry(θ) Rx(φ).
+
+    Scalar operations in a fixed order (no BLAS), so the compiled closed loop
+    (``ftquad_control.compiled.odometry_kernel``) repeats them bit for bit: with the recovery phase the
+    headless runner passes each state through the odometry message as the path follower node reads it.
+    """
+    r = _rotation(phi, theta, psi).tolist()
+    if transpose:
+        r = [[r[0][0], r[1][0], r[2][0]], [r[0][1], r[1][1], r[2][1]], [r[0][2], r[1][2], r[2][2]]]
+    v0, v1, v2 = float(v0), float(v1), float(v2)
+    return tuple(row[0] * v0 + row[1] * v1 + row[2] * v2 for row in r)
+
+
 def _state_vector(state: Sequence[float], what: str) -> np.ndarray:
     x = np.asarray(state, dtype=float).reshape(-1)
     if x.shape != (12,):
@@ -175,7 +190,7 @@ def odometry_from_state(state: Sequence[float], stamp_ns: int, frame_id: str = W
     p.x, p.y, p.z = float(x[6]), float(x[7]), float(x[8])
     q = msg.pose.pose.orientation
     q.x, q.y, q.z, q.w = quaternion_from_euler(x[0], x[1], x[2])
-    v_body = _rotation(x[0], x[1], x[2]).T @ x[9:12]
+    v_body = _rotate(x[0], x[1], x[2], x[9], x[10], x[11], transpose=True)
     t = msg.twist.twist
     t.linear.x, t.linear.y, t.linear.z = (float(v) for v in v_body)
     t.angular.x, t.angular.y, t.angular.z = float(x[3]), float(x[4]), float(x[5])
@@ -198,8 +213,8 @@ def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np
     o = msg.pose.pose.orientation
     phi, theta, psi = euler_from_quaternion(o.x, o.y, o.z, o.w, yaw_reference)
     t = msg.twist.twist
-    with np.errstate(invalid="ignore", over="ignore"):  # a non-finite twist gives a non-finite state, quietly
-        v_world = _rotation(phi, theta, psi) @ np.array([t.linear.x, t.linear.y, t.linear.z])
+    # a non-finite twist gives a non-finite state, quietly (float arithmetic does not warn)
+    v_world = _rotate(phi, theta, psi, t.linear.x, t.linear.y, t.linear.z, transpose=False)
     p = msg.pose.pose.position
     return np.array([phi, theta, psi, t.angular.x, t.angular.y, t.angular.z, p.x, p.y, p.z, *v_world])
 

@@ -32,13 +32,16 @@ def warm_up(say=print) -> float:
         ("path follower (PathFollower.step)", lambda: build_follower(scenario, engine="compiled").step(
             scenario.initial_state)),
         ("headless loop (simulate)", lambda: simulate(scenario, duration=0.01, engine="compiled")),
+        # a follower with a recovery phase warms its re-plan kernel up as it is built
+        ("recovery re-plan (RecoveryMPC.replan)", lambda: build_follower(
+            Scenario.from_file(CONFIG_DIR / "realistic.yaml"), engine="compiled")),
         ("plant (CompiledPlant.step)", lambda: CompiledPlant(scenario.vehicle, scenario.rotors,
                                                              scenario.initial_state).step(np.full(4, 11.0), 0.001)),
     ]
     for label, step in steps:
         start = time.perf_counter()
         step()
-        say(f"  {label:36s} {time.perf_counter() - start:6.2f} s")
+        say(f"  {label:38s} {time.perf_counter() - start:6.2f} s")
     return time.perf_counter() - total
 
 

@@ -32,7 +32,8 @@ kernel = functools.partial(numba.njit, cache=True, error_model="numpy", nogil=Tr
 _HERE = Path(__file__).resolve().parent
 #: The files whose code ends up in cached machine code (api.py & co. hold no kernels).
 _KERNEL_FILES = ("_numba.py", "layout.py", "taylor.py", "tape.py", "path_kernel.py", "law_kernel.py",
-                 "follower_kernel.py", "closed_loop.py", "metrics_kernel.py", "recovery_kernel.py")
+                 "follower_kernel.py", "closed_loop.py", "metrics_kernel.py", "recovery_kernel.py",
+                 "odometry_kernel.py")
 _SOURCES = [_HERE / name for name in _KERNEL_FILES]
 _SOURCES += [_HERE.parents[2] / "ftquad_sim" / "ftquad_sim" / name
              for name in ("compiled_plant.py", "compiled_diagnosis.py")]

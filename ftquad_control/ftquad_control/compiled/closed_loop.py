@@ -32,7 +32,9 @@ from ._numba import jit, kernel
 from .follower_kernel import ALLOCATION_CODES, FollowerData, follower_step_one
 from .law_kernel import law_data, new_scratch
 from .metrics_kernel import accumulate_period_one, desired_speed
+from .odometry_kernel import as_received
 from .path_kernel import project, sigma_coefficients
+from .recovery_kernel import recovery_constants, replan_compiled
 
 __all__ = ["LoopData", "run_loop", "END_CODES"]
 
@@ -56,6 +58,16 @@ class LoopData(NamedTuple):
     window_from: float  # s: periods from here on are in the last third of the scheduled run (metrics)
     speed_constant: float  # m/s: the constant desired speed, NaN for a speed expression (metrics)
     keep_history: bool  # False: a two-row ring, and vehicles whose run ended are skipped
+    # The recovery phase (laws/recovery_mpc, PathFollower._finish); recovery_on False: none, the rest unused.
+    recovery_on: bool
+    recovery_periods: int  # control periods it flies after the announcement
+    replan_periods: int  # control periods per re-plan
+    recovery_rc: np.ndarray  # (RC_SIZE,) recovery_kernel constants
+    recovery_model: np.ndarray  # (PLANT_CONSTANTS_SIZE,) the controller's plant model, limits lifted
+    recovery_bounds: np.ndarray  # (5, 12) per mode (failed rotor): the model's health, lower, upper bounds (4 each)
+    recovery_live: np.ndarray  # (5, 3) int64 per mode: the live rotors' indices
+    mixer: np.ndarray  # (4, 4) the controller's mixer M (wrench = M f)
+    estimate_decay: float  # exp(−T/τ_m), the rotor lag over one period; NaN: no lag (thrust = command)
 
 
 # Per-vehicle flags (LoopState.flags columns) and fault columns.
@@ -63,6 +75,12 @@ INJECTED, ANNOUNCED, ALIVE, END_CODE, END_STEP = 0, 1, 2, 3, 4
 FAULT_ROTOR, FAULT_TIME, FAULT_HEALTH, FAULT_DELAY = 0, 1, 2, 3
 # LoopState.detection columns: detected rotor (0 none), detection time (s, NaN none), false alarm 0/1.
 DET_ROTOR, DET_TIME, DET_FALSE_ALARM = 0, 1, 2
+# LoopState.recovery columns (PathFollower's recovery_* and thrust_estimate, RecoveryMPC.previous_command):
+# the plan's last command (4), the command held until the next re-plan (4), the estimate of the rotors'
+# thrusts (4), periods of recovery left, periods to the next re-plan, whether the plan has started, and the
+# yaw the follower last saw (the odometry round trip's reference).
+RV_PREVIOUS, RV_HOLD, RV_ESTIMATE, RV_LEFT, RV_TICK, RV_STARTED, RV_YAW = 0, 4, 8, 12, 13, 14, 15
+RV_SIZE = 16
 
 
 class LoopState(NamedTuple):
@@ -82,6 +100,10 @@ class LoopState(NamedTuple):
     metrics: np.ndarray  # (N, ACC_SIZE) streaming metrics (ftquad_control.tools.metrics accumulators)
     fault_from: np.ndarray  # (N,) s: periods from here on are after the fault (metrics.fault_threshold)
     true_lam: np.ndarray  # (N,) warm start of the true state's projection (sensor noise on; NaN: search globally)
+    recovery: np.ndarray  # (N, RV_SIZE) RV_* columns
+    recovery_plan: np.ndarray  # (N, n, 4) each vehicle's RecoveryMPC.plan, N
+    recovery_nodes: np.ndarray  # (N, n + 1, 16) its multiple-shooting nodes (non-finite: none)
+    recovery_lam: np.ndarray  # (N, n + 1) its nodes' projection warm starts
 
 
 class History(NamedTuple):
@@ -124,11 +146,17 @@ def run_chunk(ld, st, hist, k0, k1, noise, first, stride, vehicle_major):
             for k in range(k0, k1):
                 if not ld.keep_history and st.flags[i, ALIVE] == 0 and k > st.flags[i, END_STEP]:
                     break  # its run has ended (vehicle_period returns at once from here on)
-                vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
+                if vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
+                    if ld.recovery_on:
+                        recovery_period(ld, st, i, W[L.W_XE], st.follower[i], cmd, W)
+                    vehicle_period_end(ld, st, hist, k, i, W, pws, status, cmd, noise.shape[0] > 0)
         return
     for k in range(k0, k1):
         for i in range(first, st.state.shape[0], stride):
-            vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd)
+            if vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
+                if ld.recovery_on:
+                    recovery_period(ld, st, i, W[L.W_XE], st.follower[i], cmd, W)
+                vehicle_period_end(ld, st, hist, k, i, W, pws, status, cmd, noise.shape[0] > 0)
 
 
 @kernel
@@ -152,19 +180,21 @@ def _true_distance(law, state, true_lam, i, W):
 
 @kernel
 def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
-    """Control period k of vehicle i (headless.simulate's loop body)."""
+    """Control period k of vehicle i (headless.simulate's loop body) up to the follower's command; False
+    when its run has ended and nothing records it (nothing more to do this period). The period goes on in
+    :func:`recovery_period` (with a recovery phase) and :func:`vehicle_period_end`."""
     fd = ld.follower
     T = fd.period
     eps = 1e-9 * T
-    measured, command = W[L.W_MEASURED], W[L.W_COMMAND]
-    state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
+    measured = W[L.W_MEASURED]
+    state, health = st.state[i], st.health[i]
     fstate, fault, flags = st.follower[i], st.fault[i], st.flags[i]
     if not ld.keep_history and flags[ALIVE] == 0 and k > flags[END_STEP]:
-        return  # its run has ended and nothing records its frozen state: no more work for it
+        return False  # its run has ended and nothing records its frozen state: no more work for it
     rotor = int(fault[FAULT_ROTOR])
     t = k * T
-    # History rows: row k of a full history, or a two-row ring without one (keep_history=False).
-    r, rp = k % hist.state.shape[0], max(k - 1, 0) % hist.state.shape[0]
+    # The previous history row: row k − 1 of a full history, or of the two-row ring without one.
+    rp = max(k - 1, 0) % hist.state.shape[0]
     if rotor != 0 and not flags[INJECTED] and t + eps >= fault[FAULT_TIME]:
         health[rotor - 1] = fault[FAULT_HEALTH]
         flags[INJECTED] = 1
@@ -184,9 +214,25 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
             det[DET_FALSE_ALARM] = 1.0 if (not flags[INJECTED] or found != rotor) else 0.0
             if ld.diagnosed and not flags[ANNOUNCED]:
                 _announce(ld, st, fstate, flags, i, found, t)
+    if ld.recovery_on:  # the follower sees the state as the node reads it from its odometry message
+        st.recovery[i, RV_YAW] = as_received(measured, st.recovery[i, RV_YAW], W[L.W_RECOVERY_POINT])
     follower_step_one(fd, measured, fstate, rec, status, cmd, W)
+    return True
+
+
+@kernel
+def vehicle_period_end(ld, st, hist, k, i, W, pws, status, cmd, noisy):
+    """The rest of vehicle i's control period k, from the follower's command cmd: record, metrics, end
+    conditions, then the plant's steps with the command held (``noisy``: the law measured with sensor noise)."""
+    fd = ld.follower
+    T = fd.period
+    command = W[L.W_COMMAND]
+    state, health, thrust = st.state[i], st.health[i], st.rotor_thrust[i]
+    fstate, flags = st.follower[i], st.flags[i]
+    t = k * T
+    r = k % hist.state.shape[0]
     true_distance = cmd[L.C_DIST]
-    if noise.shape[0] > 0:  # the law measured a noisy state: project the true one too (metrics only)
+    if noisy:  # the law measured a noisy state: project the true one too (metrics only)
         true_distance = _true_distance(fd.law, state, st.true_lam, i, W)
     finite = True
     rate_max = 0.0
@@ -241,9 +287,77 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
                 state[j] = hist.state[r, i, j]
 
 
+@jit
+def recovery_period(ld, st, i, x, fstate, cmd, W):
+    """PathFollower._finish for vehicle i: while it recovers, its command cmd is the held re-plan (a new one
+    every ``replan_periods``, from its state x (≥ 12,) as the follower saw it, the filtered position where
+    the filter is on, and the estimate of the rotors' thrusts), and the three-rotor law's compensator is
+    kept at the rotors' thrust; the estimate advances by this period's command either way."""
+    rv = st.recovery[i]
+    mode = int(fstate[L.F_MODE])
+    recovering = rv[RV_LEFT] > 0
+    if recovering:
+        bounds = ld.recovery_bounds[mode]
+        if rv[RV_TICK] == 0:
+            z = np.empty(16)
+            for j in range(12):
+                z[j] = x[j]
+            for j in range(4):
+                z[12 + j] = rv[RV_ESTIMATE + j]
+            plan, nodes, lam = st.recovery_plan[i], st.recovery_nodes[i], st.recovery_lam[i]
+            if rv[RV_STARTED] == 0:  # RecoveryMPC.start: the plan holds the estimate, within the bounds
+                for j in range(4):
+                    held = min(max(rv[RV_ESTIMATE + j], bounds[4 + j]), bounds[8 + j])
+                    rv[RV_PREVIOUS + j] = held
+                    for k in range(plan.shape[0]):
+                        plan[k, j] = held
+                lam[:] = fstate[L.F_LAM] if math.isfinite(fstate[L.F_LAM]) else math.nan
+                nodes[0, 0] = math.nan
+                rv[RV_STARTED] = 1
+            if np.all(np.isfinite(z)):
+                command = replan_compiled(ld.recovery_model, bounds[0:4], ld.follower.law, ld.recovery_rc,
+                                          ld.recovery_live[mode], bounds[4:8], bounds[8:12], z, plan, nodes, lam,
+                                          rv[RV_PREVIOUS:RV_PREVIOUS + 4], W)
+                for j in range(4):
+                    rv[RV_HOLD + j] = command[j]
+            rv[RV_TICK] = ld.replan_periods
+        rv[RV_TICK] -= 1
+        rv[RV_LEFT] -= 1
+        for a in range(4):
+            cmd[L.C_ROTORS + a] = rv[RV_HOLD + a]
+            cmd[L.C_SATURATED + a] = 0.0
+            cmd[L.C_INPUTS + a] = 0.0
+            fstate[L.F_PREV + a] = math.nan
+            fstate[L.F_STEP + a] = 0.0
+        for a in range(4):
+            acc = 0.0
+            for j in range(4):
+                acc += ld.mixer[a, j] * (rv[RV_HOLD + j] * (0.0 if j == mode - 1 else 1.0))
+            cmd[L.C_WRENCH + a] = acc
+        if rv[RV_LEFT] == 0:
+            rv[RV_STARTED] = 0
+    for j in range(4):
+        c = cmd[L.C_ROTORS + j]
+        rv[RV_ESTIMATE + j] = c + (rv[RV_ESTIMATE + j] - c) * ld.estimate_decay if math.isfinite(
+            ld.estimate_decay) else c
+    if recovering:  # the three-rotor law takes over with its compensator at the rotors' total thrust, at rest
+        total = 0.0
+        for j in range(4):
+            total += rv[RV_ESTIMATE + j] * (0.0 if j == mode - 1 else 1.0)
+        fstate[L.F_THRUST] = total
+        fstate[L.F_RATE] = 0.0
+
+
 @kernel
 def _announce(ld, st, fstate, flags, i, rotor, t):
-    """Rotor ``rotor`` announced to vehicle i's follower at t (s): its mode and switch time."""
+    """Rotor ``rotor`` announced to vehicle i's follower at t (s): its mode and switch time (and, with a
+    recovery phase, its start: PathFollower.announce_fault)."""
+    if ld.fault_tolerant and ld.recovery_on:
+        rv = st.recovery[i]
+        starting = rotor != 0 and int(fstate[L.F_MODE]) != rotor
+        rv[RV_LEFT] = ld.recovery_periods if starting else 0
+        rv[RV_TICK] = 0
+        rv[RV_STARTED] = 0
     if ld.fault_tolerant:
         fstate[L.F_MODE] = rotor
     if fstate[L.F_MODE] != 0:
@@ -284,6 +398,35 @@ def loop_data(scenario, steps: int, diagnosed: bool = False, diagnoser=None, kee
         window_from=float(window_threshold(steps * float(scenario.control_period))),
         speed_constant=float("nan") if scenario.speed.constant is None else float(scenario.speed.constant),
         keep_history=bool(keep_history),
+        **_recovery_data(scenario),
+    )
+
+
+def _recovery_data(scenario) -> dict:
+    """The LoopData fields of the scenario's recovery phase (laws/recovery_mpc; unused without one)."""
+    from ftquad_sim.mixing import mixer_matrix
+
+    from ftquad_control.laws.recovery_mpc import LINEARIZATION_STEP, rotor_bounds
+
+    settings = scenario.recovery
+    T = float(scenario.control_period)
+    model, rc = recovery_constants(scenario.vehicle, scenario.rotors, settings, LINEARIZATION_STEP)
+    bounds = np.zeros((5, 12))
+    live = np.zeros((5, 3), dtype=np.int64)
+    for rotor in (1, 2, 3, 4):
+        bounds[rotor] = np.concatenate(rotor_bounds(scenario.rotors, rotor))
+        live[rotor] = np.flatnonzero(bounds[rotor, :4] > 0.0)
+    tau = scenario.rotors.time_constant
+    return dict(
+        recovery_on=settings.enabled,
+        recovery_periods=int(round(settings.duration / T)),
+        replan_periods=max(1, int(round(settings.interval / T))),
+        recovery_rc=rc,
+        recovery_model=model,
+        recovery_bounds=bounds,
+        recovery_live=live,
+        mixer=np.ascontiguousarray(mixer_matrix(scenario.vehicle)),
+        estimate_decay=float(np.exp(-T / tau)) if tau > 0.0 else math.nan,
     )
 
 
@@ -327,6 +470,12 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
     fault = np.stack([fault_rotor, fault_time, fault_health, fault_delay], axis=1).astype(float)
     flags = np.zeros((size, 5), dtype=np.int64)
     flags[:, ALIVE] = 1
+    # The recovery's state: the follower's estimate of the rotors' thrusts starts at τf/4 (PathFollower),
+    # the odometry round trip's yaw reference at the initial yaw (headless.simulate).
+    recovery = np.zeros((size, RV_SIZE))
+    recovery[:, RV_ESTIMATE:RV_ESTIMATE + 4] = float(scenario.initial_thrust) / 4.0
+    recovery[:, RV_YAW] = np.asarray(x0, dtype=float)[:, 2]
+    horizon = scenario.recovery.steps if ld.recovery_on else 1
     flags[:, END_STEP] = steps
     st = LoopState(
         state=np.array(x0, dtype=float, order="C"),
@@ -344,6 +493,10 @@ def run_loop(scenario, x0: np.ndarray, fault_rotor, fault_time, fault_health, fa
         metrics=new_accumulator(size),
         fault_from=np.array([fault_threshold(int(r), float(t)) for r, t in zip(fault_rotor, fault_time, strict=True)]),
         true_lam=np.full(size, np.nan),
+        recovery=recovery,
+        recovery_plan=np.zeros((size, horizon, 4)),
+        recovery_nodes=np.full((size, horizon + 1, 16), np.nan),
+        recovery_lam=np.full((size, horizon + 1), np.nan),
     )
     shape = (steps + 1 if keep_history else 2, size)
     hist = History(

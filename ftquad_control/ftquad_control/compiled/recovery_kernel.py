@@ -19,7 +19,8 @@ from ._numba import jit, kernel
 from .metrics_kernel import desired_speed
 from .path_kernel import arc_length, project, sigma_coefficients
 
-__all__ = ["interval_map_batch", "rollout_batch", "replan_compiled", "box_qp_compiled", "RC_SIZE"]
+__all__ = ["interval_map_batch", "rollout_batch", "replan_compiled", "box_qp_compiled", "recovery_constants",
+           "RC_SIZE"]
 
 
 @kernel
@@ -71,6 +72,22 @@ RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT, 
 RC_SIZE = 10
 STATE = 16
 RESIDUALS = 9  # per stage: distance (3), velocity (3), roll and pitch rate (2), tilt (1)
+
+
+def recovery_constants(vehicle, rotors, settings, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
+    """The re-plan's model, the controller's plant constants with the rotor limits lifted (so the forward
+    differences at a bound see the model, not the clip), and its constants rc (RC_SIZE,), from
+    ``settings`` (a RecoverySettings) and the relative forward-difference step ``epsilon``."""
+    from ftquad_sim.compiled_plant import PC_THRUST_MAX, PC_THRUST_MIN, plant_constants
+
+    model = plant_constants(vehicle, rotors)
+    model[PC_THRUST_MIN], model[PC_THRUST_MAX] = -math.inf, math.inf
+    rc = np.zeros(RC_SIZE)
+    rc[[RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT, RC_EPSILON]] = (
+        settings.interval, max(1, int(math.ceil(settings.interval / settings.substep - 1e-9))),
+        settings.distance_weight, settings.velocity_weight, settings.rate_weight, settings.tilt_weight,
+        settings.slew_weight, settings.distance_scale, settings.step_limit, epsilon)
+    return model, rc
 
 
 @kernel
@@ -325,7 +342,7 @@ def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, la
         return _hold(plan, nodes, previous)
     # A line search on the nonlinear prediction from z0: the step, or a fraction of it, or none.
     fractions = np.array([1.0, 0.5, 0.25, 0.0])
-    best, best_cost = 0, math.inf
+    best_cost = math.inf
     candidate = np.empty((n, 4))
     prediction = np.empty((n + 1, STATE))
     chosen = plan.copy()
@@ -340,8 +357,8 @@ def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, la
         cost = _objective(law, rc, live, prediction, candidate, lam, previous, W)
         if not math.isfinite(cost):
             cost = math.inf
-        if cost < best_cost or c == 0:
-            best, best_cost = c, cost
+        if cost < best_cost or c == 0:  # np.argmin: the first of equals
+            best_cost = cost
             chosen[:] = candidate
             chosen_nodes[:] = prediction
     command = chosen[0].copy()

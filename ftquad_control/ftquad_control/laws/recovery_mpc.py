@@ -42,7 +42,7 @@ from ftquad_sim.vehicle import ParameterError, VehicleParams
 from ftquad_control.geometry.paths import Path
 from ftquad_control.geometry.speed_profile import SpeedProfile
 
-__all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "interval_map"]
+__all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "interval_map", "rotor_bounds"]
 
 STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states), N
 LINEARIZATION_STEP = 1e-6  # relative forward-difference step of the linearization
@@ -172,6 +172,18 @@ def box_qp(hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: 
     return d
 
 
+def rotor_bounds(rotors: RotorParams, rotor: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The model's rotor health (4,) with ``rotor`` (1..4) dead, and the command bounds lower, upper (4,), N:
+    [f_min, f_max] for the live rotors, the dead one held at max(f_min, 0)."""
+    health = np.ones(4)
+    health[rotor - 1] = 0.0
+    lower = np.full(4, float(rotors.thrust_min))
+    upper = np.full(4, float(rotors.thrust_max))
+    upper[rotor - 1] = lower[rotor - 1] = max(float(rotors.thrust_min), 0.0) if math.isfinite(
+        rotors.thrust_min) else 0.0
+    return health, lower, upper
+
+
 class RecoveryMPC:
     """The recovery controller of one vehicle after rotor ``rotor`` (1..4) failed.
 
@@ -193,14 +205,9 @@ class RecoveryMPC:
         self.vehicle, self.rotors, self.path, self.speed = vehicle, rotors, path, speed
         self.settings = settings
         self.rotor = rotor
-        self.health = np.ones(4)
-        self.health[rotor - 1] = 0.0
+        self.health, self.lower, self.upper = rotor_bounds(rotors, rotor)
         self.mixer_t = mixer_matrix(vehicle).T
         self.n = settings.steps
-        self.lower = np.full(4, float(rotors.thrust_min))
-        self.upper = np.full(4, float(rotors.thrust_max))
-        self.upper[rotor - 1] = self.lower[rotor - 1] = max(float(rotors.thrust_min), 0.0) if math.isfinite(
-            rotors.thrust_min) else 0.0
         self.live = np.flatnonzero(self.health > 0.0)
         self.plan: np.ndarray | None = None  # (n, 4) commands, N
         self.lam: np.ndarray | None = None  # (n + 1,) projection warm starts
@@ -209,25 +216,20 @@ class RecoveryMPC:
         self.engine = engine
         self._substeps = max(1, int(math.ceil(settings.interval / settings.substep - 1e-9)))
         if engine == "compiled":
-            from ftquad_sim.compiled_plant import PC_THRUST_MAX, PC_THRUST_MIN, plant_constants
-
-            from ftquad_control.compiled import recovery_kernel as rk
             from ftquad_control.compiled.law_kernel import law_data as build_law_data
             from ftquad_control.compiled.law_kernel import new_scratch
-            from ftquad_control.compiled.recovery_kernel import interval_map_batch, rollout_batch
+            from ftquad_control.compiled.recovery_kernel import (
+                interval_map_batch,
+                recovery_constants,
+                replan_compiled,
+                rollout_batch,
+            )
             from ftquad_control.laws.gains import Gains
 
-            self._pc = plant_constants(vehicle, rotors)
-            self._pc[PC_THRUST_MIN], self._pc[PC_THRUST_MAX] = -math.inf, math.inf  # the model, not the clip
-            self._kernels = interval_map_batch, rollout_batch, rk.replan_compiled
+            self._pc, self._rc = recovery_constants(vehicle, rotors, settings, LINEARIZATION_STEP)
+            self._kernels = interval_map_batch, rollout_batch, replan_compiled
             self._law = law_data if law_data is not None else build_law_data(vehicle, path, speed, Gains())
             self._scratch = new_scratch(self._law)
-            self._rc = np.zeros(rk.RC_SIZE)
-            self._rc[[rk.RC_INTERVAL, rk.RC_STEPS, rk.RC_WD, rk.RC_WV, rk.RC_WW, rk.RC_WT, rk.RC_SLEW, rk.RC_SCALE,
-                      rk.RC_LIMIT, rk.RC_EPSILON]] = (
-                settings.interval, self._substeps, settings.distance_weight, settings.velocity_weight,
-                settings.rate_weight, settings.tilt_weight, settings.slew_weight, settings.distance_scale,
-                settings.step_limit, LINEARIZATION_STEP)
         elif engine != "numpy":
             raise ValueError(f"engine: expected 'numpy' or 'compiled', got {engine!r}")
 
