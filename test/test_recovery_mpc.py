@@ -292,6 +292,33 @@ def test_the_compiled_replan_is_the_reference_within_its_own_rounding_sensitivit
     assert np.all(worst[0] <= 10.0 * worst[1] + 1e-9), worst
 
 
+@pytest.mark.parametrize("extra", [{}, {"diagnoser.announce": "diagnosed", "noise.position": 0.005,
+                                          "noise.attitude": 0.001}])
+def test_the_compiled_closed_loop_flies_the_recovery_as_the_numpy_reference(extra):
+    """M2 and M3 failing at 1 s, 1.5 s of recovery, 3 s in all: the compiled loop (closed_loop.recovery_period,
+    the compiled re-plan and odometry round trip) against the Python loop on the numpy engine. The plan
+    amplifies the engines' last-bit differences (see the re-plan test above): measured 8.4e-7 m and 4.1e-4 N
+    announced, 1.8e-7 m diagnosed with noise. A wrong hand-back or a missing re-plan moves the vehicle by
+    centimetres."""
+    speed = 0.3 / np.sqrt(2.0)
+    overrides = {"fault.time": 1.0, "sim.duration": 3.0, "initial.position": [0.0, 1.0, 3.0],
+                 "initial.velocity": [speed, 0.0, speed], "controller.recovery_duration": 1.5, **extra}
+    sc = Scenario.from_file(REALISTIC, overrides)
+    rotors = np.array([2, 3])
+    reference = simulate(sc, 2, fault_rotor=rotors, engine="numpy")
+    compiled = simulate(sc, 2, fault_rotor=rotors, engine="compiled")
+    assert [e.name for e in compiled.end] == [e.name for e in reference.end] == ["COMPLETED"] * 2
+    assert np.array_equal(compiled.switch_time, reference.switch_time)
+    assert np.max(np.abs(compiled.state[:, :, 6:9] - reference.state[:, :, 6:9])) < 1e-5
+    assert np.max(np.abs(compiled.rotor_command - reference.rotor_command)) < 1e-2
+    assert compiled.rotor_command.min() >= 0.0 and compiled.rotor_command.max() <= 30.0
+    # the recovery flew: after the switch the commands are the plan's, not the law's
+    alone = simulate(Scenario.from_file(REALISTIC, {**overrides, "controller.recovery_duration": 0.0}), 2,
+                     fault_rotor=rotors, engine="compiled")
+    after = compiled.time > compiled.switch_time[0]
+    assert np.max(np.abs(compiled.rotor_command[after] - alone.rotor_command[after])) > 1.0
+
+
 @pytest.mark.parametrize("overrides, field", [
     ({"controller.recovery_duration": -1.0}, "controller.recovery_duration"),
     ({"controller.recovery_duration": "long"}, "controller.recovery_duration"),
