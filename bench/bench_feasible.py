@@ -11,7 +11,7 @@ the announcement (laws/recovery_mpc.py, controller.recovery_duration), as config
 "Recovered" = completed and ≤ 5 mm from the path at the end, as the law measures it, and "rec.(true)" the same on
 the true state's distance (they differ only with sensor noise); "excursion" = the largest transversal
 error after the failure (vehicles that diverged count with their error at the end of the run, ≥ 50 m).
-Then the two single scenarios of the issue.
+Then the two single scenarios of the issue. Each row prints its wall time.
 
     .venv/bin/python bench/bench_feasible.py [--vehicles 256] [--laws feasible,+ recovery] [--cases 0,1]
 """
@@ -19,6 +19,7 @@ Then the two single scenarios of the issue.
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 from _common import command, figure, header
@@ -40,7 +41,7 @@ CASES = (
 SEED_POLES = {"controller.fault_transversal_poles": [-2.0, -2.5, -3.0, -3.5],  # = the four-rotor poles
               "controller.fault_tangential_poles": [-1.5, -2.0, -2.5]}
 SEED = {"controller.coning_bias": 0.0, "controller.lag_compensation": False, "controller.allocation": "clip",
-        "controller.position_filter_bandwidth": 0.0, **SEED_POLES}
+        "controller.position_filter_bandwidth": 0.0, "controller.recovery_duration": 0.0, **SEED_POLES}
 CONING = {**SEED, "controller.coning_bias": 0.5, "controller.lag_compensation": True}
 PRIORITY = {**CONING, "controller.allocation": "priority"}
 FEASIBLE = {**PRIORITY, "controller.fault_transversal_poles": [-3.0, -3.5, -4.0, -4.5],
@@ -119,13 +120,20 @@ def main() -> None:
     for name, overrides, rotors in ([] if args.singles_only else cases):
         variations = [parse_variation(f"fault.rotor={rotors}")] + [parse_variation(d) for d in DRAWS]
         for law, settings in laws:
+            start = time.perf_counter()
             report = run_sweep(params, args.vehicles, variations, seed=0, overrides={**overrides, **settings},
                                batch=64)
+            wall = time.perf_counter() - start
             rate, true_rate, completed, median, p95, limits = outcome(report)
             within = "within" if limits else "NO"
             by_rotor = "/".join(by_failed_rotor(report, rotor) for rotor in (1, 2, 3, 4))
             print(f"  {name:36s} {law:15s} {rate:9.1%} {true_rate:10.1%} {completed:9.1%} {median:10.3g}m "
-                  f"{p95:8.3g}m  {within}  {by_rotor}", flush=True)
+                  f"{p95:8.3g}m  {within}  {by_rotor}  ({wall:.0f} s)", flush=True)
+            if true_rate != rate:  # sensor noise: the excursion of the true vehicle too
+                true_exc = np.array([r["true_transversal_error_max_after_fault_m"] for r in report["per_vehicle"]],
+                                    dtype=float)
+                print(f"  {'':36s} {'':15s} true state: median / p95 excursion {np.median(true_exc):.3g} / "
+                      f"{np.quantile(true_exc, 0.95):.3g} m", flush=True)
             if settings in (FEASIBLE, RECOVERY) and overrides.get("diagnoser.announce") == "diagnosed":
                 print(f"  {'':36s} {'':15s} {detection_summary(report)}", flush=True)
             if settings is RECOVERY:
@@ -138,7 +146,9 @@ def main() -> None:
                            reproduce=command("bench_feasible.py"))
     print("\nSingle scenarios (headless, compiled):")
     for file, overrides in (("realistic.yaml", {}), ("realistic.yaml", {"diagnoser.announce": "diagnosed"}),
-                            ("realistic.yaml", {**PRIORITY}),
+                            ("realistic.yaml", {**FEASIBLE}),
+                            ("realistic.yaml", {"diagnoser.announce": "diagnosed", **FEASIBLE}),
+                            ("realistic.yaml", {**PRIORITY}), ("realistic.yaml", {**SEED}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **PRIORITY}),
                             ("realistic.yaml", {"diagnoser.announce": "diagnosed", **SEED}),
                             ("paper_limited.yaml", {}), ("paper_limited.yaml", SEED),

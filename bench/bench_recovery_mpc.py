@@ -6,7 +6,7 @@ headless twice on the same scenario: the feasible controller alone (``controller
 and with the recovery phase as the file ships it. Printed per run: how it ended, the largest true distance
 to the path after the failure, when it was last above 5 mm (s after the failure), the distance at the
 end, the last third's speed and the rotor commands' range. Then the time of one re-plan from the
-controller's switch state, numpy model vs compiled model, best of ``--repeats``.
+controller's switch state, numpy engine vs compiled engine (one numba call per re-plan), best of ``--repeats``.
 
     .venv/bin/python bench/bench_recovery_mpc.py [--rotors 1,2,3,4] [--announce injected,diagnosed]
 """
@@ -88,10 +88,10 @@ def main() -> None:
                            met=excursion <= 0.3, reproduce=command("bench_recovery_mpc.py", "--rotors", str(rotor),
                                                                    "--announce", announce))
     t = replan_time(2, args.repeats)
-    print(f"\none re-plan (M2, from the switch state), best of {args.repeats}: numpy model "
-          f"{t['numpy'] * 1e3:.1f} ms, compiled model {t['compiled'] * 1e3:.1f} ms "
+    print(f"\none re-plan (M2, from the switch state), best of {args.repeats}: numpy engine "
+          f"{t['numpy'] * 1e3:.1f} ms, compiled engine {t['compiled'] * 1e3:.1f} ms "
           f"(the interval is {shipped.interval * 1e3:g} ms)")
-    figure("re-plan time, compiled model", t["compiled"] * 1e3, "ms", target=f"≤ {shipped.interval * 1e3:g} ms "
+    figure("re-plan time, compiled engine", t["compiled"] * 1e3, "ms", target=f"≤ {shipped.interval * 1e3:g} ms "
            "(real time)", met=t["compiled"] <= shipped.interval, reproduce=command("bench_recovery_mpc.py"))
 
 
