@@ -5,11 +5,20 @@ three-rotor law, and bad input."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ftquad_control.follower.path_follower import PathFollower
 from ftquad_control.headless import build_follower, simulate
-from ftquad_control.laws.recovery_mpc import RecoveryMPC, RecoverySettings, box_qp, interval_map
+from ftquad_control.laws.recovery_mpc import (
+    RecoveryMPC,
+    RecoverySettings,
+    _extended_derivative,
+    box_qp,
+    extended_jacobian,
+    interval_map,
+)
 from ftquad_control.scenario import CONFIG_DIR, Scenario, ScenarioError
 from ftquad_control.tools.metrics import METRIC_KEYS
 from ftquad_control.tools.run_report import result_metrics
@@ -85,6 +94,55 @@ def test_the_linearization_matches_central_differences(scenario, switch_state):
             e[j] = 1e-3
             fd = (mpc._phi(nodes[k], mpc.plan[k] + e) - mpc._phi(nodes[k], mpc.plan[k] - e)) / 2e-3
             assert np.allclose(b[k][:, j], fd, rtol=1e-4, atol=1e-8), (k, j)
+
+
+@pytest.mark.parametrize("time_constant", [0.03, 0.0])
+def test_the_models_jacobian_is_its_central_differences(scenario, time_constant):
+    """extended_jacobian against central differences of the extended derivative (eq. (1) with health, mixer
+    and lag) at random states, with and without motor lag."""
+    rng = np.random.default_rng(11)
+    mixer_t = mixer_matrix(scenario.vehicle).T
+    health = np.array([1.0, 0.0, 0.7, 1.0])
+    for _ in range(20):
+        z = np.concatenate([rng.uniform(-1.2, 1.2, 3), rng.normal(0, 5, 3), rng.normal(0, 2, 6),
+                            rng.uniform(0, 30, 4)])
+        u = rng.uniform(0, 30, 4)
+        jz, ju = extended_jacobian(z, u, scenario.vehicle, mixer_t, health, time_constant)
+        for j in range(16):
+            e = np.zeros(16)
+            e[j] = 1e-6
+            fd = (_extended_derivative(z + e, u, scenario.vehicle, mixer_t, health, time_constant)
+                  - _extended_derivative(z - e, u, scenario.vehicle, mixer_t, health, time_constant)) / 2e-6
+            assert np.allclose(jz[:, j], fd, rtol=1e-7, atol=1e-7), j
+        for j in range(4):
+            e = np.zeros(4)
+            e[j] = 1e-6
+            fd = (_extended_derivative(z, u + e, scenario.vehicle, mixer_t, health, time_constant)
+                  - _extended_derivative(z, u - e, scenario.vehicle, mixer_t, health, time_constant)) / 2e-6
+            assert np.allclose(ju[:, j], fd, rtol=1e-7, atol=1e-7), j
+
+
+@pytest.mark.parametrize("time_constant", [0.03, 0.0])
+def test_the_compiled_sensitivities_are_the_numpy_ones(scenario, switch_state, time_constant):
+    """The compiled re-plan's sparse variational RK4 (recovery_kernel._sensitivity) against the dense numpy
+    one (interval_map(..., sensitivities=True)), with and without motor lag, at the switch state and
+    random states."""
+    from ftquad_control.compiled.recovery_kernel import DIRECTIONS, STATE, _sensitivity, recovery_constants
+
+    rotors = dataclasses.replace(scenario.rotors, time_constant=time_constant)
+    settings_ = RecoverySettings(duration=3.0)
+    pc, rc = recovery_constants(scenario.vehicle, rotors, settings_)
+    health = np.array([1.0, 0.0, 1.0, 1.0])
+    rng = np.random.default_rng(5)
+    z0 = switch_state[0]
+    for z in [z0] + [z0 + rng.normal(0, 0.3, 16) for _ in range(5)]:
+        u = rng.uniform(0, 30, 4)
+        _, a, b = interval_map(z, u, scenario.vehicle, mixer_matrix(scenario.vehicle).T, health, time_constant,
+                               settings_.interval, settings_.substep, sensitivities=True)
+        ca, cb = np.empty((16, 16)), np.empty((16, 4))
+        _sensitivity(pc, health, z, u, settings_.interval, np.int64(3), ca, cb, np.empty((6 + 6 * STATE, DIRECTIONS)))
+        assert np.allclose(ca, a, rtol=1e-12, atol=1e-12)
+        assert np.allclose(cb, b, rtol=1e-12, atol=1e-13)
 
 
 def test_the_condensed_prediction_is_first_order_in_the_command_change(scenario, switch_state):
@@ -248,8 +306,8 @@ def test_the_compiled_prediction_model_is_the_numpy_one(scenario):
 
 
 def test_both_engines_fly_the_same_recovery(switch_state):
-    """The same commands to 1e-5 N: the engines' laws and models agree to ~1e-12, and the plan's
-    Gauss-Newton QP amplifies that to at most 1.8e-6 N on this sequence (measured)."""
+    """The same commands to 1e-9 N through the hand-back: the engines' laws, models and re-plans agree to
+    rounding."""
     sc = Scenario.from_file(REALISTIC, {"controller.recovery_duration": 0.1})
     state = switch_state[0][None, :12].copy()
     followers = [build_follower(sc, 1, engine=e) for e in ("numpy", "compiled")]
@@ -258,48 +316,45 @@ def test_both_engines_fly_the_same_recovery(switch_state):
     for k in range(60):  # through the hand-back at 50 periods
         state[0, 3] += 1e-3  # a slowly changing measurement
         a, b = (f.step(state) for f in followers)
-        assert np.allclose(a.rotor_thrusts, b.rotor_thrusts, rtol=0, atol=1e-5), k
+        assert np.allclose(a.rotor_thrusts, b.rotor_thrusts, rtol=0, atol=1e-9), k
         assert a.mode[0] == b.mode[0] == 2
     assert not followers[1].recovering[0]
 
 
-def test_the_compiled_replan_is_the_reference_within_its_own_rounding_sensitivity(scenario, switch_state):
+def test_the_compiled_replan_is_the_numpy_reference(scenario, switch_state):
     """Eight re-plans from the switch state (each from the previous prediction's next node): the compiled
-    re-plan (recovery_kernel.replan_compiled, one call) against the numpy reference. The Gauss-Newton QP is
-    ill-conditioned in the plan's tail, so rounding differences are amplified; the bound is the reference's
-    own change when its state is perturbed by 1e-15 (relative), times 10 (measured: commands 7.7e-6 N against
-    8.3e-6 N, plans 1.8e-4 N against 1.6e-4 N). A wrong formula moves the commands by newtons."""
+    re-plan (recovery_kernel.replan_compiled, one call) against the numpy reference, commands, plans and
+    predictions to 1e-9 (measured 1.1e-12 N, 1.4e-12 N, 9e-13). With the exact derivatives of the model the
+    two agree to rounding; the forward differences used before moved the plans by 1e-4 N."""
     z, lam, u0 = switch_state
     settings_ = RecoverySettings(duration=3.0)
-    reference, perturbed, compiled = (
+    reference, compiled = (
         RecoveryMPC(scenario.vehicle, scenario.rotors, scenario.path, scenario.speed, 2, settings_, engine=e)
-        for e in ("numpy", "numpy", "compiled"))
-    for mpc in (reference, perturbed, compiled):
+        for e in ("numpy", "compiled"))
+    for mpc in (reference, compiled):
         mpc.start(z, lam, u0)
-    worst = np.zeros((2, 2))  # rows: compiled, perturbed; columns: command, plan (max |difference|, N)
     state = z.copy()
     moved = 0.0
     for _ in range(8):
         a = reference.replan(state)
         b = compiled.replan(state)
-        c = perturbed.replan(state * (1.0 + 1e-15))
-        worst[0] = np.maximum(worst[0], [np.max(np.abs(b - a)), np.max(np.abs(compiled.plan - reference.plan))])
-        worst[1] = np.maximum(worst[1], [np.max(np.abs(c - a)), np.max(np.abs(perturbed.plan - reference.plan))])
+        assert np.allclose(b, a, rtol=0, atol=1e-9)
+        assert np.allclose(compiled.plan, reference.plan, rtol=0, atol=1e-9)
+        assert np.allclose(compiled.nodes, reference.nodes, rtol=0, atol=1e-9)
+        assert np.allclose(compiled.lam, reference.lam, rtol=0, atol=1e-9)
         assert np.all(b >= compiled.lower) and np.all(b <= compiled.upper)
         moved = max(moved, float(np.max(np.abs(a - u0))))
         state = reference.nodes[0].copy()
     assert moved > 1.0  # the plans do move the rotors
-    assert np.all(worst[0] <= 10.0 * worst[1] + 1e-9), worst
 
 
 @pytest.mark.parametrize("extra", [{}, {"diagnoser.announce": "diagnosed", "noise.position": 0.005,
                                           "noise.attitude": 0.001}])
 def test_the_compiled_closed_loop_flies_the_recovery_as_the_numpy_reference(extra):
     """M2 and M3 failing at 1 s, 1.5 s of recovery, 3 s in all: the compiled loop (closed_loop.recovery_period,
-    the compiled re-plan and odometry round trip) against the Python loop on the numpy engine. The plan
-    amplifies the engines' last-bit differences (see the re-plan test above): measured 8.4e-7 m and 4.1e-4 N
-    announced, 1.8e-7 m diagnosed with noise. A wrong hand-back or a missing re-plan moves the vehicle by
-    centimetres."""
+    the compiled re-plan and odometry round trip) against the Python loop on the numpy engine, positions to
+    1e-9 m and commands to 1e-8 N (measured 5.6e-14 m and 1.4e-11 N announced, 6.2e-15 m and 6.3e-12 N
+    diagnosed with noise). A wrong hand-back or a missing re-plan moves the vehicle by centimetres."""
     speed = 0.3 / np.sqrt(2.0)
     overrides = {"fault.time": 1.0, "sim.duration": 3.0, "initial.position": [0.0, 1.0, 3.0],
                  "initial.velocity": [speed, 0.0, speed], "controller.recovery_duration": 1.5, **extra}
@@ -309,8 +364,8 @@ def test_the_compiled_closed_loop_flies_the_recovery_as_the_numpy_reference(extr
     compiled = simulate(sc, 2, fault_rotor=rotors, engine="compiled")
     assert [e.name for e in compiled.end] == [e.name for e in reference.end] == ["COMPLETED"] * 2
     assert np.array_equal(compiled.switch_time, reference.switch_time)
-    assert np.max(np.abs(compiled.state[:, :, 6:9] - reference.state[:, :, 6:9])) < 1e-5
-    assert np.max(np.abs(compiled.rotor_command - reference.rotor_command)) < 1e-2
+    assert np.max(np.abs(compiled.state[:, :, 6:9] - reference.state[:, :, 6:9])) < 1e-9
+    assert np.max(np.abs(compiled.rotor_command - reference.rotor_command)) < 1e-8
     assert compiled.rotor_command.min() >= 0.0 and compiled.rotor_command.max() <= 30.0
     # the recovery flew: after the switch the commands are the plan's, not the law's
     alone = simulate(Scenario.from_file(REALISTIC, {**overrides, "controller.recovery_duration": 0.0}), 2,

@@ -406,11 +406,11 @@ def _recovery_data(scenario) -> dict:
     """The LoopData fields of the scenario's recovery phase (laws/recovery_mpc; unused without one)."""
     from ftquad_sim.mixing import mixer_matrix
 
-    from ftquad_control.laws.recovery_mpc import LINEARIZATION_STEP, rotor_bounds
+    from ftquad_control.laws.recovery_mpc import rotor_bounds
 
     settings = scenario.recovery
     T = float(scenario.control_period)
-    model, rc = recovery_constants(scenario.vehicle, scenario.rotors, settings, LINEARIZATION_STEP)
+    model, rc = recovery_constants(scenario.vehicle, scenario.rotors, settings)
     bounds = np.zeros((5, 12))
     live = np.zeros((5, 3), dtype=np.int64)
     for rotor in (1, 2, 3, 4):

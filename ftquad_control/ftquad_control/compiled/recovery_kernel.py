@@ -1,10 +1,10 @@
-"""Compiled twin of the recovery controller's prediction model (laws/recovery_mpc.interval_map).
+"""Compiled twin of the recovery controller (laws/recovery_mpc): its prediction model and its re-plan.
 
 Φ is ftquad's compiled plant step (``ftquad_sim.compiled_plant.plant_step``: RK4 of eq. (1) with the rotor
 lag and health) repeated over the interval, with the rotor limits lifted (the plant constants' thrust range
-set to ±inf by the caller) so the forward differences at a bound see the model, not the clip. The
-recovery controller's rollouts (sequential over the horizon) are where the numpy reference spends its
-time: here they are one compiled call for all candidate plans.
+set to ±inf by the caller): the model, not the clip. Its derivatives are those of the same RK4 steps,
+propagated stage by stage through the sparse Jacobian of eq. (1) (:func:`_sensitivity_stage`), as
+``interval_map(..., sensitivities=True)`` does densely. :func:`replan_compiled` is one whole re-plan.
 """
 
 from __future__ import annotations
@@ -12,7 +12,19 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ftquad_sim.compiled_plant import new_plant_scratch, plant_step
+from ftquad_sim.compiled_plant import (
+    PC_GRAVITY,
+    PC_INERTIA_X,
+    PC_INERTIA_Y,
+    PC_INERTIA_Z,
+    PC_MASS,
+    PC_MIXER,
+    PC_ROTATIONAL_DRAG,
+    PC_TIME_CONSTANT,
+    PC_TRANSLATIONAL_DRAG,
+    new_plant_scratch,
+    plant_step,
+)
 
 from . import layout as L
 from ._numba import jit, kernel
@@ -67,26 +79,27 @@ def rollout_batch(pc, health, z0, plans, interval, steps, out):
 # --- one real-time iteration (laws/recovery_mpc.RecoveryMPC.replan), compiled ---------------------------
 
 #: Recovery constants rc (RC_SIZE,): the interval (s) and its plant steps, the raw weights, the Huber scale
-#: (m), the trust region (N) and the forward-difference step of the linearization.
-RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT, RC_EPSILON = range(10)
-RC_SIZE = 10
+#: (m) and the trust region (N).
+RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT = range(9)
+RC_SIZE = 9
 STATE = 16
+DIRECTIONS = STATE + 4  # the sensitivities' columns: ∂/∂z0 (16), then ∂/∂u (4)
 RESIDUALS = 9  # per stage: distance (3), velocity (3), roll and pitch rate (2), tilt (1)
 
 
-def recovery_constants(vehicle, rotors, settings, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
-    """The re-plan's model, the controller's plant constants with the rotor limits lifted (so the forward
-    differences at a bound see the model, not the clip), and its constants rc (RC_SIZE,), from
-    ``settings`` (a RecoverySettings) and the relative forward-difference step ``epsilon``."""
+def recovery_constants(vehicle, rotors, settings) -> tuple[np.ndarray, np.ndarray]:
+    """The re-plan's model, the controller's plant constants with the rotor limits lifted (the derivatives
+    at a bound are the model's, not the clip's), and its constants rc (RC_SIZE,) from ``settings`` (a
+    RecoverySettings)."""
     from ftquad_sim.compiled_plant import PC_THRUST_MAX, PC_THRUST_MIN, plant_constants
 
     model = plant_constants(vehicle, rotors)
     model[PC_THRUST_MIN], model[PC_THRUST_MAX] = -math.inf, math.inf
     rc = np.zeros(RC_SIZE)
-    rc[[RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT, RC_EPSILON]] = (
+    rc[[RC_INTERVAL, RC_STEPS, RC_WD, RC_WV, RC_WW, RC_WT, RC_SLEW, RC_SCALE, RC_LIMIT]] = (
         settings.interval, max(1, int(math.ceil(settings.interval / settings.substep - 1e-9))),
         settings.distance_weight, settings.velocity_weight, settings.rate_weight, settings.tilt_weight,
-        settings.slew_weight, settings.distance_scale, settings.step_limit, epsilon)
+        settings.slew_weight, settings.distance_scale, settings.step_limit)
     return model, rc
 
 
@@ -102,6 +115,121 @@ def _advance(pc, health, z, u, interval, steps, out, x, f, saturated, ws):
         out[j] = x[j]
     for j in range(4):
         out[12 + j] = f[j]
+
+
+@kernel
+def _sensitivity_stage(pc, health, z, tangent, out_k, out_t):
+    """One RK4 stage of the model and of its variational equation at the stage point z (16,) with the
+    stage's tangent T = ∂z/∂(z0, u) (16, 20): out_k = ż (16,), out_t = J_z T + J_u [0 I] (16, 20), with the
+    sparse Jacobian of eq. (1), the mixer and the lag written out (laws/recovery_mpc.extended_jacobian).
+    Without lag (τ_m = 0) the caller keeps the thrust rows of z and T at the command and its identity."""
+    ix, iy, iz, kr = pc[PC_INERTIA_X], pc[PC_INERTIA_Y], pc[PC_INERTIA_Z], pc[PC_ROTATIONAL_DRAG]
+    m, tau = pc[PC_MASS], pc[PC_TIME_CONSTANT]
+    drag = pc[PC_TRANSLATIONAL_DRAG] / m
+    phi, theta, psi, p, q, r = z[0], z[1], z[2], z[3], z[4], z[5]
+    c1, s1 = math.cos(phi), math.sin(phi)
+    c2, s2 = math.cos(theta), math.sin(theta)
+    c3, s3 = math.cos(psi), math.sin(psi)
+    a, b = q * s1 + r * c1, q * c1 - r * s1
+    t2, sec = s2 / c2, 1.0 / c2
+    w0 = w1 = w2 = w3 = 0.0
+    for i in range(4):
+        fi = z[12 + i] * health[i]
+        w0 += fi * pc[PC_MIXER + i]
+        w1 += fi * pc[PC_MIXER + 4 + i]
+        w2 += fi * pc[PC_MIXER + 8 + i]
+        w3 += fi * pc[PC_MIXER + 12 + i]
+    d0, d1, d2 = c1 * s2 * c3 + s1 * s3, c1 * s2 * s3 - s1 * c3, c1 * c2  # R e3
+    out_k[0] = p + a * t2
+    out_k[1] = b
+    out_k[2] = a * sec
+    out_k[3] = ((iy - iz) * q * r - kr * p + w1) / ix
+    out_k[4] = ((iz - ix) * p * r - kr * q + w2) / iy
+    out_k[5] = ((ix - iy) * p * q - kr * r + w3) / iz
+    for j in range(3):
+        out_k[6 + j] = z[9 + j]
+    out_k[9] = -drag * z[9] - (w0 / m) * d0
+    out_k[10] = -drag * z[10] - (w0 / m) * d1
+    out_k[11] = -drag * z[11] - (w0 / m) * d2 + pc[PC_GRAVITY]
+    e00, e01, e02 = -s1 * s2 * c3 + c1 * s3, c1 * c2 * c3, -c1 * s2 * s3 + s1 * c3  # ∂(R e3)/∂(φ, θ, ψ)
+    e10, e11, e12 = -s1 * s2 * s3 - c1 * c3, c1 * c2 * s3, c1 * s2 * c3 + s1 * s3
+    e20, e21 = -s1 * c2, -c1 * s2
+    g = w0 / m
+    for c in range(DIRECTIONS):
+        dw0 = dw1 = dw2 = dw3 = 0.0
+        for i in range(4):
+            dfi = tangent[12 + i, c] * health[i]
+            dw0 += dfi * pc[PC_MIXER + i]
+            dw1 += dfi * pc[PC_MIXER + 4 + i]
+            dw2 += dfi * pc[PC_MIXER + 8 + i]
+            dw3 += dfi * pc[PC_MIXER + 12 + i]
+        t0, t1, tp, tq, tr = tangent[0, c], tangent[1, c], tangent[3, c], tangent[4, c], tangent[5, c]
+        out_t[0, c] = b * t2 * t0 + a * sec * sec * t1 + tp + s1 * t2 * tq + c1 * t2 * tr
+        out_t[1, c] = -a * t0 + c1 * tq - s1 * tr
+        out_t[2, c] = b * sec * t0 + a * t2 * sec * t1 + s1 * sec * tq + c1 * sec * tr
+        out_t[3, c] = (-kr * tp + (iy - iz) * (r * tq + q * tr) + dw1) / ix
+        out_t[4, c] = ((iz - ix) * (r * tp + p * tr) - kr * tq + dw2) / iy
+        out_t[5, c] = ((ix - iy) * (q * tp + p * tq) - kr * tr + dw3) / iz
+        for j in range(3):
+            out_t[6 + j, c] = tangent[9 + j, c]
+        t2c = tangent[2, c]
+        out_t[9, c] = -drag * tangent[9, c] - g * (e00 * t0 + e01 * t1 + e02 * t2c) - dw0 * d0 / m
+        out_t[10, c] = -drag * tangent[10, c] - g * (e10 * t0 + e11 * t1 + e12 * t2c) - dw0 * d1 / m
+        out_t[11, c] = -drag * tangent[11, c] - g * (e20 * t0 + e21 * t1) - dw0 * d2 / m
+        for i in range(4):
+            if tau > 0.0:
+                out_t[12 + i, c] = ((1.0 if c == STATE + i else 0.0) - tangent[12 + i, c]) / tau
+            else:
+                out_t[12 + i, c] = 0.0
+    for i in range(4):
+        out_k[12 + i] = 0.0  # the thrusts' ż is the plant step's business (Φ itself comes from _advance)
+
+
+@kernel
+def _sensitivity(pc, health, z0, u, interval, steps, a_out, b_out, work):
+    """a_out (16, 16) = ∂Φ/∂z and b_out (16, 4) = ∂Φ/∂u at (z0, u): the derivatives of ``steps`` RK4 steps
+    of interval/steps s (the model's own steps; Φ itself is :func:`_advance`'s). ``work`` (≥ 11 + 5·16
+    rows, 20 columns) is scratch."""
+    dt = interval / steps
+    tau = pc[PC_TIME_CONSTANT]
+    z, zs = work[0], work[1]  # the state (first 16 columns) and a stage point
+    ks = work[2:6]  # the four stages' ż (16 columns)
+    t = work[6:6 + STATE]  # the tangent ∂z/∂(z0, u)
+    ts = work[6 + STATE:6 + 2 * STATE]  # a stage's tangent
+    kt = work[6 + 2 * STATE:6 + 6 * STATE].reshape((4, STATE, DIRECTIONS))
+    for j in range(STATE):
+        z[j] = z0[j]
+        for c in range(DIRECTIONS):
+            t[j, c] = 1.0 if c == j else 0.0
+    for _ in range(steps):
+        if tau <= 0.0:  # the plant step sets the thrusts to the command before its stages
+            for i in range(4):
+                z[12 + i] = u[i]
+                for c in range(DIRECTIONS):
+                    t[12 + i, c] = 1.0 if c == STATE + i else 0.0
+        for stage in range(4):
+            h = 0.0 if stage == 0 else (dt if stage == 3 else 0.5 * dt)
+            for j in range(STATE):
+                zs[j] = z[j] + h * ks[stage - 1, j] if stage > 0 else z[j]
+                for c in range(DIRECTIONS):
+                    ts[j, c] = t[j, c] + h * kt[stage - 1, j, c] if stage > 0 else t[j, c]
+            _sensitivity_stage(pc, health, zs, ts, ks[stage], kt[stage])
+            if tau > 0.0:
+                for i in range(4):
+                    ks[stage, 12 + i] = (u[i] - zs[12 + i]) / tau
+        for j in range(STATE):
+            z[j] += (dt / 6.0) * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
+            for c in range(DIRECTIONS):
+                t[j, c] += (dt / 6.0) * (kt[0, j, c] + 2.0 * kt[1, j, c] + 2.0 * kt[2, j, c] + kt[3, j, c])
+    if tau <= 0.0:
+        for i in range(4):
+            for c in range(DIRECTIONS):
+                t[12 + i, c] = 1.0 if c == STATE + i else 0.0
+    for j in range(STATE):
+        for c in range(STATE):
+            a_out[j, c] = t[j, c]
+        for c in range(4):
+            b_out[j, c] = t[j, STATE + c]
 
 
 @kernel
@@ -247,7 +375,6 @@ def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, la
     nm = n * m
     interval = rc[RC_INTERVAL]
     steps = np.int64(rc[RC_STEPS])
-    epsilon = rc[RC_EPSILON]
     ws = new_plant_scratch()
     saturated = np.zeros(4, dtype=np.int64)
     x = np.empty(12)
@@ -256,35 +383,21 @@ def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, la
         _rollout(pc, health, z0, plan, interval, steps, nodes, x, f, saturated, ws)
     work = nodes.copy()
     work[0] = z0
-    # Linearize: Φ and its forward differences at every node (RecoveryMPC.linearize).
+    # Linearize: Φ and its exact derivatives at every node (RecoveryMPC.linearize).
     base = np.empty((n, STATE))
     a_mat = np.empty((n, STATE, STATE))
     b_mat = np.empty((n, STATE, 4))
-    zz = np.empty(STATE)
-    uu = np.empty(4)
-    out = np.empty(STATE)
+    scratch = np.empty((6 + 6 * STATE, DIRECTIONS))
     finite = True
     for k in range(n):
         _advance(pc, health, work[k], plan[k], interval, steps, base[k], x, f, saturated, ws)
-        for j in range(STATE + 4):
-            zz[:] = work[k]
-            uu[:] = plan[k]
-            if j < STATE:
-                step = epsilon * max(1.0, abs(work[k, j]))
-                zz[j] += step
-            else:
-                step = epsilon * max(1.0, abs(plan[k, j - STATE]))
-                uu[j - STATE] += step
-            _advance(pc, health, zz, uu, interval, steps, out, x, f, saturated, ws)
-            for i in range(STATE):
-                value = (out[i] - base[k, i]) / step
-                finite = finite and math.isfinite(value)
-                if j < STATE:
-                    a_mat[k, i, j] = value
-                else:
-                    b_mat[k, i, j - STATE] = value
+        _sensitivity(pc, health, work[k], plan[k], interval, steps, a_mat[k], b_mat[k], scratch)
         for i in range(STATE):
             finite = finite and math.isfinite(base[k, i])
+            for c in range(STATE):
+                finite = finite and math.isfinite(a_mat[k, i, c])
+            for c in range(4):
+                finite = finite and math.isfinite(b_mat[k, i, c])
     if not finite:
         return _hold(plan, nodes, previous)
     # Condense (RecoveryMPC.condense): z_k ≈ z̄_k + S_k δU + s_k.

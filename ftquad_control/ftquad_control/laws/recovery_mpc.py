@@ -18,8 +18,8 @@ The problem solved at each re-plan, over n = horizon/interval intervals with the
          f_min ≤ u_k ≤ f_max, the failed rotor at f_min
 
 with λ*(p) the closest point, t_k the unit tangent there and v_d the speed profile. It is solved by a
-real-time iteration (Diehl et al. 2005): each re-plan linearizes once (forward differences of Φ, all
-intervals batched), condenses by single shooting and solves the box-constrained Gauss–Newton QP
+real-time iteration (Diehl et al. 2005): each re-plan linearizes once (the exact derivatives of Φ's RK4
+steps, all intervals batched), condenses by single shooting and solves the box-constrained Gauss–Newton QP
 exactly (projected Newton, :func:`box_qp`), warm-started from the previous plan shifted by one
 interval. Every command it returns is within [f_min, f_max] by construction (the QP's bounds).
 
@@ -42,10 +42,10 @@ from ftquad_sim.vehicle import ParameterError, VehicleParams
 from ftquad_control.geometry.paths import Path
 from ftquad_control.geometry.speed_profile import SpeedProfile
 
-__all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "interval_map", "rotor_bounds"]
+__all__ = ["RECOVERY_KEYS", "RecoverySettings", "RecoveryMPC", "box_qp", "extended_jacobian", "interval_map",
+           "rotor_bounds"]
 
 STATE = 16  # the 12-state of eq. (1), then the four rotors' thrusts (lag states), N
-LINEARIZATION_STEP = 1e-6  # relative forward-difference step of the linearization
 
 
 #: RecoverySettings field → its params-file key
@@ -107,33 +107,112 @@ class RecoverySettings:
         return max(1, int(round(self.horizon / self.interval)))
 
 
+def _extended_derivative(z: np.ndarray, u: np.ndarray, vehicle: VehicleParams, mixer_t: np.ndarray,
+                         health: np.ndarray, time_constant: float) -> np.ndarray:
+    """ż (..., 16) of the extended state: eq. (1) with the wrench of the rotors' thrusts times their health,
+    and the lag ḟ = (u − f)/τ_m (τ_m = 0: the thrust is the command u, ḟ = 0)."""
+    thrust = z[..., 12:16] if time_constant > 0.0 else u
+    out = np.empty(np.broadcast_shapes(z.shape, u.shape[:-1] + (STATE,)))
+    out[..., :12] = state_derivative(z[..., :12], (thrust * health) @ mixer_t, vehicle)
+    out[..., 12:16] = (u - z[..., 12:16]) / time_constant if time_constant > 0.0 else 0.0
+    return out
+
+
+def extended_jacobian(z: np.ndarray, u: np.ndarray, vehicle: VehicleParams, mixer_t: np.ndarray,
+                      health: np.ndarray, time_constant: float) -> tuple[np.ndarray, np.ndarray]:
+    """∂ż/∂z (..., 16, 16) and ∂ż/∂u (..., 16, 4) of :func:`_extended_derivative`, analytic."""
+    shape = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+    jz = np.zeros(shape + (STATE, STATE))
+    ju = np.zeros(shape + (STATE, 4))
+    phi, theta, psi = z[..., 0], z[..., 1], z[..., 2]
+    p, q, r = z[..., 3], z[..., 4], z[..., 5]
+    c1, s1, c2, s2, c3, s3 = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    a, b = q * s1 + r * c1, q * c1 - r * s1  # b = ∂a/∂φ, −a = ∂b/∂φ
+    t2, sec = s2 / c2, 1.0 / c2
+    jz[..., 0, 0], jz[..., 0, 1], jz[..., 0, 3] = b * t2, a * sec * sec, 1.0
+    jz[..., 0, 4], jz[..., 0, 5] = s1 * t2, c1 * t2
+    jz[..., 1, 0], jz[..., 1, 4], jz[..., 1, 5] = -a, c1, -s1
+    jz[..., 2, 0], jz[..., 2, 1], jz[..., 2, 4], jz[..., 2, 5] = b * sec, a * t2 * sec, s1 * sec, c1 * sec
+    ix, iy, iz, kr = vehicle.inertia_x, vehicle.inertia_y, vehicle.inertia_z, vehicle.rotational_drag
+    jz[..., 3, 3], jz[..., 3, 4], jz[..., 3, 5] = -kr / ix, (iy - iz) * r / ix, (iy - iz) * q / ix
+    jz[..., 4, 3], jz[..., 4, 4], jz[..., 4, 5] = (iz - ix) * r / iy, -kr / iy, (iz - ix) * p / iy
+    jz[..., 5, 3], jz[..., 5, 4], jz[..., 5, 5] = (ix - iy) * q / iz, (ix - iy) * p / iz, -kr / iz
+    for j in range(3):
+        jz[..., 6 + j, 9 + j] = 1.0
+    m = vehicle.mass
+    thrust = z[..., 12:16] if time_constant > 0.0 else u
+    specific = ((thrust * health) @ mixer_t)[..., 0] / m  # τf / m
+    direction = np.stack([c1 * s2 * c3 + s1 * s3, c1 * s2 * s3 - s1 * c3, c1 * c2], axis=-1)  # R e3
+    d_angles = np.stack([np.stack([-s1 * s2 * c3 + c1 * s3, c1 * c2 * c3, -c1 * s2 * s3 + s1 * c3], axis=-1),
+                         np.stack([-s1 * s2 * s3 - c1 * c3, c1 * c2 * s3, c1 * s2 * c3 + s1 * s3], axis=-1),
+                         np.stack([-s1 * c2, -c1 * s2, np.zeros_like(c1)], axis=-1)], axis=-2)  # ∂(R e3)/∂(φ, θ, ψ)
+    jz[..., 9:12, 0:3] = -specific[..., None, None] * d_angles
+    for j in range(3):
+        jz[..., 9 + j, 9 + j] = -vehicle.translational_drag / m
+    # ∂ẋ/∂(wrench): τf along −R e3 / m, the torques through I⁻¹; the wrench is M (f ∘ health)
+    dwrench = np.zeros(shape + (12, 4))
+    dwrench[..., 9:12, 0] = -direction / m
+    dwrench[..., 3, 1], dwrench[..., 4, 2], dwrench[..., 5, 3] = 1.0 / ix, 1.0 / iy, 1.0 / iz
+    dthrust = dwrench @ (mixer_t.T * health[None, :])  # (..., 12, 4): per rotor thrust
+    if time_constant > 0.0:
+        jz[..., :12, 12:16] = dthrust
+        for j in range(4):
+            jz[..., 12 + j, 12 + j] = -1.0 / time_constant
+            ju[..., 12 + j, j] = 1.0 / time_constant
+    else:
+        ju[..., :12, :] = dthrust
+    return jz, ju
+
+
 def interval_map(z: np.ndarray, u: np.ndarray, vehicle: VehicleParams, mixer_t: np.ndarray, health: np.ndarray,
-                 time_constant: float, interval: float, substep: float) -> np.ndarray:
+                 time_constant: float, interval: float, substep: float, sensitivities: bool = False):
     """Φ: the extended states z (..., 16) after ``interval`` s with rotor commands u (..., 4), N, held.
 
     RK4 in ⌈interval/substep⌉ equal steps of eq. (1) with the wrench of the rotors' thrusts times their
     health, and the first-order lag ḟ = (u − f)/τ_m (τ_m = 0: the thrust is the command).
+    ``sensitivities``: also ∂Φ/∂z (..., 16, 16) and ∂Φ/∂u (..., 16, 4), the exact derivatives of these RK4
+    steps (their variational equations, stage by stage: K_s = J_z(z_s) T_s + J_u(z_s) [0 I]).
     """
     steps = max(1, int(math.ceil(interval / substep - 1e-9)))
     dt = interval / steps
 
     def derivative(zz: np.ndarray) -> np.ndarray:
-        thrust = zz[..., 12:16] if time_constant > 0.0 else u
-        out = np.empty_like(zz)
-        out[..., :12] = state_derivative(zz[..., :12], (thrust * health) @ mixer_t, vehicle)
-        out[..., 12:16] = (u - zz[..., 12:16]) / time_constant if time_constant > 0.0 else 0.0
-        return out
+        return _extended_derivative(zz, u, vehicle, mixer_t, health, time_constant)
+
+    if not sensitivities:
+        for _ in range(steps):
+            k1 = derivative(z)
+            k2 = derivative(z + 0.5 * dt * k1)
+            k3 = derivative(z + 0.5 * dt * k2)
+            k4 = derivative(z + dt * k3)
+            z = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if time_constant == 0.0:
+            z = z.copy()
+            z[..., 12:16] = u
+        return z
+    shape = np.broadcast_shapes(z.shape[:-1], u.shape[:-1])
+    z = np.broadcast_to(z, shape + (STATE,))
+    tangent = np.zeros(shape + (STATE, STATE + 4))  # ∂z/∂(z0, u)
+    tangent[..., :, :STATE] = np.eye(STATE)
+    command = np.zeros((4, STATE + 4))
+    command[:, STATE:] = np.eye(4)
+
+    def stage(zz: np.ndarray, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        jz, ju = extended_jacobian(zz, u, vehicle, mixer_t, health, time_constant)
+        return derivative(zz), jz @ tt + ju @ command
 
     for _ in range(steps):
-        k1 = derivative(z)
-        k2 = derivative(z + 0.5 * dt * k1)
-        k3 = derivative(z + 0.5 * dt * k2)
-        k4 = derivative(z + dt * k3)
+        k1, t1 = stage(z, tangent)
+        k2, t2 = stage(z + 0.5 * dt * k1, tangent + 0.5 * dt * t1)
+        k3, t3 = stage(z + 0.5 * dt * k2, tangent + 0.5 * dt * t2)
+        k4, t4 = stage(z + dt * k3, tangent + dt * t3)
         z = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        tangent = tangent + (dt / 6.0) * (t1 + 2.0 * t2 + 2.0 * t3 + t4)
     if time_constant == 0.0:
         z = z.copy()
         z[..., 12:16] = u
-    return z
+        tangent[..., 12:16, :] = command
+    return z, tangent[..., :STATE], tangent[..., STATE:]
 
 
 def box_qp(hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -226,7 +305,7 @@ class RecoveryMPC:
             )
             from ftquad_control.laws.gains import Gains
 
-            self._pc, self._rc = recovery_constants(vehicle, rotors, settings, LINEARIZATION_STEP)
+            self._pc, self._rc = recovery_constants(vehicle, rotors, settings)
             self._kernels = interval_map_batch, rollout_batch, replan_compiled
             self._law = law_data if law_data is not None else build_law_data(vehicle, path, speed, Gains())
             self._scratch = new_scratch(self._law)
@@ -285,25 +364,13 @@ class RecoveryMPC:
                                                                axis=(-2, -1))
         return total
 
-    def linearize(self, z: np.ndarray, plan: np.ndarray, epsilon: float = LINEARIZATION_STEP
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def linearize(self, z: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Φ(z_k, u_k) (n, 16), A_k = ∂Φ/∂z (n, 16, 16) and B_k = ∂Φ/∂u (n, 16, 4) at the nodes z (n, 16)
-        and commands (n, 4), by forward differences (all intervals and directions in one batched call)."""
+        and commands (n, 4): the exact derivatives of the model's RK4 steps, all intervals in one batch."""
         n = len(plan)
-        size = STATE + 4
-        zz = np.repeat(z[:n, None, :], size + 1, axis=1)
-        uu = np.repeat(plan[:, None, :], size + 1, axis=1)
-        hz = epsilon * np.maximum(1.0, np.abs(z[:n]))
-        hu = epsilon * np.maximum(1.0, np.abs(plan))
-        idx = np.arange(STATE)
-        zz[:, 1 + idx, idx] += hz
-        iu = np.arange(4)
-        uu[:, 1 + STATE + iu, iu] += hu
-        out = self._phi(zz, uu)
-        base = out[:, :1, :]
-        a = ((out[:, 1:1 + STATE, :] - base) / hz[:, :, None]).transpose(0, 2, 1)
-        b = ((out[:, 1 + STATE:, :] - base) / hu[:, :, None]).transpose(0, 2, 1)
-        return base[:, 0, :], a, b
+        s = self.settings
+        return interval_map(z[:n], plan, self.vehicle, self.mixer_t, self.health, self.rotors.time_constant,
+                            s.interval, s.substep, sensitivities=True)
 
     def _residuals(self, nodes: np.ndarray, lam_guess: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
