@@ -447,6 +447,8 @@ def replan_compiled(pc, health, law, rc, live, lower, upper, z0, plan, nodes, la
                 gradient[a] -= math.sqrt(ws2) * slew[a + m]
     for a in range(nm):
         hessian[a, a] += 1e-9
+    if not (np.all(np.isfinite(hessian)) and np.all(np.isfinite(gradient))):
+        return _hold(plan, nodes, previous)  # e.g. body rates far beyond any flight: no QP to solve
     limit = rc[RC_LIMIT]
     step_lo = np.maximum(lo - current, -limit)
     step_hi = np.minimum(hi - current, limit)

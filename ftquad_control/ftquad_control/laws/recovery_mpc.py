@@ -441,8 +441,11 @@ class RecoveryMPC:
             jac_u.append(diff)
         r = np.concatenate(rows)
         jm = np.vstack(jac_u)
-        hessian = jm.T @ jm + 1e-9 * np.eye(n * m)
-        gradient = jm.T @ r
+        with np.errstate(over="ignore", invalid="ignore"):  # a state far beyond any flight: held below
+            hessian = jm.T @ jm + 1e-9 * np.eye(n * m)
+            gradient = jm.T @ r
+        if not (np.all(np.isfinite(hessian)) and np.all(np.isfinite(gradient))):
+            return self._hold()  # e.g. body rates far beyond any flight: no QP to solve
         current = plan[:, live].reshape(-1)
         lo, hi = np.tile(self.lower[live], n), np.tile(self.upper[live], n)
         limit = s.step_limit  # a trust region: no command moves more than this per re-plan
