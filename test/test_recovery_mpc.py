@@ -178,6 +178,18 @@ def test_box_qp_is_scipys_bounded_least_squares(seed, size):
     assert np.allclose(d, ref, atol=1e-7)
 
 
+def test_a_singular_qp_gives_no_step_on_both_engines():
+    """A free block singular to machine precision (met in a 23 N sweep: the compiled solve raised and ended
+    the sweep) gives NaN, and the re-plan then holds its previous command."""
+    from ftquad_control.compiled.recovery_kernel import box_qp_compiled
+
+    hessian = np.zeros((3, 3))
+    gradient = np.array([1.0, -1.0, 0.5])
+    lower, upper = np.full(3, -1.0), np.full(3, 1.0)
+    assert np.all(np.isnan(box_qp(hessian, gradient, lower, upper)))
+    assert np.all(np.isnan(box_qp_compiled(hessian, gradient, lower, upper, 100, 1e-10)))
+
+
 def test_one_iteration_lowers_the_objective_of_the_linearized_problem(scenario, switch_state):
     """The first re-plan from the switch state: its plan's nonlinear cost is below the held plan's."""
     z, lam, u0 = switch_state

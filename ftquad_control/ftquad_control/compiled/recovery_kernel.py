@@ -336,7 +336,10 @@ def box_qp_compiled(hessian, gradient, lower, upper, iterations, tolerance):
                 g_f[a] = g[index[a]]
                 for b in range(count):
                     h_ff[a, b] = hessian[index[a], index[b]]
-            solution = np.linalg.solve(h_ff, g_f)
+            try:
+                solution = np.linalg.solve(h_ff, g_f)
+            except Exception:  # singular to machine precision (box_qp: LinAlgError): no step, the caller holds
+                return np.full(size, math.nan)
             for a in range(count):
                 step[index[a]] = -solution[a]
         c0 = 0.5 * (d @ (hessian @ d)) + gradient @ d

@@ -221,7 +221,8 @@ def box_qp(hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: 
 
     Projected Newton (Bertsekas 1982): the variables at a bound whose gradient pushes outwards are held,
     Newton's step is taken on the others and projected back onto the box with an Armijo backtrack. For a
-    strictly convex QP it ends at the unique minimizer in finitely many active-set changes.
+    strictly convex QP it ends at the unique minimizer in finitely many active-set changes. A free block
+    singular to machine precision gives NaN (no step).
     """
     d = np.clip(np.zeros_like(gradient), lower, upper)
 
@@ -237,7 +238,10 @@ def box_qp(hessian: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: 
         step = np.zeros_like(d)
         if np.any(free):
             h_ff = hessian[np.ix_(free, free)]
-            step[free] = -np.linalg.solve(h_ff, g[free])
+            try:
+                step[free] = -np.linalg.solve(h_ff, g[free])
+            except np.linalg.LinAlgError:  # singular to machine precision: no step (the re-plan holds)
+                return np.full_like(gradient, np.nan)
         alpha, c0 = 1.0, cost(d)
         while True:
             trial = np.clip(d + alpha * step, lower, upper)
