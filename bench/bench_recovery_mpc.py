@@ -60,6 +60,27 @@ def replan_time(rotor: int, repeats: int) -> dict[str, float]:
     return out
 
 
+def replan_times_along(rotor: int) -> np.ndarray:
+    """Wall time (s) of each compiled re-plan of one recovery from the switch state, each from the previous
+    plan's predicted next node (the recovery's 117 re-plans, as the follower meets them without noise)."""
+    sc = Scenario.from_file(CONFIG, {"fault.rotor": rotor})
+    run = simulate(sc, 1, duration=sc.fault.time + 0.2, engine="compiled")
+    k = int(np.flatnonzero(run.mode[:, 0] != 0)[0])
+    health = np.ones(4)
+    health[rotor - 1] = 0.0
+    z = np.concatenate([run.state[k, 0], run.rotor_thrust[k, 0] * health])
+    mpc = RecoveryMPC(sc.vehicle, sc.rotors, sc.path, sc.speed, rotor, sc.recovery, engine="compiled")
+    mpc.warm_up()
+    mpc.start(z, float(run.lam[k, 0]), run.rotor_command[k - 1, 0])
+    times = []
+    for _ in range(int(round(sc.recovery.duration / sc.recovery.interval))):
+        start = time.perf_counter()
+        mpc.replan(z)
+        times.append(time.perf_counter() - start)
+        z = mpc.nodes[0].copy()
+    return np.array(times)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rotors", default="1,2,3,4")
@@ -93,6 +114,12 @@ def main() -> None:
           f"(the interval is {shipped.interval * 1e3:g} ms)")
     figure("re-plan time, compiled engine", t["compiled"] * 1e3, "ms", target=f"≤ {shipped.interval * 1e3:g} ms "
            "(real time)", met=t["compiled"] <= shipped.interval, reproduce=command("bench_recovery_mpc.py"))
+    period = Scenario.from_file(CONFIG).control_period
+    for rotor in (2, 3):
+        along = replan_times_along(rotor) * 1e3
+        print(f"M{rotor}, the {along.size} compiled re-plans of one recovery: median {np.median(along):.2f} ms, "
+              f"p90 {np.quantile(along, 0.9):.2f} ms, max {along.max():.2f} ms; "
+              f"{np.mean(along > period * 1e3):.0%} longer than the {period * 1e3:g} ms control period")
 
 
 if __name__ == "__main__":
