@@ -60,3 +60,20 @@ def test_the_headless_cli_exits_2_with_one_line():
     assert proc.returncode == 2
     assert "rotors.thrust_max: 20 N cannot hold the vehicle after M2 fails" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_recovery_phase_on_tight_rotors_is_warned_about_by_name():
+    """realistic.yaml's recovery phase with f_max = 23 N (under 1 N above the three-rotor equilibrium) recovers
+    fewer vehicles than the law alone (docs/feasible_control.md §6c): loading it warns, naming the parameter;
+    the shipped 30 N and a recovery switched off do not."""
+    import warnings
+
+    from ftquad_control.scenario import CONFIG_DIR, Scenario
+
+    with pytest.warns(UserWarning, match=r"controller\.recovery_duration: .*0\.984 N above .*22\.02 N"):
+        Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"rotors.thrust_max": 23.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Scenario.from_file(CONFIG_DIR / "realistic.yaml")
+        Scenario.from_file(CONFIG_DIR / "realistic.yaml", {"rotors.thrust_max": 23.0,
+                                                           "controller.recovery_duration": 0.0})

@@ -9,6 +9,7 @@ with. The params-file functions are re-exported here for the tools and tests.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
@@ -76,6 +77,26 @@ def _config_dir() -> FilePath:
 CONFIG_DIR = _config_dir()
 
 
+
+
+#: Thrust margin above the three-rotor equilibrium (m g / 2 per adjacent rotor), N, below which the recovery
+#: phase as tuned recovers fewer vehicles than the three-rotor law alone (docs/feasible_control.md §6c).
+RECOVERY_MARGIN = 3.0
+
+
+def _warn_tight_recovery(vehicle: VehicleParams, rotors: RotorParams, fault: FaultSpec, law: str) -> None:
+    """Warn when the recovery phase would fly the scenario's failure with less than RECOVERY_MARGIN to spare
+    (as check_rotor_limits: a bounded rotor, a fault, the fault-tolerant law)."""
+    if not rotors.bounded or not fault.active or law != "fault_tolerant":
+        return
+    margin = rotors.thrust_max - vehicle.hover_thrust / 2
+    if margin < RECOVERY_MARGIN:
+        warnings.warn(
+            f"controller.recovery_duration: the recovery phase flies rotors with {margin:.3g} N above the "
+            f"three-rotor equilibrium's m g / 2 = {vehicle.hover_thrust / 2:.4g} N (rotors.thrust_max "
+            f"{rotors.thrust_max:g} N); below {RECOVERY_MARGIN:g} N it recovers fewer vehicles than the law alone "
+            f"(realistic.yaml's Monte Carlo at 25 / 23 N: 96.1 / 57.8 % against 98.0 / 90.2 %): consider "
+            f"controller.recovery_duration: 0", stacklevel=3)
 
 
 @dataclass
@@ -160,6 +181,7 @@ class Scenario:
             if abs(periods - round(periods)) > 1e-9 * periods:
                 raise ScenarioError(f"controller.recovery_interval: must be a whole multiple of controller.period "
                                     f"({world.control_period:g} s), got {recovery.interval:g} s")
+            _warn_tight_recovery(world.vehicle, world.rotors, world.fault, world.law)
         return cls(
             vehicle=world.vehicle,
             rotors=world.rotors,
