@@ -38,18 +38,25 @@ def fly(overrides: dict) -> tuple[dict, float]:
     return m, settle
 
 
-def replan_time(rotor: int, repeats: int) -> dict[str, float]:
-    """Best-of-``repeats`` wall time of one re-plan (s) from the switch state, per model engine."""
+def switch_state(rotor: int):
+    """realistic.yaml with ``rotor`` failing: the scenario, and at the switch the extended state (16,), the
+    projection's warm start and the last command (4,), N."""
     sc = Scenario.from_file(CONFIG, {"fault.rotor": rotor})
     run = simulate(sc, 1, duration=sc.fault.time + 0.2, engine="compiled")
     k = int(np.flatnonzero(run.mode[:, 0] != 0)[0])
     health = np.ones(4)
     health[rotor - 1] = 0.0
     z = np.concatenate([run.state[k, 0], run.rotor_thrust[k, 0] * health])
+    return sc, z, float(run.lam[k, 0]), run.rotor_command[k - 1, 0]
+
+
+def replan_time(rotor: int, repeats: int) -> dict[str, float]:
+    """Best-of-``repeats`` wall time of one re-plan (s) from the switch state, per engine."""
+    sc, z, lam, command = switch_state(rotor)
     out = {}
     for engine in ("numpy", "compiled"):
         mpc = RecoveryMPC(sc.vehicle, sc.rotors, sc.path, sc.speed, rotor, sc.recovery, engine=engine)
-        mpc.start(z, float(run.lam[k, 0]), run.rotor_command[k - 1, 0])
+        mpc.start(z, lam, command)
         mpc.replan(z)  # compiles on the first call
         best = np.inf
         for _ in range(repeats):
@@ -63,15 +70,10 @@ def replan_time(rotor: int, repeats: int) -> dict[str, float]:
 def replan_times_along(rotor: int) -> np.ndarray:
     """Wall time (s) of each compiled re-plan of one recovery from the switch state, each from the previous
     plan's predicted next node (the recovery's 117 re-plans, as the follower meets them without noise)."""
-    sc = Scenario.from_file(CONFIG, {"fault.rotor": rotor})
-    run = simulate(sc, 1, duration=sc.fault.time + 0.2, engine="compiled")
-    k = int(np.flatnonzero(run.mode[:, 0] != 0)[0])
-    health = np.ones(4)
-    health[rotor - 1] = 0.0
-    z = np.concatenate([run.state[k, 0], run.rotor_thrust[k, 0] * health])
+    sc, z, lam, command = switch_state(rotor)
     mpc = RecoveryMPC(sc.vehicle, sc.rotors, sc.path, sc.speed, rotor, sc.recovery, engine="compiled")
     mpc.warm_up()
-    mpc.start(z, float(run.lam[k, 0]), run.rotor_command[k - 1, 0])
+    mpc.start(z, lam, command)
     times = []
     for _ in range(int(round(sc.recovery.duration / sc.recovery.interval))):
         start = time.perf_counter()
