@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -19,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable
 
-__all__ = ["EXECUTORS", "SHUTDOWN_GRACE", "make_executor", "run_node"]
+__all__ = ["EXECUTORS", "SHUTDOWN_GRACE", "freeze_startup_objects", "make_executor", "run_node"]
 
 EXECUTORS = ("single", "events")
 #: Wall time a node may take to tear down after it was asked to stop, s.
@@ -100,6 +101,7 @@ def run_node(name: str, factory: Callable[[], object],
         node = nodes[0]
         for each in nodes:
             executor.add_node(each)
+        freeze_startup_objects()
         stop.spinning = True
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
         # does not return on SIGINT and never ran callbacks in a separate process.
@@ -136,6 +138,19 @@ def run_node(name: str, factory: Callable[[], object],
         # The interpreter's own exit destroys what is left of DDS: watched the same way.
         atexit.register(_arm_shutdown_watchdog, status)
     return code
+
+
+def freeze_startup_objects() -> None:
+    """Move every object alive now (the imports: numpy, numba, sympy, rclpy; the node as built) out of
+    the cyclic garbage collector's reach (``gc.freeze``). A node holds ~170 000 such objects, and a
+    full collection, which the interpreter starts on its own once enough objects have survived the
+    younger generations, walks them all: 89 ms in the path follower, measured here, 45 ticks of a
+    paced 500 Hz run (issue 13). Frozen, a full collection walks only what the loop allocated since.
+    (In a 20 s paced in-process run none happened after start-up, with or without the freeze: it is
+    insurance for long runs, not a measured cut in late commands.) Frozen objects are never
+    collected; these live until the process exits anyway."""
+    gc.collect()
+    gc.freeze()
 
 
 class _StopRequest:

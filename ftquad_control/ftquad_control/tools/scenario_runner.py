@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import importlib.util
 import json
 import math
@@ -44,6 +45,7 @@ from typing import Any
 
 import numpy as np
 from ftquad_msgs_py.bag.writer import BagWriterError
+from ftquad_msgs_py.node_main import freeze_startup_objects
 from ftquad_msgs_py.param_schema import RosParameterError
 
 from ftquad_control.headless import RunEnd, RunResult, true_distance
@@ -464,6 +466,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     wall_start = wall_end = None
     logs = None
     control: ProcessControl | None = None
+    frozen = False
     executor.add_node(collector)
     try:
         if in_process:
@@ -491,6 +494,11 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             ]
             for node in nodes:
                 executor.add_node(node)
+            # The loop's process is this one: no full collection of the startup heap mid-run
+            # (node_main.freeze_startup_objects); unfrozen after the run, so the caller's heap is
+            # collected as before.
+            freeze_startup_objects()
+            frozen = True
         else:
             logs = FilePath(log_dir) if log_dir else FilePath(_child_env()["ROS_LOG_DIR"]) / "ftquad_run" / (
                 f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
@@ -587,6 +595,8 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         for node in [*nodes, *([recorder] if recorder else [])]:
             executor.remove_node(node)
             node.destroy_node()
+        if frozen:
+            gc.unfreeze()
         for name, code in codes.items():
             if code not in (0, -signal.SIGINT, None) and exit_status != "runner_error":
                 problems.append(f"{name} exited with status {code}")
