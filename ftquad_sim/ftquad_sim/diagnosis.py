@@ -152,6 +152,12 @@ class DiagnoserStep:
     detected_now: bool = False
 
 
+def _dot3(u: np.ndarray, v: np.ndarray) -> float:
+    """u · v of two 3-vectors, summed left to right: ``u @ v`` goes to BLAS, whose kernel (and its
+    FMA use) depends on the CPU, and the compiled diagnoser must equal this one bit for bit on any."""
+    return float(u[0]) * float(v[0]) + float(u[1]) * float(v[1]) + float(u[2]) * float(v[2])
+
+
 class ResidualDiagnoser:
     """Windowed body-rate residual test for one vehicle.
 
@@ -281,18 +287,18 @@ class ResidualDiagnoser:
     def _decide(self, R: np.ndarray, G: np.ndarray) -> DiagnoserStep:
         p = self.params
         sigma = self.noise_scale
-        r2 = float(R @ R)
+        r2 = _dot3(R, R)
         best = (0, 0.0, 0.0, 0.0)
         for i in range(4):
-            g2 = float(G[i] @ G[i])
+            g2 = _dot3(G[i], G[i])
             # A signature below the noise cannot be told apart from it (e.g. a rotor commanded to 0).
             if g2 <= 0.0 or math.sqrt(g2) * p.min_loss < sigma:
                 continue
-            a = float(R @ G[i]) / g2
+            a = _dot3(R, G[i]) / g2
             if a <= 0.0:
                 continue
             e = R - a * G[i]
-            match = 1.0 - float(e @ e) / r2 if r2 > 0 else 0.0
+            match = 1.0 - _dot3(e, e) / r2 if r2 > 0 else 0.0
             z = a * math.sqrt(g2) / sigma
             if match > best[2]:
                 best = (i + 1, a, match, z)
