@@ -365,7 +365,7 @@ def test_fault_manager_survives_malformed_inputs_without_false_announcement(ex, 
     ticks = 40
     for k in range(ticks):
         fake.tick(k, plant.state[0].copy(), cmd)
-        assert rs.spin_until(ex, lambda k=k: k * NS in fake.diagnosis(), 5), f"tick {k} not answered"
+        assert rs.spin_until(ex, lambda k=k: (k + 1) * NS in fake.diagnosis(), 5), f"tick {k} not answered"
         for _ in range(2):
             plant.step(cmd, sc.plant_step)
     diag = fake.diagnosis()

@@ -227,14 +227,15 @@ def test_follower_in_lockstep_never_switches_on_a_bad_diagnosis_and_honours_the_
     assert NS not in fake.commands() and node.steps == 1 and node.ignored == len(bad)
     fake.diagnosis(NS)  # the valid one is honoured
     assert rs.spin_until(ex, lambda: fake.answered(NS), 5) and fake.mode_at(NS) == 0
-    # Stamps no state can have: before the last answered, two ticks ahead, far ahead.
-    for stamp in (0, 3 * NS, FAR):
+    # Stamps no diagnosis can have: before the last answered, three ticks ahead (the fault manager sets
+    # tick k+1's from tick k's state, so two ahead is the most), far ahead.
+    for stamp in (0, 4 * NS, FAR):
         fake.diagnosis(stamp, rotor=2)
     fake.odom(x, 2 * NS)
     fake.diagnosis(2 * NS)
     assert rs.spin_until(ex, lambda: fake.answered(2 * NS), 5) and fake.mode_at(2 * NS) == 0
     assert node.ignored == len(bad) + 3
-    # The "two ticks ahead" one was not kept for tick 3 either: tick 3 waits for its own diagnosis.
+    # The "three ticks ahead" one was not kept for tick 4, nor taken for tick 3: tick 3 waits for its own.
     fake.odom(x, 3 * NS)
     rs.spin_for(ex, 0.2)
     assert 3 * NS not in fake.commands()

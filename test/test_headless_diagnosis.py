@@ -93,12 +93,13 @@ def test_engines_agree_in_diagnosed_mode_with_noise(batch_runs):
     assert compiled.detected_rotor.tolist() == [1, 2, 3, 4, 0, 0]
     assert np.all(np.isnan(compiled.detection_time[4:])) and not np.any(compiled.false_alarm)
     found = compiled.detected_rotor > 0
-    np.testing.assert_array_equal(compiled.switch_time[found], compiled.detection_time[found])
+    # A detection reaches the law one period later (the fault manager sets tick k+1's diagnosis from tick k).
+    np.testing.assert_allclose(compiled.switch_time[found], compiled.detection_time[found] + T, rtol=0, atol=1e-12)
     assert np.all(np.isnan(compiled.switch_time[~found])) and np.all(compiled.mode[:, ~found] == 0)
-    # The follower flies the announced rotor's law from the detection tick on.
+    # The follower flies the announced rotor's law from the tick after the detection on.
     for i in np.flatnonzero(found):
         k = int(round(compiled.detection_time[i] / T))
-        assert compiled.mode[k - 1, i] == 0 and np.all(compiled.mode[k:, i] == compiled.detected_rotor[i])
+        assert compiled.mode[k, i] == 0 and np.all(compiled.mode[k + 1:, i] == compiled.detected_rotor[i])
 
 
 def test_diagnosed_mode_ignores_the_detection_delay():
@@ -106,7 +107,7 @@ def test_diagnosed_mode_ignores_the_detection_delay():
     kwargs = dict(fault_rotor=2, fault_time=0.2, detection_delay=0.1, duration=0.35)
     diagnosed = simulate(diagnosed_scenario(noise=False), **kwargs)
     injected = simulate(diagnosed_scenario(noise=False, **{"diagnoser.announce": "injected"}), **kwargs)
-    assert diagnosed.switch_time[0] == pytest.approx(0.2 + 0.014, abs=1e-12)
+    assert diagnosed.switch_time[0] == pytest.approx(0.2 + 0.014 + T, abs=1e-12)  # detection + one period
     assert injected.switch_time[0] == pytest.approx(0.3, abs=1e-12)
     # The diagnoser runs in either mode, on the same flight until the first switch.
     assert injected.detection_time[0] == diagnosed.detection_time[0] and injected.detected_rotor[0] == 2
@@ -134,7 +135,7 @@ def test_detection_latency_is_the_documented_formula(engine):
         m = result_metrics(result, i)
         assert m["detected_rotor"] == rotor[i] and m["false_alarm"] is False
         assert m["diagnoser_latency_s"] == pytest.approx(nominal[i], abs=1e-12)
-        assert m["detection_latency_s"] == pytest.approx(nominal[i], abs=1e-12)  # the switch, at the detection
+        assert m["detection_latency_s"] == pytest.approx(nominal[i] + T, abs=1e-12)  # the switch, a period later
         assert m["diagnoser_latency_s"] <= params.latency_bound(T)
 
 
@@ -171,7 +172,7 @@ def test_an_oversensitive_diagnoser_raises_false_alarms_both_engines_flag_them()
     assert_same_run(compiled, numpy_run)
     assert np.all(compiled.detected_rotor > 0) and np.all(compiled.detection_time < 0.2)
     assert np.all(compiled.false_alarm)
-    np.testing.assert_array_equal(compiled.switch_time, compiled.detection_time)
+    np.testing.assert_allclose(compiled.switch_time, compiled.detection_time + T, rtol=0, atol=1e-12)
     m = result_metrics(compiled, 0)
     assert m["false_alarm"] is True and m["diagnoser_latency_s"] is None
 

@@ -79,12 +79,14 @@ def test_inject_diagnose_announce_switch_through_ros(diagnosed_runs, rotor, heal
     assert fs.detected_rotor == rotor and fs.announced_rotor == rotor and fs.false_alarms == 0
     bound = run.metrics["ros_detection_latency_bound_s"]
     assert 0 < fs.detection_latency <= bound + 1e-12
-    # The controller switched to the three-rotor law for that rotor at the announcement tick.
+    # The controller switched to the three-rotor law for that rotor at the announcement tick, the tick
+    # after the detection (tick k's state sets tick k+1's diagnosis).
     mode = run.result.mode[:, 0]
     first = int(np.flatnonzero(mode)[0])
     assert mode[first] == rotor and np.all(mode[first:] == rotor)
-    assert run.result.time[first] == pytest.approx(fs.announced_time) == pytest.approx(fs.detected_time)
-    assert run.metrics["detection_latency_s"] == pytest.approx(fs.detection_latency)
+    period = run.result.time[1] - run.result.time[0]
+    assert run.result.time[first] == pytest.approx(fs.announced_time) == pytest.approx(fs.detected_time + period)
+    assert run.metrics["detection_latency_s"] == pytest.approx(fs.detection_latency + period)
     # Bumpless: the commanded total thrust is continuous across the switch.
     thrust = run.result.wrench[:, 0, 0]
     assert abs(thrust[first] - thrust[first - 1]) < 0.05 * abs(thrust[first - 1])
@@ -151,7 +153,9 @@ def test_the_runner_records_every_tick_of_the_run(tmp_path):
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
     ticks = len(run.result.time)
-    for key in ("clock", "odom", "ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "rotor_health",
-                "diagnosis"):
+    for key in ("clock", "odom", "ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd"):
         assert counts[TOPICS[key].name] == ticks, key
+    # and the fault manager's for every tick and the one after the last (the last state sets it)
+    for key in ("rotor_health", "diagnosis"):
+        assert counts[TOPICS[key].name] == ticks + 1, key
     assert counts[TOPICS["path"].name] == 1 and counts[TOPICS["fault_status"].name] >= 1

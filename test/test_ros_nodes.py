@@ -315,9 +315,11 @@ def fm_node(tmp_path, **overrides):
 
 
 def run_ticks(ex, fake, ticks, **kw):
+    """Send tick k's state (and tick k-1's command) for each k; wait until the fault manager has
+    answered it with tick k+1's diagnosis (tick k's state sets tick k+1's outputs)."""
     for k in ticks:
         fake.tick(k, **kw)
-        assert rs.spin_until(ex, lambda k=k: k * NS in fake.diagnosis(), 5), f"tick {k} not answered"
+        assert rs.spin_until(ex, lambda k=k: (k + 1) * NS in fake.diagnosis(), 5), f"tick {k} not answered"
 
 
 def test_fault_manager_injects_and_announces_on_schedule(ex, tmp_path):
@@ -368,9 +370,10 @@ def test_fault_manager_waits_for_the_previous_command_in_lockstep(ex, tmp_path):
     run_ticks(ex, fake, [0])
     fake.odom_pub.publish(cv.odometry_from_state(np.zeros(12), NS))  # tick 1 without tick 0's command
     rs.spin_for(ex, 0.3)
-    assert NS not in fake.diagnosis()
+    # tick 0's state set ticks 0 and 1; tick 1's state sets tick 2, once tick 0's command is in
+    assert NS in fake.diagnosis() and 2 * NS not in fake.diagnosis()
     fake.cmd_pub.publish(cv.rotor_message([11.0] * 4, 0))
-    assert rs.spin_until(ex, lambda: NS in fake.diagnosis(), 5)
+    assert rs.spin_until(ex, lambda: 2 * NS in fake.diagnosis(), 5)
 
 
 def test_fault_manager_on_demand_injection_recovery_and_reannouncement(ex, tmp_path):
@@ -386,17 +389,19 @@ def test_fault_manager_on_demand_injection_recovery_and_reannouncement(ex, tmp_p
     future = inject.call_async(Trigger.Request())
     assert rs.spin_until(ex, future.done, 5) and future.result().success
     run_ticks(ex, fake, range(2, 4))
-    assert fake.health()[2 * NS][3] == 0.0 and fake.diagnosis()[2 * NS].announced_rotor == 4
+    # "at the next tick": the next state processed (tick 2's) sets tick 3
+    assert fake.health()[2 * NS][3] == 1.0
+    assert fake.health()[3 * NS][3] == 0.0 and fake.diagnosis()[3 * NS].announced_rotor == 4
     recover = fake.create_client(Trigger, "/fault_manager/recover")
     future = recover.call_async(Trigger.Request())
     assert rs.spin_until(ex, future.done, 5) and future.result().success
     run_ticks(ex, fake, range(4, 6))
-    assert fake.health()[4 * NS] == (1.0, 1.0, 1.0, 1.0) and fake.diagnosis()[4 * NS].announced_rotor == 0
+    assert fake.health()[5 * NS] == (1.0, 1.0, 1.0, 1.0) and fake.diagnosis()[5 * NS].announced_rotor == 0
     # A runtime change of the schedule re-arms it (a time already past injects at the next tick).
     assert fm.set_parameters_atomically([Parameter("fault.rotor", value=1), Parameter("fault.time", value=0.0)]
                                         ).successful
     run_ticks(ex, fake, [6])
-    assert fake.health()[6 * NS][0] == 0.0
+    assert fake.health()[6 * NS][0] == 1.0 and fake.health()[7 * NS][0] == 0.0
 
 
 def test_fault_manager_diagnoses_from_odometry_and_commands_only(ex, tmp_path):
@@ -426,7 +431,8 @@ def test_fault_manager_diagnosed_mode_detects_a_rotor_from_fake_flight(ex, tmp_p
     diag = fake.diagnosis()  # ... the diagnoser only saw the odometry and the commands
     first = min(s for s, d in diag.items() if d.announced_rotor)
     assert diag[first].announced_rotor == 1 and diag[first].announce_mode == "diagnosed"
-    latency = first * 1e-9 - 10 * T
+    # announced one tick after the detection (tick k's state sets tick k+1's diagnosis)
+    latency = first * 1e-9 - 10 * T - T
     assert 0 < latency <= fm.params.diagnoser.latency_bound(T) + 1e-12
     # The latched status is its own topic: it may arrive after the tick's health and diagnosis.
     def detected():

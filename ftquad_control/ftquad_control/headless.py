@@ -13,10 +13,12 @@ announces it (``diagnoser.announce``):
 
 The diagnoser runs in either mode (as in the fault manager), so every run reports its detection
 time and false alarms. Each control period k, in the fault manager's and the path follower's order:
-inject (t ≥ fault time), announce when ``injected`` and due, measure (state + noise), diagnose
-(ω_k measured, command of tick k − 1), announce when ``diagnosed`` and detected now, run the follower
+inject (t ≥ fault time), announce when ``injected`` and due or when ``diagnosed`` and detected at
+tick k − 1, measure (state + noise), diagnose (ω_k measured, command of tick k − 1), run the follower
 on the measurement, then advance the plant. So a lockstep ROS run equals the headless run in both
-modes.
+modes. (A detection reaches the law one period after the state it came from: the fault manager
+diagnoses tick k's state while the follower answers it, and sets tick k + 1's diagnosis, which takes
+it off the tick's critical path.)
 
 Two engines compute the same loop (``sim.engine``): ``numpy`` is this module's loop over the
 reference classes; ``compiled`` (the default when numba imports) runs it in one numba kernel
@@ -308,19 +310,17 @@ def simulate(
         if not diagnosed:
             _announce(follower, injected & ~announced & (t + eps >= f_time + f_delay), f_rotor, t, announced,
                       switch_time)
+        else:  # what the diagnoser detected at tick k − 1 (the fault manager sets tick k's diagnosis then)
+            _announce(follower, alive & (detected_rotor != 0) & ~announced, detected_rotor, t, announced, switch_time)
         measured = plant.measure()
         # Diagnosis of the vehicles still flying (an ended run has no more ticks in ROS either).
-        now = np.zeros(size, dtype=bool)
         for i in np.flatnonzero(alive):
             step = diagnosers[i].update(measured[i, 3:6], None if previous_command is None else previous_command[i])
             if step.detected_now:
-                now[i] = True
                 detected_rotor[i] = diagnosers[i].detected_rotor
                 detection_time[i] = t
                 # The fault manager's rule: nothing injected yet, or another rotor than the injected one.
                 false_alarm[i] = not injected[i] or detected_rotor[i] != f_rotor[i]
-        if diagnosed:
-            _announce(follower, now & ~announced, detected_rotor, t, announced, switch_time)
         if through_odometry:
             measured_sent = measured
             measured = _as_received(measured, yaw_reference)

@@ -39,7 +39,8 @@ class RotorHealthRecord:
     """Injected rotor health (simulation truth), fault manager → plant, once per tick.
 
     Attributes:
-        stamp_ns: sim time of the tick from which this health applies, ns.
+        stamp_ns: sim time of the tick from which this health applies, ns (sent once tick k − 1's
+            odometry is in).
         health: (m1, m2, m3, m4) in [0, 1]: 1 healthy, 0 total loss.
     """
 
@@ -63,7 +64,8 @@ class DiagnosisRecord:
     """The diagnoser's per-tick output: what the vehicle knows (never the injected truth).
 
     Attributes:
-        stamp_ns: the odometry stamp this report answers, ns.
+        stamp_ns: the tick this report is in force at, ns: the fault manager sets tick k+1's from
+            tick k's odometry (the evidence fields are that state's; tick 0's has none).
         announced_rotor: rotor the controller must treat as failed (0: none).
         announced_time: when it was announced, s (None before).
         announce_mode: "injected" (announce at injection + delay) or "diagnosed" (the detector).

@@ -1,10 +1,10 @@
 """Compiled engine of :func:`ftquad_control.headless.simulate`: the whole closed loop in one kernel.
 
 Per vehicle and control period k (t = k·T), in the reference's order: inject the fault if t ≥ its
-time, announce it after the detection delay (``diagnoser.announce: injected``), measure (state +
-noise), run the residual diagnoser on the measured body rates and the command of tick k − 1
-(:mod:`ftquad_sim.compiled_diagnosis`; while the vehicle flies) and announce what it detects now
-(``diagnosed``), run the follower, record, check the end conditions, then advance the plant T/step
+time, announce it after the detection delay (``diagnoser.announce: injected``) or what the diagnoser
+detected at tick k − 1 (``diagnosed``), measure (state + noise), run the residual diagnoser on the
+measured body rates and the command of tick k − 1 (:mod:`ftquad_sim.compiled_diagnosis`; while the
+vehicle flies), run the follower, record, check the end conditions, then advance the plant T/step
 RK4 steps with the command held (a vehicle whose run ended is frozen and holds its applied thrusts,
 as in the reference). Vehicles are independent, so they run in parallel: the kernel releases the GIL
 and one Python thread per core runs a strided share of the vehicles (numba's ``prange`` cannot lower
@@ -201,6 +201,9 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
     if (not ld.diagnosed and flags[INJECTED] and not flags[ANNOUNCED]
             and t + eps >= fault[FAULT_TIME] + fault[FAULT_DELAY]):
         _announce(ld, st, fstate, flags, i, rotor, t)
+    if ld.diagnosed and flags[ALIVE] and not flags[ANNOUNCED] and st.detection[i, DET_ROTOR] != 0.0:
+        # detected at tick k − 1: the fault manager sets tick k's diagnosis from tick k − 1's state
+        _announce(ld, st, fstate, flags, i, int(st.detection[i, DET_ROTOR]), t)
     for j in range(12):
         measured[j] = state[j] + noise[k - k0, i, j] * ld.noise_std[j] if noise.shape[0] > 0 else state[j]
     if flags[ALIVE]:
@@ -212,8 +215,6 @@ def vehicle_period(ld, st, hist, k, k0, noise, i, W, pws, rec, status, cmd):
             det[DET_ROTOR] = found
             det[DET_TIME] = t
             det[DET_FALSE_ALARM] = 1.0 if (not flags[INJECTED] or found != rotor) else 0.0
-            if ld.diagnosed and not flags[ANNOUNCED]:
-                _announce(ld, st, fstate, flags, i, found, t)
     if ld.recovery_on:  # the follower sees the state as the node reads it from its odometry message
         st.recovery[i, RV_YAW] = as_received(measured, st.recovery[i, RV_YAW], W[L.W_RECOVERY_POINT])
     follower_step_one(fd, measured, fstate, rec, status, cmd, W)

@@ -248,10 +248,11 @@ class PathFollowerNode(Node):
             return f"announce_mode {record.announce_mode!r} is not one of {', '.join(ANNOUNCE_MODES)}"
         stamp, last = record.stamp_ns, self._last_stamp
         if self.wait_diagnosis:
-            # In lockstep the plant sends tick k+1 only once tick k is answered.
+            # In lockstep the plant sends tick k+1 only once tick k is answered, and the fault manager
+            # sets tick k+2's diagnosis from tick k+1's state.
             if stamp < last:
                 return f"stamped {stamp * 1e-9:.6g} s, before the last state answered ({last * 1e-9:.6g} s)"
-            if last >= 0 and stamp > last + self._period_ns:
+            if last >= 0 and stamp > last + 2 * self._period_ns:
                 return f"stamped {stamp * 1e-9:.6g} s, ahead of any state the plant can have sent " \
                        f"(last answered {last * 1e-9:.6g} s)"
             return ""
@@ -436,7 +437,7 @@ class PathFollowerNode(Node):
             state = self._pending.pop(stamp)
             self._step(stamp, state, diagnosis, self._take_speculation(stamp, diagnosis))
             # Done with, or (received before the first state) ahead of any state the plant can send.
-            for old in [k for k in self._diagnoses if k <= stamp or k > stamp + self._period_ns]:
+            for old in [k for k in self._diagnoses if k <= stamp or k > stamp + 2 * self._period_ns]:
                 del self._diagnoses[old]
 
     def _would_switch(self, diagnosis: DiagnosisRecord | None) -> bool:

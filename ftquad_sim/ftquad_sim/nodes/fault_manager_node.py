@@ -21,7 +21,15 @@ It publishes ``/ftquad/diagnosis`` every tick with the rotor the controller must
 ``/ftquad/fault_status`` (latched) records the injected and the detected rotor and time, the
 latency and the evidence, on every change.
 
-In lockstep the tick-k outputs wait for tick k's odometry and tick k−1's command (matched by
+Tick k's state sets tick k+1's outputs: the health the plant applies from tick k+1 on (the
+schedule's injection at t ≥ fault time, as the headless runner's), and the diagnosis the follower
+acts on at tick k+1 (tick k's detection, announced from tick k+1; the injected announcement at the
+first tick with t ≥ injection time + delay, as before). So the fault manager works while the follower
+answers tick k and is off the tick's critical path (issue 13): the lockstep round is plant →
+follower → plant, and the fault manager's outputs for a tick are normally in before that tick's
+odometry goes out. The first state also sets its own tick's outputs (nothing came before it).
+
+In lockstep the outputs wait for tick k's odometry and tick k−1's command (matched by
 stamps), so runs are deterministic; a command still missing when the plant sends the tick again
 is treated as a gap (the residual window restarts).
 
@@ -154,7 +162,8 @@ class FaultManagerNode(Node):
         self._odom_seen: dict[int, int] = {}  # stamp → times received (resends)
         self._commands: dict[int, np.ndarray] = {}
         self._last_stamp = -1
-        self._cache: tuple | None = None
+        self._outputs: list[tuple] = []  # what the last state processed set: (tick, (health, diagnosis))
+        self._resend: list[tuple] = []  # what the state before it set (the last state's own tick)
         # Health and diagnosis every tick only where someone waits for them (lockstep with
         # lockstep.wait_for_fault_manager); else as events (see _publish_events).
         self.per_tick = self.lockstep and self.settings.wait_for_fault_manager
@@ -354,11 +363,49 @@ class FaultManagerNode(Node):
     # --- one tick -----------------------------------------------------------------------------
 
     def _process(self, stamp: int, omega: np.ndarray, previous_command: np.ndarray | None) -> None:
+        """Tick k's state (its stamp, measured ω, tick k−1's command): the diagnosis of tick k, then
+        the health and diagnosis in force at tick k + 1 (and, for the first state, tick k's own)."""
         k = int(round(stamp / self.period_ns))
         t = k * self.period
-        eps = 1e-9 * self.period
+        first = self.processed == 0
         self._last_stamp = stamp
         self.processed += 1
+        # (tick, its outputs) this state sets; the previous state's set this tick's (a resend needs them)
+        self._resend = self._outputs[-1:]
+        self._outputs = [(k, self._tick_outputs(k, None))] if first else []  # nothing before it set tick k's
+        # diagnosis (no truth) of tick k's state
+        step = self.diagnoser.update(omega, previous_command)
+        if step.detected_now:
+            self.detected_rotor = self.diagnoser.detected_rotor
+            self.detected_time = t
+            self.evidence = step
+            if self.injected_rotor != self.detected_rotor or self.recovered_time is not None:
+                self.false_alarms += 1
+                self.get_logger().error(f"diagnoser: M{self.detected_rotor} detected at {t:.6g} s but "
+                                        f"{'no rotor' if not self.injected_rotor else f'M{self.injected_rotor}'} "
+                                        f"was injected (false alarm)")
+            else:
+                latency = t - self.injected_time
+                self.get_logger().info(f"diagnoser: M{self.detected_rotor} failure detected at {t:.6g} s "
+                                       f"({latency * 1e3:.3g} ms after injection; loss {step.loss_estimate:.2f}, "
+                                       f"match {step.match:.3f}, {step.significance:.1f} σ)")
+            self._status_dirty = True
+        self._outputs.append((k + 1, self._tick_outputs(k + 1, step)))
+        if self.per_tick:
+            self._publish_outputs(self._outputs)
+        else:
+            for j, (health, diagnosis) in self._outputs:
+                self._publish_events(j, j * self.period_ns, health, diagnosis)
+        if self._status_dirty:
+            self._publish_status((k + 1) * self.period_ns)
+
+    def _tick_outputs(self, k: int, step) -> tuple:
+        """Tick k's health (the injection's truth) and diagnosis: (health bytes, diagnosis bytes) per tick
+        (lockstep), else (health tuple, DiagnosisRecord) for the events. ``step``: the diagnoser's step
+        of tick k − 1's state (None: before any), whose detection is announced from tick k on."""
+        t = k * self.period
+        eps = 1e-9 * self.period
+        stamp = k * self.period_ns
         # injection (truth)
         if not self._schedule_done and t + eps >= self.schedule.time:
             self._schedule_done = True
@@ -377,23 +424,6 @@ class FaultManagerNode(Node):
             self._pending_recover = False
             self._recover(t)
         health = tuple(float(h) for h in self.health)
-        # diagnosis (no truth)
-        step = self.diagnoser.update(omega, previous_command)
-        if step.detected_now:
-            self.detected_rotor = self.diagnoser.detected_rotor
-            self.detected_time = t
-            self.evidence = step
-            if self.injected_rotor != self.detected_rotor or self.recovered_time is not None:
-                self.false_alarms += 1
-                self.get_logger().error(f"diagnoser: M{self.detected_rotor} detected at {t:.6g} s but "
-                                        f"{'no rotor' if not self.injected_rotor else f'M{self.injected_rotor}'} "
-                                        f"was injected (false alarm)")
-            else:
-                latency = t - self.injected_time
-                self.get_logger().info(f"diagnoser: M{self.detected_rotor} failure detected at {t:.6g} s "
-                                       f"({latency * 1e3:.3g} ms after injection; loss {step.loss_estimate:.2f}, "
-                                       f"match {step.match:.3f}, {step.significance:.1f} σ)")
-            self._status_dirty = True
         # announcement
         delay = self.scenario.fault.detection_delay
         if self.settings.announce == "injected":
@@ -402,31 +432,20 @@ class FaultManagerNode(Node):
                 self._announce(self.injected_rotor, t)
             elif self.recovered_time is not None and self.announced_rotor and t + eps >= self.recovered_time + delay:
                 self._announce(0, t)
-        elif step.detected_now and self.announced_rotor == 0:
+        elif step is not None and step.detected_now and self.announced_rotor == 0:
             self._announce(self.detected_rotor, t)
         diagnosis = DiagnosisRecord(
             stamp_ns=stamp,
             announced_rotor=self.announced_rotor,
             announced_time=self.announced_time,
             announce_mode=self.settings.announce,
-            best_rotor=step.best_rotor,
-            loss_estimate=step.loss_estimate,
-            match=step.match,
-            significance=step.significance,
-            persistence=step.persistence,
+            **({} if step is None else dict(best_rotor=step.best_rotor, loss_estimate=step.loss_estimate,
+                                            match=step.match, significance=step.significance,
+                                            persistence=step.persistence)),
         )
-        if self.per_tick:
-            # The diagnosis first: the follower waits for it, and the plant waits for the follower's
-            # command after it anyway (the health can follow).
-            diag_msg = cdr.record_bytes(diagnosis)
-            self._pub["diagnosis"].publish(diag_msg)
-            health_msg = cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health))
-            self._pub["rotor_health"].publish(health_msg)
-            self._cache = (health_msg, diag_msg)
-        else:
-            self._publish_events(k, stamp, health, diagnosis)
-        if self._status_dirty:
-            self._publish_status(stamp)
+        if not self.per_tick:
+            return health, diagnosis
+        return cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health)), cdr.record_bytes(diagnosis)
 
     def _publish_events(self, k: int, stamp: int, health: tuple, diagnosis: DiagnosisRecord) -> None:
         """Paced (nobody waits for these per tick): the health when it changes, the diagnosis when
@@ -442,11 +461,18 @@ class FaultManagerNode(Node):
             self._events_tick = k
         self._events_health, self._events_key = health, key
 
-    def _republish(self) -> None:
-        if self._cache is not None:
-            health_msg, diag_msg = self._cache
+    def _publish_outputs(self, outputs: list[tuple]) -> None:
+        """Lockstep: each tick's diagnosis, then its health (the follower waits for the diagnosis, and
+        the plant waits for the follower's command after it anyway)."""
+        for _, (health_msg, diag_msg) in outputs:
             self._pub["diagnosis"].publish(diag_msg)
             self._pub["rotor_health"].publish(health_msg)
+
+    def _republish(self) -> None:
+        """A resent state (lockstep): its own tick's health and diagnosis (which the state before set:
+        a follower restarted since, or a lost message, needs them) and the next tick's, again."""
+        if self.per_tick:
+            self._publish_outputs(self._resend + self._outputs)
 
     def _inject(self, rotor: int, health: float, when: float, source: str) -> None:
         self.health = np.ones(4)

@@ -153,6 +153,7 @@ class PlantSimulatorNode(Node):
         self._latest_command_stamp = -1  # paced: stamp of the state _latest_command answers, ns
         self._latest_health: np.ndarray | None = None
         self._latest_health_stamp = -1  # paced: stamp of the tick _latest_health applies from, ns
+        self._next_health: tuple[int, np.ndarray] | None = None  # paced: (stamp, health) of a tick to come
         self.late_commands = 0  # paced: steps taken without the command for their tick (held one instead)
         self.max_lag = 0.0  # paced: largest lag of a step behind its due time on the wall clock, s
         self._tick_msgs: tuple | None = None  # the current tick's messages, for resending
@@ -300,21 +301,40 @@ class PlantSimulatorNode(Node):
         if valid is None:
             return
         record, health = valid
-        if self.state == "running" and record.stamp_ns > self.stamp(self.tick):
+        # The fault manager sets tick k+1's health from tick k's state (it is off the tick's critical
+        # path): the current tick's or the next one's, nothing further ahead.
+        current = self.stamp(self.tick)
+        if self.state == "running" and record.stamp_ns > current + self.period_ns:
             self._bad_message(TOPICS["rotor_health"].name, f"stamp {record.stamp_ns * 1e-9:.9g} s answers no "
                                                            f"pending tick (current t = {self.sim_time:.9g} s)")
             return
-        self._latest_health = health  # used when the plant does not wait for the fault manager
-        if self.state == "running" and record.stamp_ns == self.stamp(self.tick):
+        if record.stamp_ns <= current:
+            self._latest_health = health  # used when the plant does not wait for the fault manager
+        if self.state == "running" and record.stamp_ns >= current:
             self._healths[record.stamp_ns] = health
             self._try_advance()
 
     def _take_healths(self, first=None) -> None:
-        """Paced: ``first`` and every health message still queued; keep the newest valid one."""
+        """Paced: ``first`` and every health message still queued; keep the newest valid one (a health
+        for a tick not stepped yet waits for it: :meth:`_paced_health`)."""
         for msg in ([first] if first is not None else []) + take_pending(self._health_sub):
             valid = self._valid_health(msg)
-            if valid is not None and valid[0].stamp_ns >= self._latest_health_stamp:
+            if valid is None:
+                continue
+            if valid[0].stamp_ns > self.stamp(self.tick):
+                if self._next_health is None or valid[0].stamp_ns >= self._next_health[0]:
+                    self._next_health = (valid[0].stamp_ns, valid[1])
+            elif valid[0].stamp_ns >= self._latest_health_stamp:
                 self._latest_health, self._latest_health_stamp = valid[1], valid[0].stamp_ns
+
+    def _paced_health(self, stamp: int) -> np.ndarray | None:
+        """Paced: the newest health that applies at tick ``stamp`` (ns)."""
+        ahead = self._next_health
+        if ahead is not None and ahead[0] <= stamp:
+            self._next_health = None
+            if ahead[0] >= self._latest_health_stamp:
+                self._latest_health_stamp, self._latest_health = ahead
+        return self._latest_health
 
     def destroy_node(self):
         if self._inbox is not None:
@@ -548,7 +568,7 @@ class PlantSimulatorNode(Node):
             if lag > self.max_lag:
                 self.max_lag = lag
             command = self._latest_command if self._latest_command is not None else self.plant.applied_thrusts()[0]
-            self._advance(command, self._latest_health, late=late)
+            self._advance(command, self._paced_health(self.stamp(self.tick)), late=late)
 
     def _advance(self, command: np.ndarray, health: np.ndarray | None, late: bool = False) -> None:
         """Apply tick k's health and command over one period; publish tick k+1. ``late``: the
