@@ -71,6 +71,7 @@ def run_node(name: str, factory: Callable[[], object],
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
     argv = list(sys.argv if args is None else args)
@@ -88,8 +89,10 @@ def run_node(name: str, factory: Callable[[], object],
             pass
     stop = _StopRequest()
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, stop.on_signal)  # before rclpy.init, which chains to it
-    rclpy.init(args=argv)
+        signal.signal(sig, stop.on_signal)
+    # rclpy's own handlers would shut the context down from its signal thread while a callback runs
+    # (see _StopRequest): this loop stops the spin itself, between callbacks.
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     nodes: list = []
     code = 0
@@ -105,11 +108,11 @@ def run_node(name: str, factory: Callable[[], object],
         stop.spinning = True
         # spin_once in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
         # does not return on SIGINT and never ran callbacks in a separate process.
-        while rclpy.ok() and not (done is not None and done(node)):
+        while rclpy.ok() and not stop.requested and not (done is not None and done(node)):
             executor.spin_once(timeout_sec=0.1)
-        if done is not None and rclpy.ok():
+        if done is not None and rclpy.ok() and not stop.requested:
             deadline = time.monotonic() + 0.5  # let latched messages reach late subscribers
-            while rclpy.ok() and time.monotonic() < deadline:
+            while rclpy.ok() and not stop.requested and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
             code = exit_code(node) if exit_code else 0
     except parameter_error as exc:
@@ -118,8 +121,8 @@ def run_node(name: str, factory: Callable[[], object],
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # SIGINT shuts the context down from rclpy's signal thread; a take or publish that races
-        # with it fails with whatever the binding raises. That is a clean stop, anything else is not.
+        # A context shut down from outside (another thread, an external shutdown) can still race a
+        # take or publish: that is a clean stop, anything else is not.
         if rclpy.ok() and not stop.requested:
             raise
     finally:
@@ -137,6 +140,12 @@ def run_node(name: str, factory: Callable[[], object],
         _disarm_shutdown_watchdog()
         # The interpreter's own exit destroys what is left of DDS: watched the same way.
         atexit.register(_arm_shutdown_watchdog, status)
+        if stop.requested:
+            # Asked to stop and stopping: a repeated request changes nothing. Python's finalization
+            # puts the default handlers back (not an ignored one), and a second Ctrl-C then (as
+            # ``ros2 launch`` sends one after the terminal's) would kill the node mid-teardown.
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
     return code
 
 
@@ -154,12 +163,19 @@ def freeze_startup_objects() -> None:
 
 
 class _StopRequest:
-    """SIGINT (Ctrl-C) or SIGTERM while spinning: rclpy's own handler shuts the context down and
-    the spin loop ends at its next check (the node exits 0). Python's default handler would also
-    raise KeyboardInterrupt wherever the main thread happens to be, inside rclpy's message
-    conversion or executor bookkeeping included, which turned clean stops into tracebacks
-    (status 1) about once in 20 multi-process runs. Before the node spins (a long path setup),
-    either signal still interrupts at once."""
+    """SIGINT (Ctrl-C) or SIGTERM while spinning: a flag the spin loop checks between callbacks; the
+    node then tears down and exits 0. Python's default handler would raise KeyboardInterrupt wherever
+    the main thread happens to be, inside rclpy's message conversion or executor bookkeeping
+    included, which turned clean stops into tracebacks (status 1) about once in 20 multi-process
+    runs. rclpy's own handler shuts the context down from its signal thread instead, and a callback
+    running then fails in its publish: the EventsExecutor logged ``[FATAL] Exception in
+    'subscriptions' callback: Failed to publish: publisher's context is invalid`` on most mid-run
+    Ctrl-Cs of a lockstep run. And under ``ros2 launch`` Ctrl-C reaches a node twice (the terminal's,
+    then launch's own SIGINT): the second one, arriving while the interpreter finalized (which puts
+    the default handlers back), killed the node (``process has died``, exit code -2). Once a stop was
+    requested run_node ignores both signals for the rest of the teardown, so a repeated signal
+    changes nothing (the shutdown watchdog ends a teardown that hangs). Before the node spins (a long
+    path setup), either signal still interrupts at once."""
 
     def __init__(self) -> None:
         self.requested = False
