@@ -280,6 +280,22 @@ def test_follower_answering_at_once_never_switches_on_a_bad_diagnosis(ex, tmp_pa
     assert rs.all_throttled(log.warnings("/ftquad/diagnosis")) and not log.errors()
 
 
+def test_follower_answering_at_once_holds_a_diagnosis_until_its_tick(ex, tmp_path):
+    """The fault manager sets tick k+1's diagnosis from tick k's state, so a follower that does not
+    wait for it can hold one stamped ahead of the state it answers: its announcement applies from its
+    own tick, not before."""
+    node, fake, x, log = follower(ex, tmp_path, **{"lockstep.wait_for_fault_manager": False})
+    fake.odom(x, 0)
+    assert rs.spin_until(ex, lambda: fake.answered(0), 5) and fake.mode_at(0) == 0
+    fake.diagnosis(2 * NS, rotor=2)  # tick 2's, sent once tick 1's state was in
+    assert rs.spin_until(ex, lambda: node._latest_diagnosis is not None, 5)
+    fake.odom(x, NS)
+    assert rs.spin_until(ex, lambda: fake.answered(NS), 5) and fake.mode_at(NS) == 0
+    fake.odom(x, 2 * NS)
+    assert rs.spin_until(ex, lambda: fake.answered(2 * NS), 5) and fake.mode_at(2 * NS) == 2
+    assert node.switches == [(2 * NS * 1e-9, 2)] and not log.errors()
+
+
 def test_follower_never_takes_a_bad_sim_status_for_the_end_of_the_run(ex, tmp_path):
     node, fake, x, log = follower(ex, tmp_path, **{"lockstep.wait_for_fault_manager": False,
                                                    "controller.stale_timeout": 0.3})

@@ -423,6 +423,10 @@ class PathFollowerNode(Node):
                     self._ignore(TOPICS["diagnosis"].name, f"stamped {latest.stamp_ns * 1e-9:.6g} s, far ahead of "
                                                            f"the first state answered ({stamp * 1e-9:.6g} s)")
                     self._latest_diagnosis = latest = None
+                if latest is not None and latest.stamp_ns > stamp:
+                    # In force from a later tick (the fault manager sets tick k+1's from tick k's
+                    # state): the law stays as it is for this state; the next one applies it.
+                    latest = None
                 self._step(stamp, state, latest)
                 return
             stamp = min(self._pending)
