@@ -162,7 +162,7 @@ class FaultManagerNode(Node):
         self._odom_seen: dict[int, int] = {}  # stamp → times received (resends)
         self._commands: dict[int, np.ndarray] = {}
         self._last_stamp = -1
-        self._outputs: list[tuple] = []  # what the last state processed set: (tick, (health, diagnosis))
+        self._outputs: list[tuple] = []  # what the last state processed set: (tick, (health, DiagnosisRecord))
         self._resend: list[tuple] = []  # what the state before it set (the last state's own tick)
         # Health and diagnosis every tick only where someone waits for them (lockstep with
         # lockstep.wait_for_fault_manager); else as events (see _publish_events).
@@ -399,10 +399,9 @@ class FaultManagerNode(Node):
         if self._status_dirty:
             self._publish_status((k + 1) * self.period_ns)
 
-    def _tick_outputs(self, k: int, step) -> tuple:
-        """Tick k's health (the injection's truth) and diagnosis: (health bytes, diagnosis bytes) per tick
-        (lockstep), else (health tuple, DiagnosisRecord) for the events. ``step``: the diagnoser's step
-        of tick k − 1's state (None: before any), whose detection is announced from tick k on."""
+    def _tick_outputs(self, k: int, step) -> tuple[tuple, DiagnosisRecord]:
+        """Tick k's health (the injection's truth) and diagnosis. ``step``: the diagnoser's step of
+        tick k − 1's state (None: before any), whose detection is announced from tick k on."""
         t = k * self.period
         eps = 1e-9 * self.period
         stamp = k * self.period_ns
@@ -443,9 +442,7 @@ class FaultManagerNode(Node):
                                             match=step.match, significance=step.significance,
                                             persistence=step.persistence)),
         )
-        if not self.per_tick:
-            return health, diagnosis
-        return cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health)), cdr.record_bytes(diagnosis)
+        return health, diagnosis
 
     def _publish_events(self, k: int, stamp: int, health: tuple, diagnosis: DiagnosisRecord) -> None:
         """Paced (nobody waits for these per tick): the health when it changes, the diagnosis when
@@ -453,7 +450,7 @@ class FaultManagerNode(Node):
         best rotor, persistence), both at least every ``EVENT_REFRESH_TICKS`` ticks."""
         refresh = k - self._events_tick >= EVENT_REFRESH_TICKS
         if refresh or health != self._events_health:
-            self._pub["rotor_health"].publish(cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health)))
+            self._pub["rotor_health"].publish(_health_bytes(stamp, health))
         key = (diagnosis.announced_rotor, diagnosis.announced_time, diagnosis.best_rotor, diagnosis.persistence)
         if refresh or key != self._events_key:
             self._pub["diagnosis"].publish(cdr.record_bytes(diagnosis))
@@ -464,9 +461,9 @@ class FaultManagerNode(Node):
     def _publish_outputs(self, outputs: list[tuple]) -> None:
         """Lockstep: each tick's diagnosis, then its health (the follower waits for the diagnosis, and
         the plant waits for the follower's command after it anyway)."""
-        for _, (health_msg, diag_msg) in outputs:
-            self._pub["diagnosis"].publish(diag_msg)
-            self._pub["rotor_health"].publish(health_msg)
+        for k, (health, diagnosis) in outputs:
+            self._pub["diagnosis"].publish(cdr.record_bytes(diagnosis))
+            self._pub["rotor_health"].publish(_health_bytes(k * self.period_ns, health))
 
     def _republish(self) -> None:
         """A resent state (lockstep): its own tick's health and diagnosis (which the state before set:
@@ -523,6 +520,11 @@ class FaultManagerNode(Node):
     def _publish_status(self, stamp: int) -> None:
         self._pub["fault_status"].publish(cv.record_message(self.status_record(stamp)))
         self._status_dirty = False
+
+
+def _health_bytes(stamp: int, health: tuple) -> bytes:
+    """/ftquad/rotor_health's message for the tick stamped ``stamp`` (ns), as CDR bytes."""
+    return cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health))
 
 
 def main(args: list[str] | None = None) -> int:

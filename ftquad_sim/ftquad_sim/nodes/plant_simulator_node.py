@@ -148,12 +148,11 @@ class PlantSimulatorNode(Node):
         self.reason = ""
         self.detail = ""
         self._commands: dict[int, np.ndarray] = {}
-        self._healths: dict[int, np.ndarray] = {}
+        self._healths: dict[int, np.ndarray] = {}  # stamp of the tick it applies from, ns → health
         self._latest_command: np.ndarray | None = None
         self._latest_command_stamp = -1  # paced: stamp of the state _latest_command answers, ns
         self._latest_health: np.ndarray | None = None
         self._latest_health_stamp = -1  # paced: stamp of the tick _latest_health applies from, ns
-        self._next_health: tuple[int, np.ndarray] | None = None  # paced: (stamp, health) of a tick to come
         self.late_commands = 0  # paced: steps taken without the command for their tick (held one instead)
         self.max_lag = 0.0  # paced: largest lag of a step behind its due time on the wall clock, s
         self._tick_msgs: tuple | None = None  # the current tick's messages, for resending
@@ -315,25 +314,22 @@ class PlantSimulatorNode(Node):
             self._try_advance()
 
     def _take_healths(self, first=None) -> None:
-        """Paced: ``first`` and every health message still queued; keep the newest valid one (a health
-        for a tick not stepped yet waits for it: :meth:`_paced_health`)."""
+        """Paced: ``first`` and every health message still queued, kept by stamp until their tick
+        (:meth:`_paced_health`; the fault manager sends tick k+1's once tick k's state is in)."""
         for msg in ([first] if first is not None else []) + take_pending(self._health_sub):
             valid = self._valid_health(msg)
-            if valid is None:
-                continue
-            if valid[0].stamp_ns > self.stamp(self.tick):
-                if self._next_health is None or valid[0].stamp_ns >= self._next_health[0]:
-                    self._next_health = (valid[0].stamp_ns, valid[1])
-            elif valid[0].stamp_ns >= self._latest_health_stamp:
-                self._latest_health, self._latest_health_stamp = valid[1], valid[0].stamp_ns
+            if valid is not None and valid[0].stamp_ns >= self._latest_health_stamp:
+                self._healths[valid[0].stamp_ns] = valid[1]
 
     def _paced_health(self, stamp: int) -> np.ndarray | None:
-        """Paced: the newest health that applies at tick ``stamp`` (ns)."""
-        ahead = self._next_health
-        if ahead is not None and ahead[0] <= stamp:
-            self._next_health = None
-            if ahead[0] >= self._latest_health_stamp:
-                self._latest_health_stamp, self._latest_health = ahead
+        """Paced: the newest health that applies at tick ``stamp`` (ns); later ones keep waiting."""
+        due = [k for k in self._healths if k <= stamp]
+        if due:
+            newest = max(due)
+            if newest >= self._latest_health_stamp:
+                self._latest_health, self._latest_health_stamp = self._healths[newest], newest
+            for k in due:
+                del self._healths[k]
         return self._latest_health
 
     def destroy_node(self):
