@@ -14,6 +14,7 @@ import math
 import _ros_support as rs
 import numpy as np
 import pytest
+import rclpy
 from ftquad_control.headless import diagnoser_params, simulate
 from ftquad_control.scenario import CONFIG_DIR, Scenario
 from ftquad_control.tools.run_report import result_metrics
@@ -69,6 +70,49 @@ def test_compiled_diagnoser_equals_the_reference_tick_by_tick(time_constant):
         plant.step(previous, T / 2)
         plant.step(previous, T / 2)
     assert ref.detected_rotor == fast.detected_rotor == 3
+
+
+def test_compiled_clear_detection_re_arms_as_the_reference():
+    """After a detection both re-arm with clear_detection (the fault manager does on a recovery
+    announcement), keep their windows, and detect again on the same tick with the same evidence."""
+    v, rotors = VehicleParams(), RotorParams(time_constant=0.03)
+    params = DiagnoserParams(body_rate_noise=0.002, window=5)
+    plant = Plant(v, rotors, np.zeros(12), NoiseParams(body_rate=0.002, seed=3))
+    ref, fast = ResidualDiagnoser(v, rotors, T, params), CompiledResidualDiagnoser(v, rotors, T, params)
+    command = np.full(4, v.hover_thrust / 4)
+    detections = []
+    for k in range(200):
+        if k == 20:
+            plant.set_health([1.0, 0.0, 1.0, 1.0])
+        omega = plant.measure()[0, 3:6]
+        a, b = ref.update(omega, command if k else None), fast.update(omega, command if k else None)
+        assert a == b, (k, a, b)
+        assert ref.detected_rotor == fast.detected_rotor, k
+        if a.detected_now:
+            detections.append(k)
+            ref.clear_detection()
+            fast.clear_detection()
+            assert ref.detected_rotor == fast.detected_rotor == 0
+        plant.step(command, T / 2)
+        plant.step(command, T / 2)
+    assert len(detections) >= 2  # re-armed, the failed rotor is found again
+
+
+@pytest.mark.parametrize("engine, expected", [("compiled", CompiledResidualDiagnoser), ("numpy", ResidualDiagnoser)])
+def test_fault_manager_runs_the_diagnoser_of_the_engine(tmp_path, engine, expected):
+    """The fault manager node diagnoses with the kernel the headless runner's engine runs."""
+    from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
+
+    rs.fresh_context()
+    try:
+        node = FaultManagerNode(cli_args=rs.node_args(rs.write_params(tmp_path, {"sim.engine": engine})),
+                                start_parameter_services=False)
+        try:
+            assert type(node.diagnoser) is expected
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
 
 
 # --- both engines in the loop --------------------------------------------------------------------

@@ -17,8 +17,10 @@ receives, see ``ftquad_control/compiled/_numba.py``):
   δ (3) and the four rotor signatures g_i (4 × 3)), the persistence counter, the detected rotor and
   the evidence of the last tick (:class:`~ftquad_sim.diagnosis.DiagnoserStep` fields).
 
-:class:`CompiledResidualDiagnoser` wraps the kernel with the reference's ``update`` API (used to
-test the kernel against the reference tick by tick). Needs numba.
+:class:`CompiledResidualDiagnoser` wraps the kernel with the reference's API (``update``,
+``detected_rotor``, ``clear_detection``): the fault manager node runs it with ``sim.engine: compiled``
+(the default when numba is installed), so its decisions are the compiled headless runner's bit for bit,
+and the tests check it against the reference tick by tick. Needs numba.
 """
 
 from __future__ import annotations
@@ -319,6 +321,13 @@ class CompiledResidualDiagnoser:
     def detected_rotor(self) -> int:
         """The latched detection (0: none)."""
         return int(self.state[0, DS_DETECTED])
+
+    def clear_detection(self) -> None:
+        """Re-arm the detector (after a recovery was announced); the window is kept
+        (ResidualDiagnoser.clear_detection)."""
+        self.state[0, DS_CANDIDATE] = 0.0
+        self.state[0, DS_COUNT] = 0.0
+        self.state[0, DS_DETECTED] = 0.0
 
     def update(self, omega: np.ndarray, previous_command: np.ndarray | None) -> DiagnoserStep:
         """One tick: measured body rates (3,) rad/s, the command (4,) N held since the previous

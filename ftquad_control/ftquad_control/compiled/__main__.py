@@ -15,6 +15,7 @@ from . import numba_available
 
 def warm_up(say=print) -> float:
     import numpy as np
+    from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser
     from ftquad_sim.compiled_plant import CompiledPlant
 
     from ftquad_control.laws.three_rotor_law import ThreeRotorLaw
@@ -37,6 +38,8 @@ def warm_up(say=print) -> float:
             Scenario.from_file(CONFIG_DIR / "realistic.yaml"), engine="compiled")),
         ("plant (CompiledPlant.step)", lambda: CompiledPlant(scenario.vehicle, scenario.rotors,
                                                              scenario.initial_state).step(np.full(4, 11.0), 0.001)),
+        ("residual diagnoser (fault manager)", lambda: CompiledResidualDiagnoser(
+            scenario.vehicle, scenario.rotors, scenario.control_period).update(np.zeros(3), None)),
     ]
     for label, step in steps:
         start = time.perf_counter()

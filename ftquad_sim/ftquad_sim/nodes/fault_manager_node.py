@@ -10,7 +10,9 @@ the health the plant applies from that tick on. Faults come from
   of ``fault.*`` (re-arms the schedule; a time already past injects at the next tick).
 
 Diagnoser (what the vehicle knows, to the path follower): it reads only the odometry and the
-rotor commands — never the injected truth — and runs :class:`ftquad_sim.diagnosis.ResidualDiagnoser`.
+rotor commands — never the injected truth — and runs :class:`ftquad_sim.diagnosis.ResidualDiagnoser`
+(its compiled twin :class:`ftquad_sim.compiled_diagnosis.CompiledResidualDiagnoser` with ``sim.engine:
+compiled``, the default with numba: the headless runner's compiled loop runs the same kernel).
 It publishes ``/ftquad/diagnosis`` every tick with the rotor the controller must treat as failed:
 
 * ``diagnoser.announce: injected`` (the seed's assumption): the injected rotor, announced at the
@@ -86,6 +88,7 @@ from ftquad_msgs_py import (
 )
 from ftquad_msgs_py import converters as cv
 from ftquad_sim.diagnosis import ResidualDiagnoser
+from ftquad_sim.engine import resolve_engine
 from ftquad_sim.nodes._inbox import inbox_node, poll
 from ftquad_sim.world import validate
 
@@ -117,8 +120,7 @@ class FaultManagerNode(Node):
         self.period = sc.control_period
         self.period_ns = int(round(sc.control_period * 1e9))
         self.lockstep = self.settings.lockstep
-        self.diagnoser = ResidualDiagnoser(sc.vehicle, sc.rotors, sc.control_period, self.params.diagnoser,
-                                           initial_thrust=sc.vehicle.hover_thrust / 4.0)
+        self.diagnoser = self._make_diagnoser()
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("rotor_health", "diagnosis", "fault_status")}
@@ -277,6 +279,21 @@ class FaultManagerNode(Node):
             self._silence_reported = True
             self.get_logger().warning(f"no odometry for {age:.3g} s (limit {limit:.3g} s): the plant is silent; "
                                       f"diagnosis paused at {self._last_stamp * 1e-9:.6g} s")
+
+    def _make_diagnoser(self) -> ResidualDiagnoser:
+        """The residual diagnoser; its compiled twin (same test, same float operations in the same order)
+        with ``sim.engine: compiled``, as the headless runner's compiled loop uses, so a lockstep run's
+        detections are the headless run's bit for bit (the numpy reference agrees but for a test value
+        within rounding of its threshold), at ~5 instead of ~55 µs per tick. Warmed up here."""
+        sc = self.scenario
+        args = (sc.vehicle, sc.rotors, sc.control_period, self.params.diagnoser)
+        hover = sc.vehicle.hover_thrust / 4.0
+        if resolve_engine(sc.params.get("sim.engine")) == "compiled":
+            from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser
+
+            CompiledResidualDiagnoser(*args, initial_thrust=hover).update(np.zeros(3), None)
+            return CompiledResidualDiagnoser(*args, initial_thrust=hover)
+        return ResidualDiagnoser(*args, initial_thrust=hover)
 
     def _odom_view(self, data: bytes):
         """The odometry of a raw sample (a view with the message's fields), or None (dropped)."""
