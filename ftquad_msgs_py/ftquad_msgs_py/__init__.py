@@ -7,7 +7,7 @@ records carried as diagnostic key-values, ``converters`` turns core arrays into 
 reads, loads, records and plays MCAP bags of these topics.
 """
 
-from .node_main import make_executor, run_node
+from .node_main import make_executor, run_node, spin_slice
 from .queues import handle_newest, take_pending
 from .records import (
     ControllerStatusRecord,
@@ -34,6 +34,7 @@ __all__ = [
     "SimStatusRecord",
     "make_executor",
     "run_node",
+    "spin_slice",
     "take_pending",
     "handle_newest",
 ]

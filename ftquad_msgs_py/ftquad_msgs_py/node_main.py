@@ -20,7 +20,7 @@ import threading
 import time
 from collections.abc import Callable
 
-__all__ = ["EXECUTORS", "SHUTDOWN_GRACE", "freeze_startup_objects", "make_executor", "run_node"]
+__all__ = ["EXECUTORS", "SHUTDOWN_GRACE", "freeze_startup_objects", "make_executor", "run_node", "spin_slice"]
 
 EXECUTORS = ("single", "events")
 #: Wall time a node may take to tear down after it was asked to stop, s.
@@ -48,6 +48,24 @@ def make_executor(kind: str | None = None, context=None):
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)
+
+
+def spin_slice(executor, seconds: float) -> None:
+    """Run callbacks for ``seconds`` of wall time, then return (the caller checks its conditions
+    between slices, so a stop or an end is seen within a slice).
+
+    The EventsExecutor spins the whole slice in C++ (until a future that never completes times
+    out); its spin_once returns to Python after every callback, and that round trip, per
+    callback, cost a lockstep run in one process 4-6 % of its real-time factor. Other executors
+    take one spin_once (their spin loop is Python either way)."""
+    from rclpy.executors import Executor
+
+    if not isinstance(executor, Executor):  # the EventsExecutor: a pybind11 class, not rclpy's Python base
+        from rclpy.task import Future
+
+        executor.spin_until_future_complete(Future(), timeout_sec=seconds)
+    else:
+        executor.spin_once(timeout_sec=seconds)
 
 
 def run_node(name: str, factory: Callable[[], object],
@@ -106,10 +124,10 @@ def run_node(name: str, factory: Callable[[], object],
             executor.add_node(each)
         freeze_startup_objects()
         stop.spinning = True
-        # spin_once in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
+        # Slices in a loop rather than spin(): the EventsExecutor's spin() of this rclpy
         # does not return on SIGINT and never ran callbacks in a separate process.
         while rclpy.ok() and not stop.requested and not (done is not None and done(node)):
-            executor.spin_once(timeout_sec=0.1)
+            spin_slice(executor, 0.05)
         if done is not None and rclpy.ok() and not stop.requested:
             deadline = time.monotonic() + 0.5  # let latched messages reach late subscribers
             while rclpy.ok() and not stop.requested and time.monotonic() < deadline:

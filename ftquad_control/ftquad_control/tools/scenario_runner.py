@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 from ftquad_msgs_py.bag.writer import BagWriterError
-from ftquad_msgs_py.node_main import freeze_startup_objects
+from ftquad_msgs_py.node_main import freeze_startup_objects, spin_slice
 from ftquad_msgs_py.param_schema import RosParameterError
 
 from ftquad_control.headless import RunEnd, RunResult, true_distance
@@ -549,7 +549,10 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         # 2. wait for the end
         last_say = time.monotonic()
         while True:
-            executor.spin_once(timeout_sec=0.05)
+            if control is None:
+                spin_slice(executor, 0.05)
+            else:  # the supervisor acts between callbacks (a process fault at a given tick)
+                executor.spin_once(timeout_sec=0.05)
             if control is not None:
                 collector.drain()
                 control.sim_time = collector.latest_stamp * 1e-9
