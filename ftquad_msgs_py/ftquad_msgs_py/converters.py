@@ -33,6 +33,8 @@ __all__ = [
     "ConversionError",
     "time_from_ns",
     "ns_from_time",
+    "all_finite",
+    "finite_or_zero",
     "stamp_from_cdr",
     "clock_message",
     "quaternion_from_euler",
@@ -58,6 +60,21 @@ class ConversionError(ValueError):
 
 
 # --- time ------------------------------------------------------------------------------------
+
+def all_finite(values) -> bool:
+    """Whether every value of an array or sequence is finite: np.all(np.isfinite(values)) for the
+    few values a message holds, in Python floats (a fifth of the numpy call's time: a lockstep tick
+    checks several)."""
+    values = values.ravel().tolist() if isinstance(values, np.ndarray) else values
+    return all(map(math.isfinite, values))
+
+
+def finite_or_zero(values) -> list[float]:
+    """The values as floats, non-finite ones replaced by 0.0 (np.nan_to_num(..., 0, 0, 0) for a
+    few values; never Inf or NaN on the wire)."""
+    values = values.ravel().tolist() if isinstance(values, np.ndarray) else values
+    return [float(v) if math.isfinite(v) else 0.0 for v in values]
+
 
 def time_from_ns(ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds (≥ 0)."""

@@ -312,6 +312,7 @@ class CompiledResidualDiagnoser:
 
     def __init__(self, vehicle: VehicleParams, rotors: RotorParams, period: float,
                  params: DiagnoserParams | None = None, initial_thrust: float | None = None):
+        self.vehicle, self.rotors, self.period = vehicle, rotors, float(period)
         self.params = params or DiagnoserParams()
         self.constants = diagnoser_constants(vehicle, rotors, period, self.params, initial_thrust)
         self.state = new_diagnoser_state(self.constants, 1)

@@ -159,7 +159,7 @@ class CompiledPlant(Plant):
 
     def step(self, command: np.ndarray, dt: float) -> None:
         command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (self.size, 4)))
-        if not np.all(np.isfinite(command)):
+        if not np.isfinite(command).all():
             raise ValueError("rotor thrust command: non-finite values are never integrated")
         # New arrays each step, as Plant.step (callers may hold the previous state).
         state = np.array(self.state, dtype=float)

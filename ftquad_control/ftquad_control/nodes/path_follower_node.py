@@ -309,7 +309,7 @@ class PathFollowerNode(Node):
             state = cv.state_from_odometry(msg, self._yaw_reference)
         except cv.ConversionError as exc:
             return None, f"odometry breaks the contract: {exc}"
-        if not np.all(np.isfinite(state)):
+        if not cv.all_finite(state):
             return None, "non-finite odometry"
         return state, ""
 
@@ -526,11 +526,11 @@ class PathFollowerNode(Node):
         elif self._last_flags:
             self.get_logger().info(f"t = {stamp * 1e-9:.6g} s: linearization regular again")
         self._last_flags = flags
-        if not np.all(np.isfinite(thrusts)):  # the follower already guarantees this; never send NaN
+        if not cv.all_finite(thrusts):  # the follower already guarantees this; never send NaN
             self._refuse(stamp, "the law produced a non-finite command")
             return
         numbers = [cmd.distance[0], cmd.speed[0], cmd.arc_length[0], self.follower.lam[0], cmd.yaw_rate[0]]
-        if not np.all(np.isfinite(numbers)):
+        if not cv.all_finite(numbers):
             # Unboundedly far from the path: report the largest finite error so the plant ends
             # the run as diverged (never Inf on the wire).
             self._refuse(stamp, "the law's path coordinates are non-finite (state unboundedly far from the path)",
@@ -543,7 +543,7 @@ class PathFollowerNode(Node):
             # makes a tick later anyway).
             self._pub["rotor_cmd"].publish(command)
             self._trace("cmd_sent", stamp)
-        wrench = np.nan_to_num(cmd.wrench[0], nan=0.0, posinf=0.0, neginf=0.0)
+        wrench = cv.finite_or_zero(cmd.wrench[0])
         record = ControllerStatusRecord(
             stamp_ns=stamp,
             mode=int(cmd.mode[0]),
@@ -553,8 +553,8 @@ class PathFollowerNode(Node):
             arc_length=float(cmd.arc_length[0]),
             lam=float(self.follower.lam[0]),
             yaw_rate=float(cmd.yaw_rate[0]),
-            det=float(np.nan_to_num(cmd.det[0], nan=0.0, posinf=0.0, neginf=0.0)),
-            saturated=tuple(bool(s) for s in cmd.saturated[0]),
+            det=cv.finite_or_zero(cmd.det[:1])[0],
+            saturated=tuple(bool(s) for s in cmd.saturated[0].tolist()),
             holding=False,
             note=note,
         )

@@ -246,7 +246,7 @@ class FaultManagerNode(Node):
             self.dropped += 1
             self.get_logger().warning(f"ignoring a rotor command: {exc}", throttle_duration_sec=1.0)
             return
-        if not np.all(np.isfinite(thrusts)):
+        if not cv.all_finite(thrusts):
             self.dropped += 1
             self.get_logger().warning(f"ignoring a rotor command with non-finite effort {thrusts.tolist()}",
                                       throttle_duration_sec=1.0)
@@ -341,7 +341,7 @@ class FaultManagerNode(Node):
             return True
         try:
             state = cv.state_from_odometry(msg)
-            if not np.all(np.isfinite(state)):
+            if not cv.all_finite(state):
                 raise cv.ConversionError("non-finite odometry")
         except cv.ConversionError as exc:
             # Refused before it can claim its stamp: the plant's valid state for it still counts.

@@ -225,7 +225,7 @@ class PlantSimulatorNode(Node):
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_cmd"].name, exc)
             return None
-        if not np.all(np.isfinite(thrusts)):
+        if not cv.all_finite(thrusts):
             self._bad_message(TOPICS["rotor_cmd"].name, f"non-finite effort {thrusts.tolist()}")
             return None
         return thrusts
@@ -570,13 +570,13 @@ class PlantSimulatorNode(Node):
         """Apply tick k's health and command over one period; publish tick k+1. ``late``: the
         command is not the one answered for tick k (paced; counted in late_commands)."""
         s = self.stamp(self.tick)
-        if health is not None and not np.array_equal(health, self.plant.health[0]):
+        if health is not None and health.tolist() != self.plant.health[0].tolist():
             self.plant.set_health(health)
             self.get_logger().info(f"rotor health from t = {self.sim_time:.6g} s: {health.tolist()}")
         # Tick k's applied thrusts, published once tick k+1 is out (an observers' topic: it need
         # not delay the next state), or before the run ends.
         thrust_msg = cdr.rotor_bytes(self.plant.applied_thrusts()[0], s)
-        rate = float(np.max(np.abs(self.plant.state[0, 3:6])))
+        rate = max(map(abs, self.plant.state[0, 3:6].tolist()))  # finite: checked after the last step
         if rate > self.scenario.max_body_rate:
             self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("tumbling", f"a body rate of {rate:.4g} rad/s exceeds sim.max_body_rate = "
@@ -596,7 +596,7 @@ class PlantSimulatorNode(Node):
             self._end("invalid_command", f"at t = {self.sim_time:.6g} s: {exc}")
             return
         self.tick += 1
-        if not np.all(np.isfinite(self.plant.state)):
+        if not cv.all_finite(self.plant.state):
             self._pub["rotor_thrust"].publish(thrust_msg)
             self._end("non_finite", f"the plant state became non-finite at t = {self.sim_time:.6g} s")
             return
