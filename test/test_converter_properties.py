@@ -482,3 +482,84 @@ def test_one_garbage_value_is_refused_naming_its_key(cls):
         assert repr(key) in str(caught.value) and cls.NAME in str(caught.value)
 
     check()
+
+
+# --- the fast record decoder (cdr.decode_record) against the general path -----------------------
+
+def _general(data: bytes, cls, finite=None, reader: str = "rclpy"):
+    """What the general path makes of raw bytes: rclpy's deserializer (``reader`` "rclpy") or the
+    nodes' own raw reader before the fast path (cdr.diagnostic_view, "view"), then record_from_message
+    and record_problem; ("error", text) for a ConversionError, ("bad bytes",) when rclpy cannot read them."""
+    from ftquad_msgs_py import cdr
+
+    try:
+        msg = deserialize_message(data, DiagnosticArray) if reader == "rclpy" else cdr.diagnostic_view(data)
+    except cv.ConversionError as exc:
+        return ("error", str(exc))
+    except Exception:  # noqa: BLE001 - rclpy raises its own errors for bytes that are no message
+        return ("bad bytes",)
+    try:
+        record = cv.record_from_message(msg, cls)
+    except cv.ConversionError as exc:
+        return ("error", str(exc))
+    return ("ok", record, cv.record_problem(msg, record, finite))
+
+
+def _fast(data: bytes, cls, finite=None):
+    from ftquad_msgs_py import cdr
+
+    try:
+        record, problem = cdr.decode_record(data, cls, finite)
+    except cv.ConversionError as exc:
+        return ("error", str(exc))
+    return ("ok", record, problem)
+
+
+def _same_outcome(fast, general) -> bool:
+    if general[0] == "bad bytes":  # rclpy refuses the bytes: the fast decoder must refuse them too
+        return fast[0] == "error"
+    if fast[0] != general[0]:
+        return False
+    if fast[0] == "error":
+        return fast[1] == general[1]
+    return fast[2] == general[2] and all(_same_value(getattr(fast[1], f.name), getattr(general[1], f.name))
+                                         for f in dataclasses.fields(type(general[1])))
+
+
+@pytest.mark.parametrize("cls", RECORD_CLASSES, ids=lambda c: c.__name__)
+def test_fast_record_decoder_equals_the_general_path(cls):
+    """Records as this project writes them (cdr.record_bytes) and with a garbage value in one field:
+    cdr.decode_record gives the record and the problem, or the error, that rclpy's deserializer +
+    record_from_message + record_problem give. With a byte changed or the bytes cut short: what the
+    nodes' raw reader gave before (cdr.diagnostic_view, which, unlike rclpy, keeps a string's bytes
+    after a NUL and so names them in its error)."""
+    from ftquad_msgs_py import cdr
+
+    keys = list(_fields(cls))
+    finite = [keys[0]] if keys else None
+
+    @settings(max_examples=60, deadline=None)
+    @given(records(cls), st.data())
+    def check(record, data):
+        raw = cdr.record_bytes(record)
+        fast, general = _fast(raw, cls), _general(raw, cls)
+        assert fast[0] == "ok" and _same_outcome(fast, general), (fast, general)
+        assert cdr.record_from_cdr(raw, cls) is not None  # this project's bytes take the fast path
+        assert _same_outcome(_fast(raw, cls, finite), _general(raw, cls, finite))
+        # one garbage value (serialized by rclpy: the same layout, the general path names the key)
+        msg = cv.record_message(record)
+        i = data.draw(st.integers(0, len(keys) - 1), label="field")
+        msg.status[0].values[i].value = data.draw(garbage(_fields(cls)[keys[i]]), label="garbage")
+        try:
+            bad = serialize_message(msg)
+        except Exception:  # noqa: BLE001 - a value rclpy cannot even serialize (NUL, surrogate)
+            bad = None
+        if bad is not None:
+            assert _same_outcome(_fast(bad, cls), _general(bad, cls))
+        # a byte changed, or the bytes cut short
+        at = data.draw(st.integers(0, len(raw) - 1), label="byte")
+        flipped = raw[:at] + bytes([data.draw(st.integers(0, 255), label="value")]) + raw[at + 1:]
+        for hostile in (flipped, raw[:at]):
+            assert _same_outcome(_fast(hostile, cls), _general(hostile, cls, reader="view")), hostile
+
+    check()

@@ -29,11 +29,20 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .converters import ConversionError, _encode, _rotate, quaternion_from_euler
+from .converters import (
+    ConversionError,
+    _decoders,
+    _encode,
+    _rotate,
+    diagnostic_record,
+    float_problem,
+    quaternion_from_euler,
+    record_from_message,
+)
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
 __all__ = ["odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view", "joint_state_view",
-           "diagnostic_view"]
+           "diagnostic_view", "record_from_cdr", "read_record", "decode_record"]
 
 _NS = 1_000_000_000
 _HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
@@ -284,3 +293,92 @@ def diagnostic_view(data: bytes) -> SimpleNamespace:
     except (struct.error, UnicodeDecodeError) as exc:
         raise ConversionError(f"malformed DiagnosticArray bytes: {exc}") from None
     return SimpleNamespace(header=header, status=statuses)
+
+
+_UNPACK_U32 = struct.Struct("<I").unpack_from
+_UNPACK_STAMP = struct.Struct("<iI").unpack_from
+# After the encapsulation and the stamp: frame_id "" (length 1, NUL), padding, one status.
+_EMPTY_FRAME_ONE_STATUS = b"\x01\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00"
+
+
+def _cdr_bytes_at(data: bytes, off: int) -> tuple[bytes, int]:
+    """The bytes of the CDR string at ``off`` (4-aligned first; NUL dropped) and the offset after it."""
+    off += -(off - 4) % 4
+    (n,) = _UNPACK_U32(data, off)
+    end = off + 4 + n
+    if n == 0 or end > len(data) or data[end - 1] != 0:
+        raise ValueError("malformed string")
+    return data[off + 4:end - 1], end
+
+
+def record_from_cdr(data: bytes, cls):
+    """The ``cls`` record of raw DiagnosticArray bytes laid out exactly as :func:`record_bytes` writes
+    one (little endian, one status named ``cls.NAME``, every field once, in the class's order, sim-time
+    stamp), or None when the bytes deviate in any way; the general path (:func:`diagnostic_view`,
+    ``converters.record_from_message``) then decides, and names what it refuses. Values parse as
+    record_from_message parses them. ~4× faster: a lockstep tick decodes two or three records."""
+    fields = _record_fields(cls)
+    decoders = _decoders(cls)
+    try:
+        if data[:4] != _HEADER_LE or data[12:24] != _EMPTY_FRAME_ONE_STATUS:
+            return None
+        sec, nanosec = _UNPACK_STAMP(data, 4)
+        if sec < 0 or nanosec >= _NS:
+            return None
+        name, off = _cdr_bytes_at(data, 25)  # after the status's level byte
+        if name != cls.NAME.encode():
+            return None
+        for _ in range(2):  # message, hardware_id: not read, but text (UTF-8) as in any DiagnosticStatus
+            text, off = _cdr_bytes_at(data, off)
+            text.decode()
+        off += -(off - 4) % 4
+        (count,) = _UNPACK_U32(data, off)
+        off += 4
+        if count != len(fields):
+            return None
+        kwargs = {}
+        size = len(data)
+        for field_name, key in fields:  # (the hot loop of a tick's decoding: inlined _cdr_bytes_at)
+            off += -off % 4  # the payload starts at 4: aligned to 4 relative to it is aligned to 4
+            end = off + len(key)
+            if data[off:end] != key:
+                return None
+            end += -end % 4
+            (n,) = _UNPACK_U32(data, end)
+            start, off = end + 4, end + 4 + n
+            if n == 0 or off > size or data[off - 1] != 0:
+                return None
+            raw = data[start:off - 1]
+            if b"\0" in raw:
+                return None
+            kwargs[field_name] = decoders[field_name](raw.decode())
+        if off != size:
+            return None
+        return cls(stamp_ns=sec * _NS + nanosec, **kwargs)
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+
+
+def read_record(data, cls):
+    """``converters.record_from_message`` expecting ``cls`` for raw bytes (or a message), by
+    :func:`record_from_cdr` when the bytes are laid out as this project writes them."""
+    if isinstance(data, bytes):
+        record = record_from_cdr(data, cls)
+        if record is not None:
+            return record
+        data = diagnostic_view(data)
+    return record_from_message(data, cls)
+
+
+def decode_record(data, cls, finite=None):
+    """(record, problem) of a ``cls`` record arriving as raw bytes (or as a message): the record of
+    ``converters.diagnostic_record`` with the same checks (``problem`` "" when the record may be
+    acted on; ConversionError for what is no such record), by :func:`record_from_cdr` when the
+    bytes are laid out as this project writes them (every field present once: only the
+    ``finite`` fields are left to check)."""
+    if isinstance(data, bytes):
+        record = record_from_cdr(data, cls)
+        if record is not None:
+            return record, float_problem(record, finite)
+        data = diagnostic_view(data)
+    return diagnostic_record(data, cls, finite)

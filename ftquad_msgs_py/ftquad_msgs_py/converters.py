@@ -50,6 +50,8 @@ __all__ = [
     "record_message",
     "record_from_message",
     "record_problem",
+    "float_problem",
+    "diagnostic_record",
 ]
 
 _NS = 1_000_000_000
@@ -469,10 +471,24 @@ def record_problem(msg: DiagnosticArray, record, finite: Sequence[str] | None = 
             continue  # an older publisher's message: the field keeps its default
         if count != 1:
             return f"key {f.name!r} is {'missing' if count == 0 else 'repeated'}"
-        if finite is not None and f.name not in finite:
+    return float_problem(record, finite)
+
+
+def float_problem(record, finite: Sequence[str] | None = None) -> str:
+    """The part of :func:`record_problem` that looks at values: the ``finite`` fields (default every
+    float field) must be finite numbers ("" if they are)."""
+    for f in dataclasses.fields(record):
+        if f.name == "stamp_ns" or (finite is not None and f.name not in finite):
             continue
         value = getattr(record, f.name)
         values = value if isinstance(value, tuple) else (value,)
         if any(isinstance(v, float) and not math.isfinite(v) for v in values):
             return f"{f.name} is {value!r}"
     return ""
+
+
+def diagnostic_record(msg: DiagnosticArray, cls: type, finite: Sequence[str] | None = None):
+    """(record, problem): :func:`record_from_message` expecting ``cls``, then :func:`record_problem`
+    (raises ConversionError as record_from_message)."""
+    record = record_from_message(msg, cls)
+    return record, record_problem(msg, record, finite)

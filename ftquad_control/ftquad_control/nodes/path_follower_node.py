@@ -228,14 +228,11 @@ class PathFollowerNode(Node):
         """The record of a status message, or None (dropped with a warning) if it is not trusted
         (``finite``: the float fields that must be finite, default all)."""
         topic = TOPICS[{DiagnosisRecord: "diagnosis", FaultStatusRecord: "fault_status"}.get(cls, "sim_status")].name
-        try:
-            if isinstance(msg, bytes):  # a raw subscription's sample (the diagnosis)
-                msg = cdr.diagnostic_view(msg)
-            record = cv.record_from_message(msg, cls)
+        try:  # raw bytes (the diagnosis) or a message
+            record, problem = cdr.decode_record(msg, cls, finite)
         except cv.ConversionError as exc:
             self._ignore(topic, str(exc))
             return None
-        problem = cv.record_problem(msg, record, finite)
         if problem:
             self._ignore(topic, problem)
             return None

@@ -282,8 +282,7 @@ class PlantSimulatorNode(Node):
     def _valid_health(self, msg: bytes) -> tuple[RotorHealthRecord, np.ndarray] | None:
         """The record and health vector (4 values in [0, 1]) of a rotor health message, or None."""
         try:
-            view = cdr.diagnostic_view(msg) if isinstance(msg, bytes) else msg
-            record = cv.record_from_message(view, RotorHealthRecord)
+            record = cdr.read_record(msg, RotorHealthRecord)
             health = np.asarray(record.health, dtype=float)
             if health.shape != (4,) or not np.all((health >= 0) & (health <= 1)):
                 raise cv.ConversionError(f"health: expected 4 values in [0, 1], got {record.health}")
@@ -359,15 +358,13 @@ class PlantSimulatorNode(Node):
         if self.done:
             return
         try:
-            # raw bytes from the subscription (a message object handed in directly is taken too)
-            msg = cdr.diagnostic_view(data) if isinstance(data, bytes) else data
-            record = cv.record_from_message(msg, ControllerStatusRecord)
+            # raw bytes from the subscription (a message object handed in directly is taken too);
+            # λ*, speed and yaw rate are NaN by contract when the projection failed: only what
+            # ends the run must be finite.
+            record, problem = cdr.decode_record(data, ControllerStatusRecord, finite=("transversal_error", "mode"))
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["controller_status"].name, exc)
             return
-        # λ*, speed and yaw rate are NaN by contract when the projection failed: only what
-        # ends the run must be finite.
-        problem = cv.record_problem(msg, record, finite=("transversal_error", "mode"))
         if not problem and self.state == "waiting" and record.holding:
             self._on_follower_starting(record.note)  # a follower still being built: alive, keep waiting
             return
