@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from ftquad_msgs_py import cdr
@@ -44,6 +45,12 @@ def test_rotor_bytes_are_the_converters_message_and_any_joint_state_reads_back()
     assert list(view.effort) == [1.0, 2.0, 3.0, 4.0, 5.0] and view.header.frame_id == "frame"
     with pytest.raises(cv.ConversionError, match="unexpected or repeated"):
         cv.rotors_from_message(view)  # the same checks as on a message
+
+
+def test_clock_bytes_are_the_converters_clock_message():
+    for ns in (0, 1, 999_999_999, 1_000_000_000, 2_000_000, 10**13 + 7):
+        assert cdr.clock_bytes(ns) == serialize_message(cv.clock_message(ns))
+        assert deserialize_message(cdr.clock_bytes(ns), Clock) == cv.clock_message(ns)
 
 
 def test_a_wrong_frame_or_quaternion_is_refused_as_on_the_message():

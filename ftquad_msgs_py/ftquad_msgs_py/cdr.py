@@ -7,8 +7,9 @@ deserializing one on the other side builds them all again (≈ 55 µs). The hot 
 (odometry out of the plant into the follower and the fault manager, rotor commands back, applied
 thrusts out) instead writes and reads the CDR bytes directly:
 
-* :func:`odometry_bytes`, :func:`rotor_bytes`, :func:`record_bytes` (the status records'
-  ``diagnostic_msgs/DiagnosticArray``): the message the converters build, as CDR bytes
+* :func:`odometry_bytes`, :func:`rotor_bytes`, :func:`wrench_bytes`, :func:`clock_bytes`,
+  :func:`record_bytes` (the status records' ``diagnostic_msgs/DiagnosticArray``): the message the
+  converters build, as CDR bytes
   (deserialized, it is that message: tested; padding bytes are zero), published raw
   (``Publisher.publish(bytes)``): the wire format, and every subscriber, are unchanged.
 * :func:`odometry_view`, :func:`joint_state_view`, :func:`diagnostic_view`: read a raw
@@ -16,6 +17,9 @@ thrusts out) instead writes and reads the CDR bytes directly:
   (``msg.header.stamp.sec``, ``msg.pose.pose.orientation.w``, ``msg.effort``,
   ``msg.status[0].values``...), which the converters and the nodes' checks take as they take the
   message itself. Malformed bytes raise ``ConversionError``.
+* :func:`read_record`, :func:`decode_record`: a status record straight from its bytes in one pass
+  (:func:`record_from_cdr`) when they are laid out as :func:`record_bytes` writes them, else through
+  :func:`diagnostic_view` and the converters, which name what they refuse.
 
 Little-endian plain CDR (XCDR1, what rmw_fastrtps writes); big-endian input is read too.
 """
@@ -41,8 +45,8 @@ from .converters import (
 )
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
-__all__ = ["odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view", "joint_state_view",
-           "diagnostic_view", "record_from_cdr", "read_record", "decode_record"]
+__all__ = ["clock_bytes", "odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view",
+           "joint_state_view", "diagnostic_view", "record_from_cdr", "read_record", "decode_record"]
 
 _NS = 1_000_000_000
 _HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
@@ -66,6 +70,12 @@ def _stamp(buf: bytearray, stamp_ns: int, frame_id: str) -> None:
     sec, nanosec = divmod(int(stamp_ns), _NS)
     buf.extend(struct.pack("<iI", sec, nanosec))
     _string(buf, frame_id)
+
+
+def clock_bytes(stamp_ns: int) -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.clock_message` (a ``rosgraph_msgs/Clock``)."""
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    return _HEADER_LE + struct.pack("<iI", sec, nanosec)
 
 
 def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_FRAME,

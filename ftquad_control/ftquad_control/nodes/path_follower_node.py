@@ -96,6 +96,11 @@ STARTUP_HEARTBEAT = 1.0
 STARTUP_GRACE = 2.0
 
 
+#: Lockstep: the order a tick's answer goes out in (and is resent in): the status, which the plant
+#: checks for divergence before it steps; the command, which releases the next tick; the wrench.
+_ANSWER_ORDER = ("controller_status", "rotor_cmd", "wrench_cmd")
+
+
 class PathFollowerNode(Node):
     """The path follower. Raises RosParameterError for invalid parameters."""
 
@@ -350,7 +355,7 @@ class PathFollowerNode(Node):
             self._stale_reported = False
             self.get_logger().info("odometry is back")
         if stamp == self._last_stamp and self._cache is not None:
-            for key, out in zip(("controller_status", "wrench_cmd", "rotor_cmd"), self._cache, strict=True):
+            for key, out in zip(_ANSWER_ORDER, self._cache, strict=True):
                 self._pub[key].publish(out)
             return True
         if stamp < self._last_stamp:
@@ -555,15 +560,18 @@ class PathFollowerNode(Node):
             holding=False,
             note=note,
         )
-        out = (cdr.record_bytes(record), cdr.wrench_bytes(wrench, stamp), command)
-        self._cache = out
+        status = cdr.record_bytes(record)
         if self.paced:
-            self._pub["controller_status"].publish(out[0])
-            self._pub["wrench_cmd"].publish(out[1])
+            self._cache = (status, command, cdr.wrench_bytes(wrench, stamp))
+            self._pub["controller_status"].publish(status)
+            self._pub["wrench_cmd"].publish(self._cache[2])
             return
-        # Lockstep: status first: the plant checks divergence on it; the command releases the next tick.
-        for key, message in zip(("controller_status", "wrench_cmd", "rotor_cmd"), out, strict=True):
-            self._pub[key].publish(message)
+        # Lockstep: the status first (the plant checks divergence on it), then the command, which
+        # releases the next tick; the wrench (observers only) after it, off the tick's critical path.
+        self._pub["controller_status"].publish(status)
+        self._pub["rotor_cmd"].publish(command)
+        self._cache = (status, command, cdr.wrench_bytes(wrench, stamp))
+        self._pub["wrench_cmd"].publish(self._cache[2])
 
     def _catch_up(self, stamp: int) -> None:
         """Paced: integrate the compensator over the part of the interval since the last stepped

@@ -496,7 +496,7 @@ class PlantSimulatorNode(Node):
             measured = self.plant.measure()[0]
             # CDR bytes written directly (ftquad_msgs_py.cdr): the same messages, no Python objects.
             self._tick_msgs = (
-                cv.clock_message(s),
+                cdr.clock_bytes(s),
                 cdr.odometry_bytes(measured, s),
                 cdr.odometry_bytes(self.plant.state[0], s),
             )
