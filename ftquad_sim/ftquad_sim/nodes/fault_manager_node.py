@@ -69,6 +69,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
@@ -91,6 +92,9 @@ from ftquad_sim.diagnosis import ResidualDiagnoser
 from ftquad_sim.engine import resolve_engine
 from ftquad_sim.nodes._inbox import inbox_node, poll
 from ftquad_sim.world import validate
+
+if TYPE_CHECKING:  # numba is imported only with the compiled engine
+    from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser
 
 __all__ = ["FaultManagerNode", "main"]
 
@@ -280,7 +284,7 @@ class FaultManagerNode(Node):
             self.get_logger().warning(f"no odometry for {age:.3g} s (limit {limit:.3g} s): the plant is silent; "
                                       f"diagnosis paused at {self._last_stamp * 1e-9:.6g} s")
 
-    def _make_diagnoser(self) -> ResidualDiagnoser:
+    def _make_diagnoser(self) -> ResidualDiagnoser | CompiledResidualDiagnoser:
         """The residual diagnoser; its compiled twin (same test, same float operations in the same order)
         with ``sim.engine: compiled``, as the headless runner's compiled loop uses, so a lockstep run's
         detections are the headless run's bit for bit (the numpy reference agrees but for a test value
