@@ -253,7 +253,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("sim.max_body_rate", _D, None, "Run ends as tumbling beyond this body rate, rad/s (default 100).",
        0.0, None, "> 0"),
     _p("sim.engine", _S, None, "Engine of the law, plant and diagnoser: compiled (numba kernels, default "
-       "when numba imports) or numpy (the reference code); both give the same commands.", constraints="compiled, numpy"),
+       "when numba imports) or numpy (the reference code); both give the same commands.",
+       constraints="compiled, numpy"),
     _p("sim.lockstep", _B, True, "true: the plant advances when every peer answered the latest tick; "
        "false: paced by sim.real_time_factor."),
     _p("sim.real_time_factor", _D, 1.0, "Paced mode: sim seconds per wall second.", 0.0, 1000.0, "(0, 1000]"),
