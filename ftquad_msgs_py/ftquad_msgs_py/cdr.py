@@ -326,7 +326,8 @@ def record_from_cdr(data: bytes, cls):
     one (little endian, one status named ``cls.NAME``, every field once, in the class's order, sim-time
     stamp), or None when the bytes deviate in any way; the general path (:func:`diagnostic_view`,
     ``converters.record_from_message``) then decides, and names what it refuses. Values parse as
-    record_from_message parses them. ~4× faster: a lockstep tick decodes two or three records."""
+    record_from_message parses them, in about half the time of the general path (a lockstep tick
+    decodes two or three records: a controller status 17 instead of 39 µs here)."""
     fields = _record_fields(cls)
     decoders = _decoders(cls)
     try:
