@@ -78,6 +78,24 @@ def clock_bytes(stamp_ns: int) -> bytes:
     return _HEADER_LE + struct.pack("<iI", sec, nanosec)
 
 
+_STAMP = struct.Struct("<iI")
+#: Odometry after the frames: pose (position, orientation), its 36 zero covariances, twist, 36 zeros.
+_POSE_TWIST = struct.Struct("<7d288x6d288x")
+_AFTER_STAMP: dict[tuple[str, str], bytes] = {}
+
+
+def _after_stamp(key, build) -> bytes:
+    """The bytes of a message between its stamp and its numbers (frames, names, their padding):
+    constant for given frames, built once by ``build(buf)`` after a header and a zero stamp."""
+    part = _AFTER_STAMP.get(key)
+    if part is None:
+        buf = bytearray(_HEADER_LE)
+        buf.extend(_STAMP.pack(0, 0))
+        build(buf)
+        part = _AFTER_STAMP[key] = bytes(buf[4 + _STAMP.size:])
+    return part
+
+
 def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_FRAME,
                    child_frame_id: str = BODY_FRAME) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.odometry_from_state` (same arguments)."""
@@ -85,17 +103,18 @@ def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_
     if x.shape != (12,):
         raise ConversionError(
             f"state: expected the 12-state (φ, θ, ψ, p, q, r, x, y, z, ẋ, ẏ, ż), got shape {x.shape}")
-    q = quaternion_from_euler(x[0], x[1], x[2])
-    v_body = _rotate(x[0], x[1], x[2], x[9], x[10], x[11], transpose=True)
-    buf = bytearray(_HEADER_LE)
-    _stamp(buf, stamp_ns, frame_id)
-    _string(buf, child_frame_id)
-    _pad(buf, 8)
-    buf.extend(struct.pack("<7d", float(x[6]), float(x[7]), float(x[8]), *(float(c) for c in q)))
-    buf.extend(_ZERO_COV)
-    buf.extend(struct.pack("<6d", *(float(v) for v in v_body), float(x[3]), float(x[4]), float(x[5])))
-    buf.extend(_ZERO_COV)
-    return bytes(buf)
+    v = x.tolist()
+    q = quaternion_from_euler(v[0], v[1], v[2])
+    v_body = _rotate(v[0], v[1], v[2], v[9], v[10], v[11], transpose=True)
+
+    def frames(buf: bytearray) -> None:
+        _string(buf, frame_id)
+        _string(buf, child_frame_id)
+        _pad(buf, 8)
+
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _after_stamp(("odom", frame_id, child_frame_id), frames),
+                     _POSE_TWIST.pack(v[6], v[7], v[8], *q, *v_body, v[3], v[4], v[5])))
 
 
 def _four(values: Sequence[float], expected: str) -> np.ndarray:
@@ -106,21 +125,27 @@ def _four(values: Sequence[float], expected: str) -> np.ndarray:
     return v
 
 
+_EFFORT = struct.Struct("<4d")
+
+
 def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
     f = _four(thrusts, "rotor thrusts: expected 4 values (m1..m4)")
-    buf = bytearray(_HEADER_LE)
-    _stamp(buf, stamp_ns, frame_id)
-    _pad(buf, 4)
-    buf.extend(struct.pack("<I", len(ROTOR_NAMES)))
-    for name in ROTOR_NAMES:
-        _string(buf, name)
-    _pad(buf, 4)
-    buf.extend(struct.pack("<II", 0, 0))  # position[], velocity[]: empty
-    buf.extend(struct.pack("<I", 4))
-    _pad(buf, 8)
-    buf.extend(f.astype("<f8").tobytes())
-    return bytes(buf)
+
+    def names(buf: bytearray) -> None:
+        _string(buf, frame_id)
+        _pad(buf, 4)
+        buf.extend(struct.pack("<I", len(ROTOR_NAMES)))
+        for name in ROTOR_NAMES:
+            _string(buf, name)
+        _pad(buf, 4)
+        buf.extend(struct.pack("<II", 0, 0))  # position[], velocity[]: empty
+        buf.extend(struct.pack("<I", 4))
+        _pad(buf, 8)
+
+    sec, nanosec = divmod(int(stamp_ns), _NS)
+    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _after_stamp(("rotors", frame_id), names),
+                     _EFFORT.pack(*f.tolist())))
 
 
 def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:

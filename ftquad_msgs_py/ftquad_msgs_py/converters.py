@@ -157,15 +157,16 @@ def euler_from_quaternion(x: float, y: float, z: float, w: float,
     return phi, theta, psi
 
 
-def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
+def _rotation_rows(phi: float, theta: float, psi: float) -> list[list[float]]:
+    """R = Rz(ψ) Ry(θ) Rx(φ) as rows of Python floats."""
     c1, s1 = math.cos(phi), math.sin(phi)
     c2, s2 = math.cos(theta), math.sin(theta)
     c3, s3 = math.cos(psi), math.sin(psi)
-    return np.array([
+    return [
         [c2 * c3, s1 * s2 * c3 - c1 * s3, c1 * s2 * c3 + s1 * s3],
         [c2 * s3, s1 * s2 * s3 + c1 * c3, c1 * s2 * s3 - s1 * c3],
         [-s2, s1 * c2, c1 * c2],
-    ])
+    ]
 
 
 def _rotate(phi: float, theta: float, psi: float, v0: float, v1: float, v2: float,
@@ -176,7 +177,7 @@ def _rotate(phi: float, theta: float, psi: float, v0: float, v1: float, v2: floa
     (``ftquad_control.compiled.odometry_kernel``) repeats them bit for bit: with the recovery phase the
     headless runner passes each state through the odometry message as the path follower node reads it.
     """
-    r = _rotation(phi, theta, psi).tolist()
+    r = _rotation_rows(phi, theta, psi)
     if transpose:
         r = [[r[0][0], r[1][0], r[2][0]], [r[0][1], r[1][1], r[2][1]], [r[0][2], r[1][2], r[2][2]]]
     v0, v1, v2 = float(v0), float(v1), float(v2)
