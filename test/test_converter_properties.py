@@ -528,7 +528,8 @@ def _same_outcome(fast, general) -> bool:
 
 @pytest.mark.parametrize("cls", RECORD_CLASSES, ids=lambda c: c.__name__)
 def test_fast_record_decoder_equals_the_general_path(cls):
-    """Records as this project writes them (cdr.record_bytes) and with a garbage value in one field:
+    """Records as this project writes them (cdr.record_bytes: rclpy reads them as converters.record_message's
+    message) and with a garbage value in one field:
     cdr.decode_record gives the record and the problem, or the error, that rclpy's deserializer +
     record_from_message + record_problem give. With a byte changed or the bytes cut short: what the
     nodes' raw reader gave before (cdr.diagnostic_view, which, unlike rclpy, keeps a string's bytes
@@ -542,6 +543,7 @@ def test_fast_record_decoder_equals_the_general_path(cls):
     @given(records(cls), st.data())
     def check(record, data):
         raw = cdr.record_bytes(record)
+        assert deserialize_message(raw, DiagnosticArray) == cv.record_message(record)  # that message, on the wire
         fast, general = _fast(raw, cls), _general(raw, cls)
         assert fast[0] == "ok" and _same_outcome(fast, general), (fast, general)
         assert cdr.record_from_cdr(raw, cls) is not None  # this project's bytes take the fast path
