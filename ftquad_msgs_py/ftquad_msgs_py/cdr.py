@@ -161,6 +161,8 @@ def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FR
 _FIELDS: dict[type, tuple[tuple[str, bytes], ...]] = {}
 _PACK_U32 = struct.Struct("<I").pack
 _ZEROS = (b"", b"\0", b"\0\0", b"\0\0\0")
+# A status record after the encapsulation and the stamp: frame_id "" (length 1, NUL), padding, one status.
+_EMPTY_FRAME_ONE_STATUS = b"\x01\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00"
 
 
 def _cdr_string(s: str) -> bytes:
@@ -183,26 +185,23 @@ def _record_fields(cls) -> tuple[tuple[str, bytes], ...]:
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
     buf = bytearray(_HEADER_LE)
-    _stamp(buf, record.stamp_ns, "")
-    _pad(buf, 4)
-    buf.extend(struct.pack("<I", 1))
+    sec, nanosec = divmod(int(record.stamp_ns), _NS)
+    buf += _STAMP.pack(sec, nanosec)
+    buf += _EMPTY_FRAME_ONE_STATUS
     buf.append(record.level())
-    _string(buf, record.NAME)
-    _string(buf, record.summary())
-    _string(buf, hardware_id)
-    fields = _record_fields(type(record))
-    _pad(buf, 4)
-    buf.extend(_PACK_U32(len(fields)))
     # Every string starts 4-aligned (relative to the payload, which starts 4-aligned itself).
-    parts = [bytes(buf)]
-    size = len(buf)
+    for text in (record.NAME, record.summary(), hardware_id):
+        buf += _ZEROS[-len(buf) % 4]
+        buf += _cdr_string(text)
+    fields = _record_fields(type(record))
+    buf += _ZEROS[-len(buf) % 4]
+    buf += _PACK_U32(len(fields))
     for name, key in fields:
-        for piece in (key, _cdr_string(_encode(getattr(record, name)))):
-            pad = _ZEROS[-size % 4]
-            parts.append(pad)
-            parts.append(piece)
-            size += len(pad) + len(piece)
-    return b"".join(parts)
+        buf += _ZEROS[-len(buf) % 4]
+        buf += key
+        buf += _ZEROS[-len(buf) % 4]
+        buf += _cdr_string(_encode(getattr(record, name)))
+    return bytes(buf)
 
 
 class _Reader:
@@ -332,8 +331,6 @@ def diagnostic_view(data: bytes) -> SimpleNamespace:
 
 _UNPACK_U32 = struct.Struct("<I").unpack_from
 _UNPACK_STAMP = struct.Struct("<iI").unpack_from
-# After the encapsulation and the stamp: frame_id "" (length 1, NUL), padding, one status.
-_EMPTY_FRAME_ONE_STATUS = b"\x01\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00"
 
 
 def _cdr_bytes_at(data: bytes, off: int) -> tuple[bytes, int]:
