@@ -61,7 +61,7 @@ class ConversionError(ValueError):
     """A message that does not fit the contract; the message says which field and why."""
 
 
-# --- time ------------------------------------------------------------------------------------
+# --- numbers ---------------------------------------------------------------------------------
 
 def all_finite(values) -> bool:
     """Whether every value of an array or sequence is finite: np.all(np.isfinite(values)) for the
@@ -77,6 +77,8 @@ def finite_or_zero(values) -> list[float]:
     values = values.ravel().tolist() if isinstance(values, np.ndarray) else values
     return [float(v) if math.isfinite(v) else 0.0 for v in values]
 
+
+# --- time ------------------------------------------------------------------------------------
 
 def time_from_ns(ns: int) -> Time:
     """builtin_interfaces/Time from integer nanoseconds (≥ 0)."""
