@@ -47,6 +47,31 @@ def test_rotor_bytes_are_the_converters_message_and_any_joint_state_reads_back()
         cv.rotors_from_message(view)  # the same checks as on a message
 
 
+def test_rotor_command_reads_any_joint_state_as_the_converter_does():
+    """cdr.rotor_command: the bytes rotor_bytes writes (read in one unpack) and any other JointState
+    (rclpy's serialization, another frame, the names in another order) give the stamp and the thrusts
+    that rclpy's deserializer + converters.rotors_from_message give, bit for bit; what breaks the
+    contract raises the converter's error."""
+    for state, ns in _states(100):
+        thrusts = state[:4]
+        for data in (cdr.rotor_bytes(thrusts, ns), cdr.rotor_bytes(thrusts, ns, frame_id="other"),
+                     serialize_message(cv.rotor_message(thrusts, ns))):
+            msg = deserialize_message(data, JointState)
+            stamp, got = cdr.rotor_command(data)
+            assert stamp == cv.ns_from_time(msg.header.stamp) == ns
+            assert got.tobytes() == cv.rotors_from_message(msg).tobytes()
+    shuffled = JointState(name=["m3", "m1", "m4", "m2"], effort=[3.0, 1.0, 4.0, 2.0])
+    shuffled.header.stamp.sec, shuffled.header.stamp.nanosec = 7, 2_000_000
+    assert cdr.rotor_command(serialize_message(shuffled))[0] == 7_002_000_000
+    assert cdr.rotor_command(serialize_message(shuffled))[1].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert cdr.rotor_command(shuffled)[1].tolist() == [1.0, 2.0, 3.0, 4.0]  # a message object too
+    bad = JointState(name=["m1", "m2", "m3"], effort=[1.0, 2.0, 3.0])
+    with pytest.raises(cv.ConversionError, match="missing entries"):
+        cdr.rotor_command(serialize_message(bad))
+    with pytest.raises(cv.ConversionError):
+        cdr.rotor_command(cdr.rotor_bytes(np.ones(4), 0)[:-9])  # cut short
+
+
 def test_clock_bytes_are_the_converters_clock_message():
     for ns in (0, 1, 999_999_999, 1_000_000_000, 2_000_000, 10**13 + 7):
         assert cdr.clock_bytes(ns) == serialize_message(cv.clock_message(ns))

@@ -40,13 +40,16 @@ from .converters import (
     _rotate,
     diagnostic_record,
     float_problem,
+    ns_from_time,
     quaternion_from_euler,
     record_from_message,
+    rotors_from_message,
 )
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
 __all__ = ["clock_bytes", "odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view",
-           "joint_state_view", "diagnostic_view", "record_from_cdr", "read_record", "decode_record"]
+           "joint_state_view", "rotor_command", "diagnostic_view", "record_from_cdr", "read_record",
+           "decode_record"]
 
 _NS = 1_000_000_000
 _HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
@@ -128,9 +131,9 @@ def _four(values: Sequence[float], expected: str) -> np.ndarray:
 _EFFORT = struct.Struct("<4d")
 
 
-def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
-    """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
-    f = _four(thrusts, "rotor thrusts: expected 4 values (m1..m4)")
+def _rotor_prefix(frame_id: str) -> bytes:
+    """A rotor JointState's bytes between its stamp and its efforts (frame, joint names m1..m4, empty
+    positions and velocities, the effort count, their padding)."""
 
     def names(buf: bytearray) -> None:
         _string(buf, frame_id)
@@ -143,9 +146,31 @@ def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FR
         buf.extend(struct.pack("<I", 4))
         _pad(buf, 8)
 
+    return _after_stamp(("rotors", frame_id), names)
+
+
+def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
+    """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
+    f = _four(thrusts, "rotor thrusts: expected 4 values (m1..m4)")
     sec, nanosec = divmod(int(stamp_ns), _NS)
-    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _after_stamp(("rotors", frame_id), names),
-                     _EFFORT.pack(*f.tolist())))
+    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _rotor_prefix(frame_id), _EFFORT.pack(*f.tolist())))
+
+
+def rotor_command(data) -> tuple[int, np.ndarray]:
+    """(stamp ns, thrusts (4,) N in m1..m4 order) of a rotor JointState arriving as raw bytes (or as
+    a message), as ``converters.rotors_from_message`` reads it (by name; ConversionError naming what
+    breaks the contract). The bytes :func:`rotor_bytes` writes for the body frame are read in one
+    unpack (1.3 against 12.5 µs for rclpy's deserialization and the converter); anything else goes
+    through :func:`joint_state_view`."""
+    if isinstance(data, bytes):
+        prefix = _rotor_prefix(BODY_FRAME)
+        start = 4 + _STAMP.size
+        if (len(data) == start + len(prefix) + _EFFORT.size and data[:4] == _HEADER_LE
+                and data[start:start + len(prefix)] == prefix):
+            sec, nanosec = _STAMP.unpack_from(data, 4)
+            return sec * _NS + nanosec, np.array(_EFFORT.unpack_from(data, start + len(prefix)))
+        data = joint_state_view(data)
+    return ns_from_time(data.header.stamp), rotors_from_message(data)
 
 
 def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:

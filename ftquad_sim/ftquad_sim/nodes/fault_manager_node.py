@@ -142,7 +142,7 @@ class FaultManagerNode(Node):
         if not self.lockstep:
             self.create_timer(PACED_BATCH_PERIOD, self._on_paced_batch, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._command_sub = self._inbox.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
-                                                            lambda _: None, TOPICS["rotor_cmd"].live_qos)
+                                                            lambda _: None, TOPICS["rotor_cmd"].live_qos, raw=True)
         self.command_polls = 0  # lockstep: states that came before the previous tick's command
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
@@ -244,8 +244,8 @@ class FaultManagerNode(Node):
 
     def _receive_command(self, msg, process: bool = True) -> None:
         """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
-        try:
-            thrusts = cv.rotors_from_message(msg)
+        try:  # raw bytes (cdr.rotor_command), or a message
+            stamp, thrusts = cdr.rotor_command(msg)
         except cv.ConversionError as exc:
             self.dropped += 1
             self.get_logger().warning(f"ignoring a rotor command: {exc}", throttle_duration_sec=1.0)
@@ -255,7 +255,6 @@ class FaultManagerNode(Node):
             self.get_logger().warning(f"ignoring a rotor command with non-finite effort {thrusts.tolist()}",
                                       throttle_duration_sec=1.0)
             return
-        stamp = cv.ns_from_time(msg.header.stamp)
         if stamp >= self._last_stamp - self.period_ns:
             self._commands[stamp] = thrusts
         if process:

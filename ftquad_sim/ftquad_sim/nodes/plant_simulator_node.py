@@ -124,8 +124,9 @@ class PlantSimulatorNode(Node):
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
                      for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
+        # Raw: the commands are read from their CDR bytes (cdr.rotor_command), no message objects built.
         self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
-                                                     self._on_command, TOPICS["rotor_cmd"].live_qos)
+                                                     self._on_command, TOPICS["rotor_cmd"].live_qos, raw=True)
         # Per-tick inputs that the plant needs only when the tick's command is in wait in an inbox
         # (a node no executor spins) and are read then, in order: no callback, no wake-up of their
         # own (issue 13). The follower's status (published before its command: a divergence ends
@@ -218,17 +219,18 @@ class PlantSimulatorNode(Node):
         self.get_logger().warning(f"ignoring a {what} message that breaks the contract: {exc}",
                                   throttle_duration_sec=1.0)
 
-    def _valid_command(self, msg) -> np.ndarray | None:
-        """The thrusts of a rotor command, N, or None (dropped with a throttled warning)."""
+    def _valid_command(self, msg) -> tuple[int, np.ndarray] | None:
+        """(stamp ns, thrusts N) of a rotor command (raw bytes or a message), or None (dropped with a
+        throttled warning)."""
         try:
-            thrusts = cv.rotors_from_message(msg)
+            stamp, thrusts = cdr.rotor_command(msg)
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_cmd"].name, exc)
             return None
         if not cv.all_finite(thrusts):
             self._bad_message(TOPICS["rotor_cmd"].name, f"non-finite effort {thrusts.tolist()}")
             return None
-        return thrusts
+        return stamp, thrusts
 
     def _on_command(self, msg) -> None:
         self._take_inbox()  # published before the command: a divergence ends the run first
@@ -236,10 +238,10 @@ class PlantSimulatorNode(Node):
             self._take_commands(msg)
             self._pace_steps()  # the tick waiting for this command steps now (if its time has come)
             return
-        thrusts = self._valid_command(msg)
-        if thrusts is None:
+        valid = self._valid_command(msg)
+        if valid is None:
             return
-        stamp = cv.ns_from_time(msg.header.stamp)
+        stamp, thrusts = valid
         # Only tick k's odometry is out: a command can answer nothing else (older ticks are
         # done, later ones not sent yet, an off-grid stamp is no tick at all).
         if self.state != "running" or stamp != self.stamp(self.tick):
@@ -267,10 +269,10 @@ class PlantSimulatorNode(Node):
         and is dropped; one older than the command held is stale and dropped silently."""
         now = self.stamp(self.tick)
         for msg in ([first] if first is not None else []) + take_pending(self._command_sub):
-            thrusts = self._valid_command(msg)
-            if thrusts is None:
+            valid = self._valid_command(msg)
+            if valid is None:
                 continue
-            stamp = cv.ns_from_time(msg.header.stamp)
+            stamp, thrusts = valid
             if stamp > now or stamp % self.period_ns:
                 self._bad_message(TOPICS["rotor_cmd"].name, f"stamp {stamp * 1e-9:.9g} s answers no tick sent "
                                                             f"(current tick t = {self.sim_time:.9g} s)")
