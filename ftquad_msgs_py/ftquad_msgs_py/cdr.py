@@ -53,7 +53,9 @@ __all__ = ["clock_bytes", "odometry_bytes", "rotor_bytes", "wrench_bytes", "reco
 
 _NS = 1_000_000_000
 _HEADER_LE = b"\x00\x01\x00\x00"  # encapsulation: CDR little endian, no options
-_ZERO_COV = bytes(36 * 8)
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time: sec, nanosec
+_U32 = struct.Struct("<I")
+_PACK_U32, _UNPACK_U32 = _U32.pack, _U32.unpack_from
 
 
 def _pad(buf: bytearray, align: int) -> None:
@@ -64,24 +66,27 @@ def _pad(buf: bytearray, align: int) -> None:
 def _string(buf: bytearray, s: str) -> None:
     raw = s.encode()
     _pad(buf, 4)
-    buf.extend(struct.pack("<I", len(raw) + 1))
+    buf.extend(_PACK_U32(len(raw) + 1))
     buf.extend(raw)
     buf.append(0)
 
 
-def _stamp(buf: bytearray, stamp_ns: int, frame_id: str) -> None:
+def _stamp_bytes(stamp_ns: int) -> bytes:
+    """A builtin_interfaces/Time of integer nanoseconds as CDR bytes."""
     sec, nanosec = divmod(int(stamp_ns), _NS)
-    buf.extend(struct.pack("<iI", sec, nanosec))
+    return _STAMP.pack(sec, nanosec)
+
+
+def _stamp(buf: bytearray, stamp_ns: int, frame_id: str) -> None:
+    buf.extend(_stamp_bytes(stamp_ns))
     _string(buf, frame_id)
 
 
 def clock_bytes(stamp_ns: int) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.clock_message` (a ``rosgraph_msgs/Clock``)."""
-    sec, nanosec = divmod(int(stamp_ns), _NS)
-    return _HEADER_LE + struct.pack("<iI", sec, nanosec)
+    return _HEADER_LE + _stamp_bytes(stamp_ns)
 
 
-_STAMP = struct.Struct("<iI")
 #: Odometry after the frames: pose (position, orientation), its 36 zero covariances, twist, 36 zeros.
 _POSE_TWIST = struct.Struct("<7d288x6d288x")
 _AFTER_STAMP: dict[tuple[str, str], bytes] = {}
@@ -93,7 +98,7 @@ def _after_stamp(key, build) -> bytes:
     part = _AFTER_STAMP.get(key)
     if part is None:
         buf = bytearray(_HEADER_LE)
-        buf.extend(_STAMP.pack(0, 0))
+        buf.extend(_stamp_bytes(0))
         build(buf)
         part = _AFTER_STAMP[key] = bytes(buf[4 + _STAMP.size:])
     return part
@@ -115,8 +120,7 @@ def odometry_bytes(state: Sequence[float], stamp_ns: int, frame_id: str = WORLD_
         _string(buf, child_frame_id)
         _pad(buf, 8)
 
-    sec, nanosec = divmod(int(stamp_ns), _NS)
-    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _after_stamp(("odom", frame_id, child_frame_id), frames),
+    return b"".join((_HEADER_LE, _stamp_bytes(stamp_ns), _after_stamp(("odom", frame_id, child_frame_id), frames),
                      _POSE_TWIST.pack(v[6], v[7], v[8], *q, *v_body, v[3], v[4], v[5])))
 
 
@@ -138,12 +142,12 @@ def _rotor_prefix(frame_id: str) -> bytes:
     def names(buf: bytearray) -> None:
         _string(buf, frame_id)
         _pad(buf, 4)
-        buf.extend(struct.pack("<I", len(ROTOR_NAMES)))
+        buf.extend(_PACK_U32(len(ROTOR_NAMES)))
         for name in ROTOR_NAMES:
             _string(buf, name)
         _pad(buf, 4)
         buf.extend(struct.pack("<II", 0, 0))  # position[], velocity[]: empty
-        buf.extend(struct.pack("<I", 4))
+        buf.extend(_PACK_U32(4))
         _pad(buf, 8)
 
     return _after_stamp(("rotors", frame_id), names)
@@ -152,8 +156,7 @@ def _rotor_prefix(frame_id: str) -> bytes:
 def rotor_bytes(thrusts: Sequence[float], stamp_ns: int, frame_id: str = BODY_FRAME) -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.rotor_message` (same arguments)."""
     f = _four(thrusts, "rotor thrusts: expected 4 values (m1..m4)")
-    sec, nanosec = divmod(int(stamp_ns), _NS)
-    return b"".join((_HEADER_LE, _STAMP.pack(sec, nanosec), _rotor_prefix(frame_id), _EFFORT.pack(*f.tolist())))
+    return b"".join((_HEADER_LE, _stamp_bytes(stamp_ns), _rotor_prefix(frame_id), _EFFORT.pack(*f.tolist())))
 
 
 def rotor_command(data) -> tuple[int, np.ndarray]:
@@ -184,7 +187,6 @@ def wrench_bytes(wrench: Sequence[float], stamp_ns: int, frame_id: str = BODY_FR
 
 
 _FIELDS: dict[type, tuple[tuple[str, bytes], ...]] = {}
-_PACK_U32 = struct.Struct("<I").pack
 _ZEROS = (b"", b"\0", b"\0\0", b"\0\0\0")
 # A status record after the encapsulation and the stamp: frame_id "" (length 1, NUL), padding, one status.
 _EMPTY_FRAME_ONE_STATUS = b"\x01\x00\x00\x00\x00\x00\x00\x00\x01\x00\x00\x00"
@@ -210,8 +212,7 @@ def _record_fields(cls) -> tuple[tuple[str, bytes], ...]:
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
     buf = bytearray(_HEADER_LE)
-    sec, nanosec = divmod(int(record.stamp_ns), _NS)
-    buf += _STAMP.pack(sec, nanosec)
+    buf += _stamp_bytes(record.stamp_ns)
     buf += _EMPTY_FRAME_ONE_STATUS
     buf.append(record.level())
     # Every string starts 4-aligned (relative to the payload, which starts 4-aligned itself).
@@ -354,10 +355,6 @@ def diagnostic_view(data: bytes) -> SimpleNamespace:
     return SimpleNamespace(header=header, status=statuses)
 
 
-_UNPACK_U32 = struct.Struct("<I").unpack_from
-_UNPACK_STAMP = struct.Struct("<iI").unpack_from
-
-
 def _cdr_bytes_at(data: bytes, off: int) -> tuple[bytes, int]:
     """The bytes of the CDR string at ``off`` (4-aligned first; NUL dropped) and the offset after it."""
     off += -(off - 4) % 4
@@ -380,7 +377,7 @@ def record_from_cdr(data: bytes, cls):
     try:
         if data[:4] != _HEADER_LE or data[12:24] != _EMPTY_FRAME_ONE_STATUS:
             return None
-        sec, nanosec = _UNPACK_STAMP(data, 4)
+        sec, nanosec = _STAMP.unpack_from(data, 4)
         if sec < 0 or nanosec >= _NS:
             return None
         name, off = _cdr_bytes_at(data, 25)  # after the status's level byte
