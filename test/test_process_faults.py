@@ -40,10 +40,11 @@ def test_a_killed_controller_restarts_in_the_three_rotor_mode_and_the_run_and_th
     state = {"killed": False}
 
     def supervisor(control):
-        # Kill between ticks, when the runner has the command of the newest state: a command the
-        # plant already took but the runner (or the recorder) had not received yet would die with
-        # the SIGKILLed writer (seen once in a fresh-clone CI run: 1 of 751 samples missing).
-        if not state["killed"] and control.sim_time >= KILL_AT and control.command_time == control.sim_time:
+        # Kill between ticks, when the runner has every output (status, command, wrench) of the
+        # newest state: one the follower had sent but the runner (or the recorder) had not received
+        # yet would die with the SIGKILLed writer (seen in fresh-clone CI runs: 1 of 751 commands
+        # missing, then 1 of 751 wrenches once the follower sent its wrench after the command).
+        if not state["killed"] and control.sim_time >= KILL_AT and control.controller_time == control.sim_time:
             state["killed"] = True
             control.send_signal("path_follower", signal.SIGKILL, restart_after=0.5)
 

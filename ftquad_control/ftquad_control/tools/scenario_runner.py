@@ -131,6 +131,7 @@ def _make_collector():
         TOPIC_KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status",
                       "fault_status", "sim_status")
         RAW_KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status")
+        CONTROLLER_KEYS = ("controller_status", "rotor_cmd", "wrench_cmd")  # what the follower writes per tick
 
         def __init__(self):
             super().__init__("ftquad_run", parameter_overrides=[], start_parameter_services=False)
@@ -143,7 +144,8 @@ def _make_collector():
             self.sim_status: SimStatusRecord | None = None
             self.bad: list[str] = []
             self.latest_stamp = -1  # newest ground-truth stamp, ns
-            self.latest_command_stamp = -1  # newest rotor command stamp, ns
+            # per controller stream (status, command, wrench): the newest stamp received, ns
+            self.latest_controller_stamps = {key: -1 for key in self.CONTROLLER_KEYS}
             # raw samples: stamp → bytes (the newest for a stamp; controller status: every one, in order)
             self.raw: dict[str, dict[int, bytes | list[bytes]]] = {key: {} for key in self.RAW_KEYS}
             self._finished = False
@@ -165,25 +167,37 @@ def _make_collector():
 
         def _raw_callback(self, key):
             store = self.raw[key]
-            if key == "controller_status":
-                def callback(data):
-                    store.setdefault(cv.stamp_from_cdr(data), []).append(data)
-            elif key == "ground_truth":
+            if key == "ground_truth":
                 def callback(data):
                     stamp = cv.stamp_from_cdr(data)
                     store[stamp] = data
                     if stamp > self.latest_stamp:
                         self.latest_stamp = stamp
-            elif key == "rotor_cmd":
-                def callback(data):
+                return callback
+            latest = self.latest_controller_stamps
+            if key == "controller_status":
+                def keep(data):
+                    stamp = cv.stamp_from_cdr(data)
+                    store.setdefault(stamp, []).append(data)
+                    return stamp
+            else:
+                def keep(data):
                     stamp = cv.stamp_from_cdr(data)
                     store[stamp] = data
-                    if stamp > self.latest_command_stamp:
-                        self.latest_command_stamp = stamp
-            else:
-                def callback(data):
-                    store[cv.stamp_from_cdr(data)] = data
+                    return stamp
+            if key not in latest:
+                return keep
+
+            def callback(data):
+                stamp = keep(data)
+                if stamp > latest[key]:
+                    latest[key] = stamp
             return callback
+
+        @property
+        def latest_controller_stamp(self) -> int:
+            """The newest stamp up to which every controller stream has a sample here, ns."""
+            return min(self.latest_controller_stamps.values())
 
         def drain(self) -> None:
             """Take every stream sample waiting (raw) into ``raw``."""
@@ -347,10 +361,11 @@ class ProcessControl:
 
     Attributes:
         sim_time: the newest ground-truth stamp received, s (-1e-9 before the first).
-        command_time: the newest rotor-command stamp received, s (-1e-9 before the first). A drill
-            that kills the controller when ``command_time == sim_time`` cannot lose a command the
-            plant took but the runner and the recorder had not yet received (a SIGKILLed writer's
-            undelivered samples die with it).
+        controller_time: the newest stamp for which the runner has received every output of the
+            controller (its status, rotor command and wrench), s (-1e-9 before the first). A drill
+            that kills the controller when ``controller_time == sim_time`` cannot lose an output
+            the plant took (or the follower sent) but the runner and the recorder had not yet
+            received: a SIGKILLed writer's undelivered samples die with it.
         events: what was done, in order ("t = 0.4 s: SIGKILL path_follower (pid 123)", ...).
     """
 
@@ -363,7 +378,7 @@ class ProcessControl:
         self._restart_at: dict[str, float] = {}
         self._excused_until: dict[str, float] = {}
         self.sim_time = -1e-9
-        self.command_time = -1e-9
+        self.controller_time = -1e-9
         self.events: list[str] = []
 
     def process(self, name: str) -> subprocess.Popen:
@@ -556,7 +571,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             if control is not None:
                 collector.drain()
                 control.sim_time = collector.latest_stamp * 1e-9
-                control.command_time = collector.latest_command_stamp * 1e-9
+                control.controller_time = collector.latest_controller_stamp * 1e-9
                 supervisor(control)
                 control.poll()
             st = collector.sim_status
