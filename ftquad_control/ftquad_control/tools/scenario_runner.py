@@ -206,9 +206,12 @@ def _make_collector():
                     store(data)
 
         def has_tick(self, stamp: int) -> bool:
-            """Every per-tick sample the runner needs for this stamp has arrived (raw)."""
+            """Every per-tick stream has its sample for this stamp (raw). A reliable stream delivers
+            in order, so a stream whose datagram was lost holds every later sample back until the
+            writer's next heartbeat repairs it (seconds); waiting for only some streams lost such a
+            tail of wrenches once (324 of 751, after a controller restart)."""
             self.drain()
-            return all(stamp in self.raw[k] for k in ("controller_status", "rotor_thrust", "ground_truth"))
+            return all(stamp in self.raw[k] for k in self.RAW_KEYS)
 
         def destroy_node(self):
             self._streams.destroy_node()
