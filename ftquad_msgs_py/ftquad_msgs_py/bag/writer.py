@@ -10,7 +10,9 @@ MCAPStorage, ``rosbag2_storage/yaml.hpp``, ``qos.cpp``; metadata version 9):
   message encoding ``cdr``, channel metadata ``offered_qos_profiles`` (YAML text) and
   ``topic_type_hash``; messages are the CDR bytes as received;
 - a metadata record ``rosbag2`` with ``serialized_metadata`` (the bag metadata, version 9);
-- chunked, each chunk compressed (zstd by default), with message indexes and a summary.
+- chunked, each chunk compressed (zstd by default), with message indexes and a summary, written by
+  :mod:`ftquad_msgs_py.bag.mcap_writer` (the ``mcap`` package's file byte for byte, at a fraction
+  of its cost per message).
 
 Crash safety. The file grows by whole chunks: a chunk is closed and the file buffer handed to
 the kernel when it reaches ``chunk_size`` bytes and, by :meth:`BagWriter.flush` (the recorder calls
@@ -38,9 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, IndexType
-from mcap.writer import Writer as McapWriter
-
+from .mcap_writer import McapWriter
 from .message_definitions import MessageDefinition, message_definition, normalize_type_name
 
 __all__ = [
@@ -66,7 +66,7 @@ ROS_DISTRO = "jazzy"
 INFINITE_DURATION = {"sec": 9223372036, "nsec": 854775807}
 _INFINITE_NS = 2**63 - 1
 #: Chunk compressions: parameter value -> MCAP writer setting.
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+COMPRESSIONS = {"zstd": "zstd", "lz4": "lz4", "none": ""}  # option → the MCAP chunk's compression field
 # Bytes a message record adds to its data in a chunk: opcode, length, channel id, sequence,
 # two times (1 + 8 + 2 + 4 + 8 + 8).
 _MESSAGE_OVERHEAD = 31
@@ -601,8 +601,7 @@ class BagWriter:
             raise BagWriterError(f"cannot create {self.path / name}: {exc.strerror}") from None
         # Chunks are closed by this class (flush), never by the MCAP writer on its own, so that
         # every closed chunk is followed by a flush of the file buffer.
-        self._mcap = McapWriter(self._stream, chunk_size=2**62, compression=COMPRESSIONS[self.compression],
-                                index_types=IndexType.ALL, enable_crcs=True)
+        self._mcap = McapWriter(self._stream, chunk_size=2**62, compression=COMPRESSIONS[self.compression])
         self._mcap.start(profile="ros2", library=_LIBRARY)
         self._stream.flush()
         self._files.append(_FileStats(path=name))
