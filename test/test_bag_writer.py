@@ -256,6 +256,41 @@ def test_split_by_size_writes_numbered_files_each_a_complete_mcap(tmp_path):
     assert np.array_equal(bag["/ftquad/odom"].log_time, np.arange(1, 401) * TICK_NS)
 
 
+@pytest.mark.parametrize("options", [{"chunk_size": 16 * 1024}, {"chunk_size": 8 * 1024, "max_file_size": 40 * 1024},
+                                     {"max_file_duration_ns": 100 * TICK_NS}])
+def test_batches_write_the_bag_that_one_by_one_writes(tmp_path, options):
+    # serialized once: rclpy leaves padding bytes unset, so two serializations may differ
+    messages = [("/ftquad/path", serialized({"/ftquad/path": path_message()})["/ftquad/path"], 0)]
+    for k in range(1, 251):
+        messages += [(topic, data, k * TICK_NS) for topic, data in serialized(tick_messages(k)).items()]
+    for way in ("one", "many"):
+        # the same directory name: the file names are in the bag's metadata
+        with BagWriter(tmp_path / way / "bag", **options) as bag:
+            for name, (type_name, kind) in FAKE_TOPICS.items():
+                bag.create_topic(name, type_name, [QOS[kind]])
+            if way == "one":
+                for message in messages:
+                    bag.write(*message)
+            else:
+                for i in range(0, len(messages), 37):
+                    bag.write_many(messages[i:i + 37])
+    one, many = (sorted((tmp_path / d / "bag").glob("*.mcap")) for d in ("one", "many"))
+    assert len(one) == (3 if len(options) > 1 or "max_file_duration_ns" in options else 1)
+    assert [f.name for f in one] == [f.name for f in many]
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, many, strict=True))
+    assert metadata_yaml(tmp_path / "one" / "bag")["files"] == metadata_yaml(tmp_path / "many" / "bag")["files"]
+
+
+def test_a_batch_that_fails_says_how_many_it_wrote(tmp_path):
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.create_topic("/a", "std_msgs/msg/String", [QOS["stream"]])
+        data = serialized({"/ftquad/path": path_message()})["/ftquad/path"]
+        with pytest.raises(BagWriterError, match="topic /b was not created") as failure:
+            bag.write_many([("/a", data, 1), ("/a", data, 2), ("/b", data, 3), ("/a", data, 4)])
+        assert failure.value.written == 2
+        assert bag.message_count == 2
+
+
 def test_split_by_duration(tmp_path):
     path = tmp_path / "by_time"
     write_fake_bag(path, ticks=250, max_file_duration_ns=100 * TICK_NS)

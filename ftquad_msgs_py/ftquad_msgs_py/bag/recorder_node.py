@@ -322,6 +322,8 @@ class BagRecorder(Node):
         marks = self._clock_marks
         marks.sort()
         fallback = self.get_clock().now().nanoseconds  # the node's clock, when /clock says nothing
+        messages: list[tuple[str, bytes, int]] = []
+        counts = self.received_by_topic
         for received, _, name, data in batch:
             if not self._sim_time:
                 log_time = received  # the node's clock is the system clock
@@ -329,22 +331,35 @@ class BagRecorder(Node):
                 log_time = _clock_ns(data)
             else:
                 i = bisect.bisect_right(marks, (received, 1 << 63)) - 1
-                log_time = marks[i][1] if i >= 0 else (fallback if not marks and "/clock" not in self._recording
-                                                       else 0)
-            self._write(name, data, log_time)
+                if i >= 0:
+                    log_time = marks[i][1]
+                elif not marks and "/clock" not in self._recording:
+                    log_time = fallback
+                else:
+                    log_time = 0
+                    if not self._warned_time_zero:
+                        self._warned_time_zero = True
+                        self.get_logger().warning(f"{name}: message before the first /clock; logged at time 0")
+            messages.append((name, data, log_time))
+            counts[name] = counts.get(name, 0) + 1
         del marks[:-1]  # the newest /clock stays the reference for the next batch
+        try:
+            self.bag.write_many(messages)
+        except BagWriterError as exc:  # count what was not written, write the rest one by one
+            written = getattr(exc, "written", 0)
+            self.get_logger().error(f"{messages[written][0]}: {exc}", throttle_duration_sec=1.0)
+            for name, _, _ in messages[written:]:
+                counts[name] -= 1
+            self._received += written
+            for name, data, log_time in messages[written + 1:]:
+                self._write(name, data, log_time)
+            return len(batch)
+        self._received += len(messages)
         return len(batch)
 
-    def _write(self, topic: str, data: bytes, now: int | None = None) -> None:
-        if self._closed:
-            return
-        if now is None:
-            now = self.get_clock().now().nanoseconds
-        if now == 0 and not self._warned_time_zero and self._sim_time:
-            self._warned_time_zero = True
-            self.get_logger().warning(f"{topic}: message before the first /clock; logged at time 0")
+    def _write(self, topic: str, data: bytes, log_time: int) -> None:
         try:
-            self.bag.write(topic, data, now)
+            self.bag.write(topic, data, log_time)
         except BagWriterError as exc:
             self.get_logger().error(f"{topic}: {exc}", throttle_duration_sec=1.0)
             return

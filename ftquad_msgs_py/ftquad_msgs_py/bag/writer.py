@@ -503,24 +503,61 @@ class BagWriter:
         t = self._topics.get(topic)
         if t is None:
             raise BagWriterError(f"topic {topic} was not created (create_topic first)")
+        log_time_ns = self._log_time(topic, log_time_ns)
+        publish = log_time_ns if publish_time_ns is None else max(0, int(publish_time_ns))
+        self._add(t, bytes(data), log_time_ns, publish, int(sequence) & 0xFFFFFFFF)
+
+    @_locked
+    def write_many(self, messages: list[tuple[str, bytes, int]]) -> None:
+        """Write messages ``(topic, CDR bytes, log time in ns)`` in order, as :meth:`write` with
+        the publish time equal to the log time, under one lock (the recorder's batches).
+
+        :raises BagWriterError: as :meth:`write`; its ``written`` attribute says how many of the
+            messages were written before the one that failed.
+        """
+        self._check_open()
+        topics = self._topics
+        written = 0
+        try:
+            for topic, data, log_time_ns in messages:
+                t = topics.get(topic)
+                if t is None:
+                    raise BagWriterError(f"topic {topic} was not created (create_topic first)")
+                if log_time_ns.__class__ is not int or log_time_ns < 0:
+                    log_time_ns = self._log_time(topic, log_time_ns)
+                self._add(t, data if data.__class__ is bytes else bytes(data), log_time_ns, log_time_ns, 0)
+                written += 1
+        except BagWriterError as exc:
+            exc.written = written
+            raise
+        except OSError as exc:
+            error = BagWriterError(f"cannot write the bag {self.path}: {_os_reason(self.path, exc)}")
+            error.written = written
+            raise error from None
+
+    @staticmethod
+    def _log_time(topic: str, log_time_ns: int) -> int:
         log_time_ns = int(log_time_ns)
         if log_time_ns < 0:
             _LOG.warning("negative log time %d on %s written as 0", log_time_ns, topic)
             log_time_ns = 0
-        publish = log_time_ns if publish_time_ns is None else max(0, int(publish_time_ns))
+        return log_time_ns
+
+    def _add(self, t: _Topic, data: bytes, log_time_ns: int, publish_ns: int, sequence: int) -> None:
         if self.max_file_duration_ns:
             starts = [t for t in (self._current.start_ns, self._pending_start) if t is not None]
             if starts and log_time_ns - min(starts) >= self.max_file_duration_ns:
                 self._split()
-        self._mcap.add_message(channel_id=t.channel_id, log_time=log_time_ns, data=bytes(data),
-                               publish_time=publish, sequence=int(sequence) & 0xFFFFFFFF)
+        self._mcap.add_message(t.channel_id, log_time_ns, data, publish_ns, sequence)
         t.pending += 1
         self._pending_count += 1
         self._pending_bytes += len(data) + _MESSAGE_OVERHEAD
-        self._pending_start = log_time_ns if self._pending_start is None else min(self._pending_start,
-                                                                                  log_time_ns)
-        self._pending_end = log_time_ns if self._pending_end is None else max(self._pending_end,
-                                                                              log_time_ns)
+        if self._pending_start is None:
+            self._pending_start = self._pending_end = log_time_ns
+        elif log_time_ns < self._pending_start:
+            self._pending_start = log_time_ns
+        elif log_time_ns > self._pending_end:
+            self._pending_end = log_time_ns
         if self._pending_bytes >= self.chunk_size:
             self.flush()
 
