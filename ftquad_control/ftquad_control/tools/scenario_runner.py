@@ -47,6 +47,7 @@ import numpy as np
 from ftquad_msgs_py.bag.writer import BagWriterError
 from ftquad_msgs_py.node_main import freeze_startup_objects, spin_slice
 from ftquad_msgs_py.param_schema import RosParameterError
+from ftquad_msgs_py.topics import TOPICS
 
 from ftquad_control.headless import RunEnd, RunResult, true_distance
 from ftquad_control.scenario import CONFIG_DIR, ScenarioError, effective_params_text, load_params_file, validate
@@ -510,6 +511,10 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 FaultManagerNode(cli_args=_node_args(run_file, True), **lean),
                 PathFollowerNode(cli_args=_node_args(run_file, True), **lean),
             ]
+            if recorder is not None:
+                # The streams are recorded as the nodes publish them, not through DDS (rclpy has no
+                # intra-process delivery: a DDS reader in this process cost a tenth of the speed).
+                recorder.tap(nodes, [spec.name for spec in TOPICS.values() if spec.qos_kind in ("stream", "clock")])
             for node in nodes:
                 executor.add_node(node)
             # The loop's process is this one: no full collection of the startup heap mid-run
@@ -550,7 +555,14 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 raise RunnerError("; ".join(crashed()))
             missing = collector.publishers_matched()
             if record and not missing:
-                missing = collector.recorder_missing()
+                tapped = recorder.tapped_topics if recorder is not None else []
+                missing = [name for name in collector.recorder_missing() if name not in tapped]
+                if recorder is not None and not missing:
+                    # The latched topics' first samples (published as the nodes start) must reach
+                    # the recorder before the run replaces them (the plant's "waiting" status).
+                    recorder.drain()
+                    missing = [spec.name for spec in TOPICS.values() if spec.qos_kind == "latched"
+                               and not recorder.received_by_topic.get(spec.name)]
             if not missing and start_client.service_is_ready():
                 break
             if time.monotonic() > deadline:

@@ -50,7 +50,6 @@ import bisect
 import dataclasses
 import datetime
 import os
-import struct
 import sys
 from dataclasses import dataclass
 from typing import Any
@@ -62,6 +61,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ftquad_msgs_py.bag.publisher_tap import PublisherTap, clock_ns
 from ftquad_msgs_py.bag.writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
 from ftquad_msgs_py.node_main import run_node
 from ftquad_msgs_py.params_yaml import dump_params
@@ -195,6 +195,7 @@ class BagRecorder(Node):
         self.received_by_topic: dict[str, int] = {}
         self._closed = False
         self._warned_time_zero = False
+        self._tap: PublisherTap | None = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(self.config.discovery_period, self.discover, clock=steady)
         self._flush_timer = self.create_timer(min(self.config.flush_period, 0.5) / 2, self._flush, clock=steady)
@@ -269,6 +270,11 @@ class BagRecorder(Node):
         return list(self._recording)
 
     @property
+    def tapped_topics(self) -> list[str]:
+        """Topics recorded from this process's publishers (:meth:`tap`)."""
+        return self._tap.topics if self._tap is not None else []
+
+    @property
     def received(self) -> int:
         """Messages received and written so far."""
         return self._received
@@ -277,7 +283,14 @@ class BagRecorder(Node):
         """Subscribe to every selected topic that has a publisher and is not recorded yet."""
         if self._closed:
             return
+        tapped = self._tap.topics if self._tap is not None else ()
         for name, types in self.get_topic_names_and_types():
+            if name in tapped:
+                if name not in self._skipped and self._tap.foreign_publishers(self, name):
+                    self._skipped.add(name)  # said once
+                    self.get_logger().error(
+                        f"{name} has publishers outside this process; only this process's are recorded (tapped)")
+                continue
             if name in self._recording or name in self._skipped or not select_topic(name, types, self.config):
                 continue
             if len(types) != 1:
@@ -314,21 +327,30 @@ class BagRecorder(Node):
         for name, sub in self._recording.items():
             for data, received in _take_all(sub):
                 if name == "/clock":
-                    self._clock_marks.append((received, _clock_ns(data)))
+                    self._clock_marks.append((received, clock_ns(data)))
                 batch.append((received, len(batch), name, data))
-        if not batch:
+        tapped: list[tuple[str, bytes, int]] = []
+        if self._tap is not None:
+            tapped, marks = self._tap.take()
+            self._clock_marks.extend(marks)
+        if not batch and not tapped:
             return 0
+        counts = self.received_by_topic
+        for name, _, _ in tapped:
+            counts[name] = counts.get(name, 0) + 1
+        if not batch:
+            del self._clock_marks[:-1]
+            return self._write_batch(tapped)
         batch.sort()
         marks = self._clock_marks
         marks.sort()
         fallback = self.get_clock().now().nanoseconds  # the node's clock, when /clock says nothing
         messages: list[tuple[str, bytes, int]] = []
-        counts = self.received_by_topic
         for received, _, name, data in batch:
             if not self._sim_time:
                 log_time = received  # the node's clock is the system clock
             elif name == "/clock":
-                log_time = _clock_ns(data)
+                log_time = clock_ns(data)
             else:
                 i = bisect.bisect_right(marks, (received, 1 << 63)) - 1
                 if i >= 0:
@@ -343,19 +365,50 @@ class BagRecorder(Node):
             messages.append((name, data, log_time))
             counts[name] = counts.get(name, 0) + 1
         del marks[:-1]  # the newest /clock stays the reference for the next batch
+        if tapped:  # one log-time order for both (a stable sort: each is in order already)
+            messages = sorted(tapped + messages, key=_log_time)
+        return self._write_batch(messages)
+
+    def _write_batch(self, messages: list[tuple[str, bytes, int]]) -> int:
+        """Write ``(topic, data, log time)`` messages whose ``received_by_topic`` counts are in."""
         try:
             self.bag.write_many(messages)
         except BagWriterError as exc:  # count what was not written, write the rest one by one
             written = getattr(exc, "written", 0)
             self.get_logger().error(f"{messages[written][0]}: {exc}", throttle_duration_sec=1.0)
             for name, _, _ in messages[written:]:
-                counts[name] -= 1
+                self.received_by_topic[name] -= 1
             self._received += written
             for name, data, log_time in messages[written + 1:]:
                 self._write(name, data, log_time)
-            return len(batch)
+            return len(messages)
         self._received += len(messages)
-        return len(batch)
+        return len(messages)
+
+    def tap(self, nodes: list[Node], topics: list[str]) -> list[str]:
+        """Record ``topics`` from the publishers of ``nodes`` (nodes of this process) as they
+        publish, instead of through DDS subscriptions (see :mod:`ftquad_msgs_py.bag.publisher_tap`):
+        for a process that composes its nodes and this recorder. A tapped topic's samples from
+        any other publisher are not recorded (the recorder says so). Returns the topics tapped."""
+        if self._tap is None:
+            self._tap = PublisherTap(self._sim_time)
+        before = set(self._tap.topics)
+        for name in self._tap.install(nodes, [t for t in topics if select_topic(t, [], self.config)]):
+            if name in before:
+                continue
+            publisher = self._tap.publishers[name][0]
+            if name in self._recording:  # subscribed already: what it holds is written, then it goes
+                self.drain()
+                self._queues.destroy_subscription(self._recording.pop(name))
+            else:
+                try:
+                    self.bag.create_topic(name, _type_name(publisher.msg_type),
+                                          [qos_profile_to_dict(p.qos_profile) for p in self._tap.publishers[name]])
+                except BagWriterError as exc:
+                    self.get_logger().error(f"{name}: {exc}; not recorded")
+                    continue
+            self.get_logger().info(f"recording {name} from this process's publishers (tapped)")
+        return self._tap.topics
 
     def _write(self, topic: str, data: bytes, log_time: int) -> None:
         try:
@@ -374,6 +427,8 @@ class BagRecorder(Node):
         """Stop recording and finalize the bag (idempotent)."""
         if self._closed:
             return
+        if self._tap is not None:
+            self._tap.uninstall()
         self.drain()
         self._closed = True
         for sub in self._recording.values():
@@ -417,12 +472,13 @@ def _take_all(subscription) -> list[tuple[bytes, int]]:
     return taken
 
 
-def _clock_ns(data: bytes) -> int:
-    """The time of a rosgraph_msgs/Clock sample's CDR bytes, ns (0 if unreadable)."""
-    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
-        return 0
-    sec, nanosec = struct.unpack_from("<iI" if data[1] else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
+def _log_time(message: tuple[str, bytes, int]) -> int:
+    return message[2]
+
+
+def _type_name(msg_type) -> str:
+    """``pkg/msg/Type`` of a message class."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 def _number(name: str, value: Any) -> float:
