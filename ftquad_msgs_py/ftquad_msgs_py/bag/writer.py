@@ -16,12 +16,13 @@ MCAPStorage, ``rosbag2_storage/yaml.hpp``, ``qos.cpp``; metadata version 9):
 
 Crash safety. The file grows by whole chunks: a chunk is closed and the file buffer handed to
 the kernel when it reaches ``chunk_size`` bytes and, by :meth:`BagWriter.flush` (the recorder calls
-it every ``flush_period`` seconds), whenever messages are pending. After every such flush
-metadata.yaml is rewritten (atomically, by rename) to describe exactly the messages in the
-closed chunks. A writer killed without :meth:`BagWriter.close` leaves an .mcap without summary
+it every ``flush_period`` seconds), whenever messages are pending. At every flush metadata.yaml
+is rewritten (atomically, by rename) to describe exactly the messages in the closed chunks; a
+chunk closed by size is counted there at the next flush (rosbag2 writes it only at close and
+split). A writer killed without :meth:`BagWriter.close` leaves an .mcap without summary
 and footer whose closed chunks are intact: a sequential reader (``ftquad_msgs_py.bag.reader``,
 ``mcap``'s ``StreamReader``, ``mcap recover``, ``ros2 bag reindex``) reads every message up to the
-last closed chunk, and metadata.yaml gives their count. Data reaches the kernel, not the disk:
+last closed chunk, and metadata.yaml counts those up to the last flush. Data reaches the kernel, not the disk:
 a killed process loses nothing the kernel has; power loss may (set ``fsync=True`` to sync
 every flush).
 
@@ -424,6 +425,7 @@ class BagWriter:
         self._pending_start: int | None = None
         self._pending_end: int | None = None
         self._pending_count = 0
+        self._metadata_stale = False  # chunks closed since metadata.yaml was last written
         self._stream = None
         self._mcap: McapWriter | None = None
         self._closed = False
@@ -559,7 +561,10 @@ class BagWriter:
         elif log_time_ns > self._pending_end:
             self._pending_end = log_time_ns
         if self._pending_bytes >= self.chunk_size:
-            self.flush()
+            # metadata.yaml waits for the next flush (flush_period): rewriting it after every chunk
+            # cost an in-process recording ~8 µs per tick
+            self._close_chunk()
+            self._metadata_stale = True
 
     @_locked
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream",
@@ -578,21 +583,27 @@ class BagWriter:
         """Close the open chunk (if it has messages), hand the bytes to the kernel, and rewrite
         metadata.yaml for what is now in closed chunks. Splits the file if it is over size."""
         self._check_open()
-        if self._pending_count == 0:
+        if self._pending_count == 0 and not self._metadata_stale:
             return
+        if self._pending_count:
+            self._close_chunk()
+        self._last_flush = time.monotonic()
+        self._write_metadata_yaml()
+        self._metadata_stale = False
+
+    def _close_chunk(self) -> None:
         self._mcap.flush()
         if self.fsync:
             os.fsync(self._stream.fileno())
         self._commit_pending()
-        self._last_flush = time.monotonic()
         if self.max_file_size and self._stream.tell() >= self.max_file_size:
             self._split()
-        self._write_metadata_yaml()
 
     @_locked
     def flush_if_older(self, period_s: float) -> bool:
-        """:meth:`flush` if messages are pending and the last flush is ``period_s`` ago."""
-        if self._pending_count and time.monotonic() - self._last_flush >= period_s:
+        """:meth:`flush` if messages are pending (or closed since metadata.yaml was written) and
+        the last flush is ``period_s`` ago."""
+        if (self._pending_count or self._metadata_stale) and time.monotonic() - self._last_flush >= period_s:
             self.flush()
             return True
         return False
