@@ -214,6 +214,31 @@ def test_compiled_plant_matches_plant():
             fast.step(np.full(4, np.nan), 0.001)
 
 
+def test_compiled_plant_of_one_vehicle_matches_plant():
+    """One vehicle's (4,) commands (a ROS plant's every step) take their own path through the step."""
+    from ftquad_sim.compiled_plant import CompiledPlant
+
+    rng = np.random.default_rng(12)
+    rotors = RotorParams(thrust_min=0.0, thrust_max=14.0, time_constant=0.03)
+    x0 = np.zeros(12)
+    x0[3:6] = (0.2, -0.4, 1.0)
+    ref, fast = Plant(VEHICLE, rotors, x0), CompiledPlant(VEHICLE, rotors, x0)
+    for k in range(300):
+        command = rng.uniform(-2.0, 18.0, 4)
+        sent = command.copy()
+        ref.step(command, 0.001)
+        fast.step(command if k % 2 else np.repeat(command, 2)[::2], 0.001)  # and a strided view
+        np.testing.assert_array_equal(command, sent)  # the caller's command is not clipped in place
+    np.testing.assert_allclose(fast.state, ref.state, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(fast.saturated_steps, ref.saturated_steps)
+    for bad in (np.nan, np.inf, -np.inf):
+        command = np.full(4, 3.0)
+        command[2] = bad
+        with pytest.raises(ValueError, match="non-finite"):
+            fast.step(command, 0.001)
+    np.testing.assert_allclose(fast.state, ref.state, rtol=1e-12, atol=1e-12)  # nothing integrated
+
+
 def test_follower_matches_reference_through_a_switch(paths):
     from ftquad_control.follower.path_follower import PathFollower
 

@@ -209,6 +209,22 @@ def _record_fields(cls) -> tuple[tuple[str, bytes], ...]:
     return fields
 
 
+def _value_text(value) -> str:
+    """``converters._encode`` for the exact types a record's per-tick fields hold (a float
+    ``repr``, an int ``str``, a bool ``true``/``false``, a tuple of them), without its chain of
+    isinstance checks; anything else (strings, numpy scalars, None) goes through it."""
+    kind = value.__class__
+    if kind is float:
+        return repr(value)
+    if kind is int:
+        return str(value)
+    if kind is bool:
+        return "true" if value else "false"
+    if kind is tuple:
+        return ",".join(map(_value_text, value))
+    return _encode(value)
+
+
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
     buf = bytearray(_HEADER_LE)
@@ -226,7 +242,10 @@ def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
         buf += _ZEROS[-len(buf) % 4]
         buf += key
         buf += _ZEROS[-len(buf) % 4]
-        buf += _cdr_string(_encode(getattr(record, name)))
+        raw = _value_text(getattr(record, name)).encode()
+        buf += _PACK_U32(len(raw) + 1)
+        buf += raw
+        buf += b"\0"
     return bytes(buf)
 
 

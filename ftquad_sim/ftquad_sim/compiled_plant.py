@@ -158,8 +158,16 @@ class CompiledPlant(Plant):
             np.ascontiguousarray(constants, dtype=float)
 
     def step(self, command: np.ndarray, dt: float) -> None:
-        command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (self.size, 4)))
-        if not np.isfinite(command).all():
+        if command.__class__ is np.ndarray and command.shape == (4,) and command.dtype == np.float64 \
+                and self.size == 1:
+            # one vehicle's four thrusts (a ROS plant's every step): checked in Python floats,
+            # ~3 µs less than broadcasting and np.isfinite on four values
+            command = np.ascontiguousarray(command.reshape(1, 4))
+            finite = all(map(math.isfinite, command[0].tolist()))
+        else:
+            command = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=float), (self.size, 4)))
+            finite = bool(np.isfinite(command).all())
+        if not finite:
             raise ValueError("rotor thrust command: non-finite values are never integrated")
         # New arrays each step, as Plant.step (callers may hold the previous state).
         state = np.array(self.state, dtype=float)

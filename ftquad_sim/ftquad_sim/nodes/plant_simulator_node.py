@@ -285,9 +285,10 @@ class PlantSimulatorNode(Node):
         """The record and health vector (4 values in [0, 1]) of a rotor health message, or None."""
         try:
             record = cdr.read_record(msg, RotorHealthRecord)
-            health = np.asarray(record.health, dtype=float)
-            if health.shape != (4,) or not np.all((health >= 0) & (health <= 1)):
+            # in Python floats: np.all on four values cost more than the rest of the check
+            if len(record.health) != 4 or not all(0.0 <= h <= 1.0 for h in record.health):
                 raise cv.ConversionError(f"health: expected 4 values in [0, 1], got {record.health}")
+            health = np.array(record.health, dtype=float)
         except cv.ConversionError as exc:
             self._bad_message(TOPICS["rotor_health"].name, exc)
             return None
