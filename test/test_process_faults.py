@@ -37,16 +37,27 @@ def _stamps_ns(topic) -> np.ndarray:
 
 def test_a_killed_controller_restarts_in_the_three_rotor_mode_and_the_run_and_the_bag_carry_on(tmp_path):
     bag = tmp_path / "bag"
-    state = {"killed": False}
+    state = {"killed": False, "stopped_at": None}
 
     def supervisor(control):
-        # Kill between ticks, when the runner has every output (status, command, wrench) of the
-        # newest state: one the follower had sent but the runner (or the recorder) had not received
-        # yet would die with the SIGKILLed writer (seen in fresh-clone CI runs: 1 of 751 commands
-        # missing, then 1 of 751 wrenches once the follower sent its wrench after the command).
-        if not state["killed"] and control.sim_time >= KILL_AT and control.controller_time == control.sim_time:
-            state["killed"] = True
-            control.send_signal("path_follower", signal.SIGKILL, restart_after=0.5)
+        # Kill between two ticks: freeze the follower (SIGSTOP), let what it sent arrive, and kill
+        # it only if it stopped with every output (status, command, wrench) of its last tick sent;
+        # else let it go on and try again. A tick half answered by a SIGKILLed writer would lose
+        # its other outputs (seen in fresh-clone CI runs: 1 of 751 commands, then 1 of 751 wrenches
+        # missing, when the kill only waited for the runner to have the newest tick's command).
+        if state["killed"] or control.sim_time < KILL_AT:
+            return
+        follower = control.process("path_follower")
+        if state["stopped_at"] is None:
+            follower.send_signal(signal.SIGSTOP)
+            state["stopped_at"] = time.monotonic()
+        elif time.monotonic() - state["stopped_at"] > 0.2:  # what it sent has arrived by now
+            if control.controller_time == control.controller_newest:
+                state["killed"] = True
+                control.send_signal("path_follower", signal.SIGKILL, restart_after=0.5)
+            else:
+                follower.send_signal(signal.SIGCONT)
+                state["stopped_at"] = None
 
     # A loaded machine takes seconds to start a Python node: the plant waits up to a minute.
     overrides = {"sim.duration": 1.5, "lockstep.timeout": 60.0, **FAULT}

@@ -366,10 +366,12 @@ class ProcessControl:
     Attributes:
         sim_time: the newest ground-truth stamp received, s (-1e-9 before the first).
         controller_time: the newest stamp for which the runner has received every output of the
-            controller (its status, rotor command and wrench), s (-1e-9 before the first). A drill
-            that kills the controller when ``controller_time == sim_time`` cannot lose an output
-            the plant took (or the follower sent) but the runner and the recorder had not yet
-            received: a SIGKILLed writer's undelivered samples die with it.
+            controller (its status, rotor command and wrench), s (-1e-9 before the first).
+        controller_newest: the newest stamp of any of those outputs received, s. While the
+            controller process is stopped (SIGSTOP) and what it sent has arrived,
+            ``controller_time == controller_newest`` says it stopped between two ticks: a SIGKILL
+            then loses no output (a SIGKILLed writer's undelivered samples die with it, and a
+            tick half answered would stay so).
         events: what was done, in order ("t = 0.4 s: SIGKILL path_follower (pid 123)", ...).
     """
 
@@ -383,6 +385,7 @@ class ProcessControl:
         self._excused_until: dict[str, float] = {}
         self.sim_time = -1e-9
         self.controller_time = -1e-9
+        self.controller_newest = -1e-9
         self.events: list[str] = []
 
     def process(self, name: str) -> subprocess.Popen:
@@ -587,6 +590,7 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 collector.drain()
                 control.sim_time = collector.latest_stamp * 1e-9
                 control.controller_time = collector.latest_controller_stamp * 1e-9
+                control.controller_newest = max(collector.latest_controller_stamps.values()) * 1e-9
                 supervisor(control)
                 control.poll()
             st = collector.sim_status
