@@ -106,3 +106,24 @@ def test_stamp_from_cdr_reads_the_header_stamp_of_any_stamped_message():
                 cv.wrench_message([1.0] * 4, ns)):
         assert cv.stamp_from_cdr(serialize_message(msg)) == ns
     assert cv.stamp_from_cdr(b"\x00\x01") == -1
+
+
+def test_a_restamped_message_is_the_one_written_with_that_stamp():
+    import dataclasses
+
+    from ftquad_msgs_py.records import ControllerStatusRecord, RotorHealthRecord
+    from ftquad_sim.nodes.fault_manager_node import _health_bytes
+
+    rng = np.random.default_rng(14)
+    status = ControllerStatusRecord(stamp_ns=0, mode=2, transversal_error=0.25, saturated=(True, False, False, True))
+    for _ in range(200):
+        stamp = int(rng.integers(0, 10**13))
+        state = rng.normal(size=12)
+        thrusts = rng.uniform(0, 14, 4)
+        assert cdr.restamped(cdr.odometry_bytes(state, 0), stamp) == cdr.odometry_bytes(state, stamp)
+        assert cdr.restamped(cdr.rotor_bytes(thrusts, 0), stamp) == cdr.rotor_bytes(thrusts, stamp)
+        assert cdr.restamped(cdr.record_bytes(status), stamp) == \
+            cdr.record_bytes(dataclasses.replace(status, stamp_ns=stamp))
+        # the fault manager's health messages, cached per health value (-0.0 apart from 0.0)
+        health = tuple(float(h) for h in rng.choice([0.0, -0.0, 0.3, 1.0], 4))
+        assert _health_bytes(stamp, health) == cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health))

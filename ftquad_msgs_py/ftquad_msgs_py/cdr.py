@@ -47,7 +47,7 @@ from .converters import (
 )
 from .topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 
-__all__ = ["clock_bytes", "odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "odometry_view",
+__all__ = ["clock_bytes", "odometry_bytes", "rotor_bytes", "wrench_bytes", "record_bytes", "restamped", "odometry_view",
            "joint_state_view", "rotor_command", "diagnostic_view", "record_from_cdr", "read_record",
            "decode_record"]
 
@@ -247,6 +247,13 @@ def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
         buf += raw
         buf += b"\0"
     return bytes(buf)
+
+
+def restamped(data: bytes, stamp_ns: int) -> bytes:
+    """The bytes of a message this module wrote (a header stamp first: odometry, rotors, wrench,
+    records) with another stamp, ns: for a message that repeats except for its stamp, such as a
+    rotor health that holds for a whole run, ~0.4 µs against a record's ~8 µs."""
+    return data[:4] + _stamp_bytes(stamp_ns) + data[12:]
 
 
 class _Reader:

@@ -67,6 +67,7 @@ one warning, diagnosis paused, and one line when odometry is back.
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from typing import TYPE_CHECKING
@@ -542,9 +543,21 @@ class FaultManagerNode(Node):
         self._status_dirty = False
 
 
+# health (its four doubles' bytes: -0.0 is not 0.0 in the message) → its message's bytes at any
+# stamp: a health holds for runs of ticks
+_HEALTH_BYTES: dict[bytes, bytes] = {}
+_FOUR_DOUBLES = struct.Struct("<4d")
+
+
 def _health_bytes(stamp: int, health: tuple) -> bytes:
     """/ftquad/rotor_health's message for the tick stamped ``stamp`` (ns), as CDR bytes."""
-    return cdr.record_bytes(RotorHealthRecord(stamp_ns=stamp, health=health))
+    key = _FOUR_DOUBLES.pack(*health)
+    data = _HEALTH_BYTES.get(key)
+    if data is None:
+        if len(_HEALTH_BYTES) >= 64:  # a health that varies (a fault ramp) is not kept forever
+            _HEALTH_BYTES.clear()
+        data = _HEALTH_BYTES[key] = cdr.record_bytes(RotorHealthRecord(stamp_ns=0, health=health))
+    return cdr.restamped(data, stamp)
 
 
 def main(args: list[str] | None = None) -> int:
