@@ -565,3 +565,37 @@ def test_fast_record_decoder_equals_the_general_path(cls):
             assert _same_outcome(_fast(hostile, cls), _general(hostile, cls, reader="view")), hostile
 
     check()
+
+
+@pytest.mark.parametrize("cls", RECORD_CLASSES, ids=lambda c: c.__name__)
+def test_a_repeated_record_decodes_as_a_fresh_one(cls):
+    """decode_record and read_record keep the last record of a class and take a message that
+    repeats it but for the stamp from it: the result must be the fresh decoding's (record_from_cdr
+    + float_problem), for any stamp, finite fields and interleaving with other records."""
+    from ftquad_msgs_py import cdr
+
+    keys = list(_fields(cls))
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(records(cls), min_size=1, max_size=3), st.data())
+    def check(values, data):
+        for _ in range(6):
+            record = data.draw(st.sampled_from(values), label="record")
+            stamp = data.draw(st.integers(0, 2**31 * 10**9 - 1), label="stamp")
+            raw = cdr.restamped(cdr.record_bytes(record), stamp)
+            finite = data.draw(st.sampled_from([None, tuple(keys[:1]), tuple(keys[-1:])]), label="finite")
+            fresh = cdr.record_from_cdr(raw, cls)
+            assert fresh is not None and fresh.stamp_ns == stamp
+            got, problem = cdr.decode_record(raw, cls, finite)
+            assert problem == cv.float_problem(fresh, finite)
+            for decoded in (got, cdr.read_record(raw, cls)):
+                assert type(decoded) is cls and decoded.stamp_ns == stamp
+                assert all(_same_value(getattr(decoded, f.name), getattr(fresh, f.name))
+                           for f in dataclasses.fields(cls))
+        # a stamp that is no sim time is not taken from the cache
+        bad = bytearray(cdr.record_bytes(values[-1]))
+        bad[4:8] = (-1).to_bytes(4, "little", signed=True)
+        assert cdr.record_from_cdr(bytes(bad), cls) is None
+        with pytest.raises(cv.ConversionError):
+            cdr.decode_record(bytes(bad), cls)
+    check()

@@ -440,11 +440,41 @@ def record_from_cdr(data: bytes, cls):
         return None
 
 
+# cls → (the bytes after the stamp, the record, finite, its float problem) of the last record
+# decoded by the fast path: most ticks repeat the last tick's health and diagnosis, stamp apart
+_LAST_RECORD: dict[type, tuple] = {}
+
+
+def _repeated_record(data: bytes, cls):
+    """The last fast-path ``cls`` record with this message's stamp, if the message repeats it
+    (every byte after the stamp equal, a valid sim-time stamp), else None; and that entry."""
+    last = _LAST_RECORD.get(cls)
+    if last is None or data[12:] != last[0] or data[:4] != _HEADER_LE:
+        return None, None
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    if sec < 0 or nanosec >= _NS:
+        return None, None
+    record = object.__new__(cls)  # the frozen record's fields, its stamp replaced
+    record.__dict__.update(last[1].__dict__)
+    record.__dict__["stamp_ns"] = sec * _NS + nanosec
+    return record, last
+
+
+def _fast_record(data: bytes, cls):
+    """record_from_cdr, through the repeat cache."""
+    record, _ = _repeated_record(data, cls)
+    if record is None:
+        record = record_from_cdr(data, cls)
+        if record is not None:
+            _LAST_RECORD[cls] = (data[12:], record, None, None)
+    return record
+
+
 def read_record(data, cls):
     """``converters.record_from_message`` expecting ``cls`` for raw bytes (or a message), by
     :func:`record_from_cdr` when the bytes are laid out as this project writes them."""
     if isinstance(data, bytes):
-        record = record_from_cdr(data, cls)
+        record = _fast_record(data, cls)
         if record is not None:
             return record
         data = diagnostic_view(data)
@@ -458,8 +488,14 @@ def decode_record(data, cls, finite=None):
     bytes are laid out as this project writes them (every field present once: only the
     ``finite`` fields are left to check)."""
     if isinstance(data, bytes):
-        record = record_from_cdr(data, cls)
+        record, last = _repeated_record(data, cls)
+        if record is not None and last[2] == finite and last[3] is not None:
+            return record, last[3]
+        if record is None:
+            record = record_from_cdr(data, cls)
         if record is not None:
-            return record, float_problem(record, finite)
+            problem = float_problem(record, finite)
+            _LAST_RECORD[cls] = (data[12:], record, finite, problem)
+            return record, problem
         data = diagnostic_view(data)
     return diagnostic_record(data, cls, finite)
