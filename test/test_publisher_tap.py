@@ -11,6 +11,7 @@ import importlib.util
 from pathlib import Path
 
 import pytest
+import yaml
 from ftquad_control.scenario import CONFIG_DIR
 from ftquad_control.tools.scenario_runner import run_scenario
 from ftquad_msgs_py.bag.publisher_tap import PublisherTap, clock_ns
@@ -52,6 +53,12 @@ def test_a_tapped_in_process_bag_equals_the_dds_recorded_bag(tmp_path, monkeypat
         if spec.qos_kind == "latched":
             assert [t for t, _ in tapped[spec.name]] == [t for t, _ in dds[spec.name]], spec.name
     assert len(tapped["/ftquad/sim_status"]) == 3
+    # and the bags describe their topics alike: types, hashes, the QoS the graph says is offered
+    # (what rosbag2 records), message counts
+    def topics(bag: Path) -> dict:
+        meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert topics(tmp_path / "tapped") == topics(tmp_path / "dds")
 
 
 class _Publisher:

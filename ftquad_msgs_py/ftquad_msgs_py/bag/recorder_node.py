@@ -289,7 +289,7 @@ class BagRecorder(Node):
                 if name not in self._skipped and self._tap.foreign_publishers(self, name):
                     self._skipped.add(name)  # said once
                     self.get_logger().error(
-                        f"{name} has publishers outside this process; only this process's are recorded (tapped)")
+                        f"{name} has publishers the in-process tap does not cover; their samples are not recorded")
                 continue
             if name in self._recording or name in self._skipped or not select_topic(name, types, self.config):
                 continue
@@ -401,9 +401,13 @@ class BagRecorder(Node):
                 self.drain()
                 self._queues.destroy_subscription(self._recording.pop(name))
             else:
+                # What the graph says they offer, as for a subscribed topic (rosbag2 records that);
+                # the publishers' own profiles if the graph does not list them yet.
+                offers = [i.qos_profile for i in self.get_publishers_info_by_topic(name)] or \
+                    [p.qos_profile for p in self._tap.publishers[name]]
                 try:
                     self.bag.create_topic(name, _type_name(publisher.msg_type),
-                                          [qos_profile_to_dict(p.qos_profile) for p in self._tap.publishers[name]])
+                                          [qos_profile_to_dict(q) for q in offers])
                 except BagWriterError as exc:
                     self.get_logger().error(f"{name}: {exc}; not recorded")
                     continue
