@@ -146,3 +146,21 @@ def test_sigkill_leaves_every_flushed_chunk_readable(tmp_path, publisher):
         assert got == publisher.sent[topic][: len(got)]
     assert np.array_equal(bag["/ftquad/odom"]["header.stamp.nanosec"],
                           np.arange(1, bag["/ftquad/odom"].count + 1) * TICK_NS)
+
+
+def test_a_renamed_recorder_and_its_queues_node_have_names_of_their_own(tmp_path, publisher):
+    """``ros2 launch ... name=`` / ``-r __node:=`` renames the recorder; its subscriptions' node
+    keeps a name of its own (the remap applied to it gave two nodes one name)."""
+    out = tmp_path / "renamed"
+    proc = start_recorder(out, "-r", "__node:=my_recorder")
+    try:
+        wait_for(lambda: recorded_topics(out) == set(TOPICS) and matched(publisher), 20, proc)
+        names = publisher.node.get_node_names()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert sorted(n for n in names if "recorder" in n) == ["my_recorder", "my_recorder_queues"]
+    assert "share an exact name" not in err and "already registered" not in err

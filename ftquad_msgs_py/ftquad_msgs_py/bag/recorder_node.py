@@ -185,8 +185,10 @@ class BagRecorder(Node):
         )
         self._attach_parameters(overrides)
         # The subscriptions' node: never spun, its queues are drained in batches (drain()).
-        self._queues = Node(f"{node_name}_queues", namespace=self.get_namespace(), context=self.context,
-                            parameter_overrides=[], start_parameter_services=False)
+        # Named after this node as remapped (``ros2 launch ... name=``, ``-r __node:=``); the
+        # process's global arguments are not its own: ``__node:=`` would give it this node's name.
+        self._queues = Node(f"{self.get_name()}_queues", namespace=self.get_namespace(), context=self.context,
+                            parameter_overrides=[], start_parameter_services=False, use_global_arguments=False)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._clock_marks: list[tuple[int, int]] = []  # (received_timestamp, sim time) of /clock, ns
         self._recording: dict[str, Any] = {}
