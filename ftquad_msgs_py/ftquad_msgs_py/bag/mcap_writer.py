@@ -93,7 +93,8 @@ class McapWriter:
         self._chunk_indexes: list[bytes] = []
         self._attachment_indexes: list[bytes] = []
         self._metadata_indexes: list[bytes] = []
-        self._channel_counts: dict[int, int] = {}  # in order of first message
+        # the closed chunks' messages: per channel (in order of first message), in all, their times
+        self._channel_counts: dict[int, int] = {}
         self._message_count = 0
         self._start_time = self._end_time = 0
         self._finished = False
@@ -132,13 +133,6 @@ class McapWriter:
                     sequence: int = 0) -> None:
         """Append one message (``data``: its encoded bytes) to the open chunk. Times in ns."""
         chunk = self._chunk
-        if self._message_count:
-            if log_time < self._start_time:
-                self._start_time = log_time
-            if log_time > self._end_time:
-                self._end_time = log_time
-        else:
-            self._start_time = self._end_time = log_time
         if self._chunk_messages:
             if log_time < self._chunk_start:
                 self._chunk_start = log_time
@@ -155,9 +149,6 @@ class McapWriter:
                                     log_time, publish_time)
         chunk += data
         self._chunk_messages += 1
-        self._message_count += 1
-        counts = self._channel_counts
-        counts[channel_id] = counts.get(channel_id, 0) + 1
         if len(chunk) > self._chunk_size:
             self.close_chunk()
 
@@ -200,11 +191,20 @@ class McapWriter:
         index_start = self._offset
         offsets = bytearray()
         indexes = bytearray()
+        counts = self._channel_counts
         for channel_id, entries in self._chunk_index.items():
             offsets += _U16.pack(channel_id) + _U64.pack(index_start + len(indexes))
             indexes += _record(_MESSAGE_INDEX, _U16.pack(channel_id) + _U32.pack(8 * len(entries))
                                + struct.pack(f"<{len(entries)}Q", *entries))
+            counts[channel_id] = counts.get(channel_id, 0) + len(entries) // 2
         self._write(indexes)
+        # The file's statistics from its chunks' (every message is in one), not per message.
+        if self._message_count:
+            self._start_time = min(self._start_time, self._chunk_start)
+            self._end_time = max(self._end_time, self._chunk_end)
+        else:
+            self._start_time, self._end_time = self._chunk_start, self._chunk_end
+        self._message_count += self._chunk_messages
         self._chunk_indexes.append(_record(
             _CHUNK_INDEX, _U64.pack(self._chunk_start) + _U64.pack(self._chunk_end) + _U64.pack(chunk_start)
             + _U64.pack(len(chunk)) + _U32.pack(len(offsets)) + offsets + _U64.pack(len(indexes))
