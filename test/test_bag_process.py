@@ -3,6 +3,7 @@ finalizes the bag; SIGKILL leaves every chunk flushed before the kill readable."
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -25,11 +26,24 @@ TOPICS = ["/clock", "/ftquad/odom", "/ftquad/rotor_thrust", "/ftquad/wrench_cmd"
           "/ftquad/path"]
 
 
-def start_recorder(out: Path, *extra: str) -> subprocess.Popen:
+@contextlib.contextmanager
+def recorder_process(out: Path, *extra: str):
+    """A recorder process writing to ``out``, killed on the way out if still running."""
     cmd = [sys.executable, "-m", "ftquad_msgs_py.bag.recorder_node", "--ros-args",
            "-p", f"output:={out}", "-p", "discovery_period:=0.05", "-p", "flush_period:=0.1",
            "-p", "chunk_size:=4096", *extra]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def stop(proc: subprocess.Popen, sig: int = signal.SIGINT) -> str:
+    """Send ``sig`` and wait for the exit; the process's stderr."""
+    proc.send_signal(sig)
+    return proc.communicate(timeout=20)[1]
 
 
 def metadata(out: Path) -> dict | None:
@@ -81,17 +95,12 @@ CONFIG = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 
 def test_sigint_finalizes_the_bag(tmp_path, publisher):
     out = tmp_path / "sigint"
-    proc = start_recorder(out, "--params-file", str(CONFIG), "-p", f"params_files:=['{CONFIG}']",
-                          "-p", "custom_data:=['run=sigint', 'note=a b']")
-    try:
+    with recorder_process(out, "--params-file", str(CONFIG), "-p", f"params_files:=['{CONFIG}']",
+                          "-p", "custom_data:=['run=sigint', 'note=a b']") as proc:
         wait_for(lambda: recorded_topics(out) == set(TOPICS) and matched(publisher), 20, proc)
         run_ticks(publisher, 1, 200)
         wait_for(lambda: (metadata(out) or {}).get("message_count", 0) >= 5 * 200, 10, proc)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        err = stop(proc)
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     meta = metadata(out)
@@ -120,17 +129,12 @@ def test_sigint_finalizes_the_bag(tmp_path, publisher):
 
 def test_sigkill_leaves_every_flushed_chunk_readable(tmp_path, publisher):
     out = tmp_path / "sigkill"
-    proc = start_recorder(out)
-    try:
+    with recorder_process(out) as proc:
         wait_for(lambda: recorded_topics(out) == set(TOPICS) and matched(publisher), 20, proc)
         run_ticks(publisher, 1, 300)
         wait_for(lambda: (metadata(out) or {}).get("message_count", 0) >= 5 * 300, 10, proc)
         run_ticks(publisher, 301, 320, pause=0.0)  # some of these are still in the open chunk
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        stop(proc, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     meta = metadata(out)  # as rewritten after the last flushed chunk
     bag = load_bag(out)
@@ -152,15 +156,10 @@ def test_a_renamed_recorder_and_its_queues_node_have_names_of_their_own(tmp_path
     """``ros2 launch ... name=`` / ``-r __node:=`` renames the recorder; its subscriptions' node
     keeps a name of its own (the remap applied to it gave two nodes one name)."""
     out = tmp_path / "renamed"
-    proc = start_recorder(out, "-r", "__node:=my_recorder")
-    try:
+    with recorder_process(out, "-r", "__node:=my_recorder") as proc:
         wait_for(lambda: recorded_topics(out) == set(TOPICS) and matched(publisher), 20, proc)
         names = publisher.node.get_node_names()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+        err = stop(proc)
     assert proc.returncode == 0, err
     assert sorted(n for n in names if "recorder" in n) == ["my_recorder", "my_recorder_queues"]
     assert "share an exact name" not in err and "already registered" not in err
