@@ -72,6 +72,39 @@ def test_recorded_counts_bytes_and_sim_log_times(recorded):
     assert qos["/ftquad/odom"]["durability"] == "transient_local" and qos["/ftquad/odom"]["reliability"] == "reliable"
 
 
+def test_recorder_clock_follows_the_recorded_clock_and_listeners_get_what_is_written(tmp_path):
+    """In sim time the recorder sets its node's clock from the /clock samples it records, instead
+    of rclpy's own typed /clock subscription (a wake-up of its process per tick): the graph shows
+    /clock read by the queues node only. A listener (``listen``) gets every sample of its topic,
+    the bytes that are written, in order."""
+    ticks = 20
+    out = tmp_path / "run"
+    with ros_context() as ctx:
+        pub = Node("fake_run", context=ctx)
+        run = FakeRun(pub)
+        recorder = BagRecorder(RecorderConfig(output=str(out), discovery_period=0.05), context=ctx)
+        heard: list[bytes] = []
+        recorder.listen("/ftquad/odom", heard.append)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(pub)
+        executor.add_node(recorder)
+        assert spin_until(executor, lambda: set(recorder.recorded_topics) == set(FAKE_TOPICS))
+        assert recorder.get_parameter("use_sim_time").value is True
+        readers = sorted(i.node_name for i in pub.get_subscriptions_info_by_topic("/clock"))
+        assert readers == ["bag_recorder_queues"]
+        for k in range(1, ticks + 1):
+            run.publish_tick(k)
+            assert spin_until(executor, lambda k=k: recorder.received_by_topic.get("/ftquad/odom", 0) == k, 5, 0.0)
+            recorder.drain()
+            assert recorder.get_clock().now().nanoseconds == k * TICK_NS
+        recorder.destroy_node()
+        pub.destroy_node()
+    from ftquad_msgs_py.bag.reader import BagReader
+
+    assert heard == list(BagReader(out).raw_by_topic()["/ftquad/odom"]["data"])
+    assert len(heard) == ticks
+
+
 class Sink:
     """Subscribes to the fake run's topics, raw, with arrival times."""
 

@@ -11,7 +11,6 @@ import json
 import _ros_support as rs
 import numpy as np
 import pytest
-import yaml
 from ftquad_control.headless import simulate
 from ftquad_control.scenario import CONFIG_DIR, load_params_file, validate
 from ftquad_control.tools.metrics import METRIC_KEYS
@@ -146,16 +145,44 @@ def test_params_files_validate_for_the_runner():
 
 
 @pytest.mark.skipif(importlib.util.find_spec("ftquad_msgs_py.bag.recorder_node") is None, reason="no MCAP recorder")
-def test_the_runner_records_every_tick_of_the_run(tmp_path):
+@pytest.mark.parametrize("in_process", [True, False], ids=["in_process", "processes"])
+def test_the_runner_records_every_tick_of_the_run(tmp_path, in_process):
+    """In either mode the recorder is a node of the runner's process; the runner's collector takes
+    its streams from it. The bag holds every tick, the plant's latched "waiting" status from
+    before the start, and the ground truth the runner's result was built from."""
     bag = tmp_path / "bag"
-    run = run_scenario(str(CONFIG_DIR / "paper.yaml"), {"sim.duration": 0.1}, in_process=True, record=str(bag))
+    run = run_scenario(str(CONFIG_DIR / "paper.yaml"), {"sim.duration": 0.1}, in_process=in_process, record=str(bag))
     assert run.ok, run.problems
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    from ftquad_msgs_py.bag.publisher_tap import clock_ns
+    from ftquad_msgs_py.bag.reader import BagReader
+    from ftquad_msgs_py.records import SimStatusRecord
+    from rclpy.serialization import deserialize_message
+
+    from ftquad_msgs_py import converters as cv
+
+    raw = BagReader(bag).raw_by_topic()
+    first = deserialize_message(raw[TOPICS["sim_status"].name]["data"][0], TOPICS["sim_status"].msg_type)
+    assert cv.record_from_message(first, SimStatusRecord).state == "waiting"
     ticks = len(run.result.time)
+    period = round(run.result.time[1] * 1e9)
+
+    def stamps(key):
+        stamp = clock_ns if key == "clock" else cv.stamp_from_cdr
+        return [stamp(data) for data in raw[TOPICS[key].name]["data"]]
+
+    # Every tick (across processes the plant may send a tick again that its peers had not
+    # answered yet, as they were still matching: then it is in the bag twice).
     for key in ("clock", "odom", "ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd"):
-        assert counts[TOPICS[key].name] == ticks, key
+        assert sorted(set(stamps(key))) == [k * period for k in range(ticks)], key
+        if in_process:
+            assert len(stamps(key)) == ticks, key
     # and the fault manager's for every tick and the one after the last (the last state sets it)
     for key in ("rotor_health", "diagnosis"):
-        assert counts[TOPICS[key].name] == ticks + 1, key
+        assert sorted(set(stamps(key))) == [k * period for k in range(ticks + 1)], key
+    truth = {}
+    for data in raw[TOPICS["ground_truth"].name]["data"]:
+        msg = deserialize_message(data, TOPICS["ground_truth"].msg_type)
+        truth[cv.stamp_from_cdr(data)] = cv.state_from_odometry(msg)
+    assert np.array_equal(np.array([truth[k * period] for k in range(ticks)])[:, 6:], run.result.state[:, 0, 6:])
+    counts = {t: len(raw[t]["data"]) for t in raw}
     assert counts[TOPICS["path"].name] == 1 and counts[TOPICS["fault_status"].name] >= 1

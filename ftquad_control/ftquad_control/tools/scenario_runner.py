@@ -13,8 +13,9 @@ matched — so no sample is lost — waits for ``/ftquad/sim_status`` to say the
 the metrics table of the headless runner (``ftquad_control.tools.metrics``), writes the same keys as
 ``ftquad_headless --json`` (plus ``ros_*`` keys) and exits 0 only if the run completed.
 
-``--record DIR`` also records the run to an MCAP bag with ``ftquad_msgs_py.bag.recorder_node``
-(started first; the plant starts once it is subscribed to every ftquad topic).
+``--record DIR`` also records the run to an MCAP bag with ``ftquad_msgs_py.bag.recorder_node``'s
+``BagRecorder``, a node of the runner's own process (started first; the plant starts once it is
+subscribed to every ftquad topic and holds the latched topics' first samples).
 ``--compare-headless`` runs ``ftquad_control.headless.simulate`` on the same scenario and reports
 the largest position difference and the headless diagnoser's detection time (and fails above 1e-9 m,
 or on another detection, in lockstep: the headless loop runs the fault manager's diagnoser and
@@ -160,6 +161,9 @@ def _make_collector():
                 spec = TOPICS[key]
                 sub = self._streams.create_subscription(spec.msg_type, spec.name, lambda _: None, spec.qos, raw=True)
                 self._drains.append((sub, self._raw_callback(key)))
+            self._source = None  # a recorder that hands the streams over (take_streams_from)
+            self._tap = None  # or this process's publishers (tap_streams)
+            self._tapped_stores: dict[str, Callable[[bytes], None]] = {}
             self.create_timer(DRAIN_PERIOD, self.drain, clock=Clock(clock_type=ClockType.STEADY_TIME))
             for key, handler in (("fault_status", self._on_fault), ("sim_status", self._on_sim)):
                 spec = TOPICS[key]
@@ -195,6 +199,41 @@ def _make_collector():
                     latest[key] = stamp
             return callback
 
+        def take_streams_from(self, recorder) -> None:
+            """Take the per-tick streams from ``recorder`` (a BagRecorder of this process, which
+            takes them anyway) instead of this node's own DDS readers: one reader per stream in
+            this process, not two (each one more delivery from every publisher, every tick)."""
+            for (sub, _), key in zip(self._drains, self.RAW_KEYS, strict=True):
+                self._streams.destroy_subscription(sub)
+                recorder.listen(TOPICS[key].name, self._raw_callback(key))
+            self._drains = []
+            self._source = recorder
+
+        def tap_streams(self, nodes) -> None:
+            """Take the per-tick streams from the publishers of ``nodes`` (nodes of this process) as
+            they publish (:class:`ftquad_msgs_py.bag.publisher_tap.PublisherTap`) instead of through
+            this node's DDS readers: rclpy has no intra-process delivery, so a reader here costs
+            the publishers one more delivery each, every tick. :meth:`untap` gives them back."""
+            from ftquad_msgs_py.bag.publisher_tap import PublisherTap
+
+            tap = PublisherTap(sim_time=False)
+            tapped = set(tap.install(nodes, [TOPICS[key].name for key in self.RAW_KEYS]))
+            keep = []
+            for (sub, store), key in zip(self._drains, self.RAW_KEYS, strict=True):
+                if TOPICS[key].name in tapped:
+                    self._streams.destroy_subscription(sub)
+                    self._tapped_stores[TOPICS[key].name] = store
+                else:
+                    keep.append((sub, store))
+            self._drains = keep
+            self._tap = tap
+
+        def untap(self) -> None:
+            """The tapped publishers' own ``publish`` back (what was tapped stays to be drained)."""
+            if self._tap is not None:
+                self.drain()
+                self._tap.uninstall()
+
         @property
         def latest_controller_stamp(self) -> int:
             """The newest stamp up to which every controller stream has a sample here, ns."""
@@ -202,6 +241,12 @@ def _make_collector():
 
         def drain(self) -> None:
             """Take every stream sample waiting (raw) into ``raw``."""
+            if self._source is not None:
+                self._source.drain()
+            if self._tap is not None:
+                stores = self._tapped_stores
+                for topic, data, _ in self._tap.take()[0]:
+                    stores[topic](data)
             for sub, store in self._drains:
                 for data in take_pending(sub):
                     store(data)
@@ -491,21 +536,29 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     frozen = False
     executor.add_node(collector)
     try:
+        if record:
+            # The recorder is a node of this process in either mode, and the collector takes its
+            # streams from the recorder's readers. As a process of its own it was a fifth process
+            # on the machine's cores, a second reader of every stream, and (its rclpy /clock
+            # subscription) woken every tick: with it, the runner and the recorder took 38 % of a
+            # core in a recorded three-process run; together in this process, 25 % (issue 13,
+            # README figure 5). The launch file still runs it as its own process, as
+            # ``ros2 bag record`` would be.
+            from ftquad_msgs_py.bag.recorder_node import BagRecorder
+            from rclpy.parameter import Parameter
+
+            # The effective params file goes into the bag, so the bag says which scenario it records.
+            recorder = BagRecorder(parameter_overrides=[Parameter("output", value=str(record)),
+                                                        Parameter("use_sim_time", value=True),
+                                                        Parameter("params_files", value=[str(run_file)])])
+            executor.add_node(recorder)
+            collector.take_streams_from(recorder)
         if in_process:
             from ftquad_sim.nodes.fault_manager_node import FaultManagerNode
             from ftquad_sim.nodes.plant_simulator_node import PlantSimulatorNode
 
             from ftquad_control.nodes.path_follower_node import PathFollowerNode
 
-            if record:
-                from ftquad_msgs_py.bag.recorder_node import BagRecorder
-                from rclpy.parameter import Parameter
-
-                # The effective params file goes into the bag, so the bag says which scenario it records.
-                recorder = BagRecorder(parameter_overrides=[Parameter("output", value=str(record)),
-                                                            Parameter("use_sim_time", value=True),
-                                                            Parameter("params_files", value=[str(run_file)])])
-                executor.add_node(recorder)
             # One executor waits on every entity of every node at each spin: leave out the
             # parameter services (six per node; parameters are still validated and settable).
             lean = {"start_parameter_services": False}
@@ -518,6 +571,8 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 # The streams are recorded as the nodes publish them, not through DDS (rclpy has no
                 # intra-process delivery: a DDS reader in this process cost a tenth of the speed).
                 recorder.tap(nodes, [spec.name for spec in TOPICS.values() if spec.qos_kind in ("stream", "clock")])
+            else:  # the recorder's tap hands the collector its streams (take_streams_from)
+                collector.tap_streams(nodes)
             for node in nodes:
                 executor.add_node(node)
             # The loop's process is this one: no full collection of the startup heap mid-run
@@ -531,10 +586,6 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             logs.mkdir(parents=True, exist_ok=True)
             env = _child_env()
             launch = []
-            if record:
-                launch.append((RECORDER_NODE, [sys.executable, "-m", RECORDER_MODULE, "--ros-args",
-                                               "-p", f"output:={record}", "-p", "use_sim_time:=true",
-                                               "-p", f"params_files:=['{run_file}']"]))
             exe = ["--executor", executor_kind] if executor_kind else []
             for name, module in NODE_MODULES:
                 launch.append((name, [sys.executable, "-m", module, *exe,
@@ -557,10 +608,9 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
             if crashed():
                 raise RunnerError("; ".join(crashed()))
             missing = collector.publishers_matched()
-            if record and not missing:
-                tapped = recorder.tapped_topics if recorder is not None else []
-                missing = [name for name in collector.recorder_missing() if name not in tapped]
-                if recorder is not None and not missing:
+            if recorder is not None and not missing:
+                missing = [name for name in collector.recorder_missing() if name not in recorder.tapped_topics]
+                if not missing:
                     # The latched topics' first samples (published as the nodes start) must reach
                     # the recorder before the run replaces them (the plant's "waiting" status).
                     recorder.drain()
@@ -624,11 +674,11 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
     except KeyboardInterrupt:
         problems.append("interrupted (Ctrl-C)")
     finally:
-        # The nodes first, the recorder last (it closes the bag on SIGINT).
-        codes = _stop_processes([p for p in procs if p[0] != RECORDER_NODE]) if procs else {}
-        codes.update(_stop_processes([p for p in procs if p[0] == RECORDER_NODE]))
+        # The nodes first, the recorder last.
+        codes = _stop_processes(procs) if procs else {}
         if recorder is not None:
             recorder.close()
+        collector.untap()
         for node in [*nodes, *([recorder] if recorder else [])]:
             executor.remove_node(node)
             node.destroy_node()

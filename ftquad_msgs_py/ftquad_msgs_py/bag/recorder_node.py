@@ -12,7 +12,10 @@ the recorder takes what waits in their queues (``queue_depth`` deep) and writes 
 order. A sample's receive time is DDS's (``received_timestamp``, system clock); in sim time it is
 the value of the newest ``/clock`` sample received before it (the recorder records ``/clock``),
 what the node's clock read then. A 500 Hz system then wakes the recorder 50 times a second
-instead of ten thousand.
+instead of ten thousand. For the same reason, once ``/clock`` is recorded in sim time, the node's
+clock is set from the recorded ``/clock`` samples at every batch, and rclpy's own (typed) ``/clock``
+subscription for it is dropped: it ran a Python callback, a wake-up of the recorder's process, at
+every tick of a lockstep run, most of what the recorder cost a multi-process run (issue 13).
 
 Topics: the ``topics`` parameter, or (empty, the default) every ``/ftquad/...`` topic plus
 ``/clock``, found by polling the graph every ``discovery_period`` seconds; a topic is subscribed
@@ -51,6 +54,7 @@ import dataclasses
 import datetime
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +64,7 @@ from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 
 from ftquad_msgs_py.bag.publisher_tap import PublisherTap, clock_ns
 from ftquad_msgs_py.bag.writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
@@ -198,6 +203,8 @@ class BagRecorder(Node):
         self._closed = False
         self._warned_time_zero = False
         self._tap: PublisherTap | None = None
+        self._clock_follows_recording = False  # the node's clock is set from the recorded /clock
+        self._listeners: dict[str, Callable[[bytes], None]] = {}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(self.config.discovery_period, self.discover, clock=steady)
         self._flush_timer = self.create_timer(min(self.config.flush_period, 0.5) / 2, self._flush, clock=steady)
@@ -276,6 +283,12 @@ class BagRecorder(Node):
         """Topics recorded from this process's publishers (:meth:`tap`)."""
         return self._tap.topics if self._tap is not None else []
 
+    def listen(self, topic: str, callback: Callable[[bytes], None]) -> None:
+        """Also hand every sample of ``topic`` this recorder takes (through DDS or the tap) to
+        ``callback(CDR bytes)``, in receive order, as it is written: a node of this process that
+        needs the samples too (``ftquad_run``'s collector) then needs no DDS reader of its own."""
+        self._listeners[topic] = callback
+
     @property
     def received(self) -> int:
         """Messages received and written so far."""
@@ -320,6 +333,21 @@ class BagRecorder(Node):
         self._recording[name] = self._queues.create_subscription(msg_type, name, _never_called, qos, raw=True)
         self.get_logger().info(
             f"recording {name} [{type_name}] ({qos.reliability.short_key}, {qos.durability.short_key})")
+        if name == "/clock":
+            self._clock_from_recording()
+
+    def _clock_from_recording(self) -> None:
+        """In sim time, with ``/clock`` recorded: the node's clock follows the recorded samples
+        (set at each batch, :meth:`drain`) instead of rclpy's typed ``/clock`` subscription, which
+        would wake this process once per tick to set it. Left alone if rclpy's time source is not
+        laid out as in Jazzy (``Node._time_source._clock_sub``): then rclpy keeps its subscription."""
+        source = getattr(self, "_time_source", None)
+        subscription = getattr(source, "_clock_sub", None)
+        if not self._sim_time or subscription is None:
+            return
+        self.destroy_subscription(subscription)
+        source._clock_sub = None
+        self._clock_follows_recording = True
 
     def drain(self) -> int:
         """Write every sample waiting in the subscriptions' queues, in receive order; how many."""
@@ -337,9 +365,15 @@ class BagRecorder(Node):
             self._clock_marks.extend(marks)
         if not batch and not tapped:
             return 0
+        if self._clock_follows_recording and self._clock_marks:
+            self.get_clock().set_ros_time_override(Time(nanoseconds=max(self._clock_marks)[1],
+                                                        clock_type=ClockType.ROS_TIME))
         counts = self.received_by_topic
-        for name, _, _ in tapped:
+        listeners = self._listeners
+        for name, data, _ in tapped:
             counts[name] = counts.get(name, 0) + 1
+            if name in listeners:
+                listeners[name](data)
         if not batch:
             del self._clock_marks[:-1]
             return self._write_batch(tapped)
@@ -366,6 +400,8 @@ class BagRecorder(Node):
                         self.get_logger().warning(f"{name}: message before the first /clock; logged at time 0")
             messages.append((name, data, log_time))
             counts[name] = counts.get(name, 0) + 1
+            if name in listeners:
+                listeners[name](data)
         del marks[:-1]  # the newest /clock stays the reference for the next batch
         if tapped:  # one log-time order for both (a stable sort: each is in order already)
             messages = sorted(tapped + messages, key=_log_time)
@@ -414,6 +450,8 @@ class BagRecorder(Node):
                     self.get_logger().error(f"{name}: {exc}; not recorded")
                     continue
             self.get_logger().info(f"recording {name} from this process's publishers (tapped)")
+            if name == "/clock":
+                self._clock_from_recording()
         return self._tap.topics
 
     def _write(self, topic: str, data: bytes, log_time: int) -> None:
