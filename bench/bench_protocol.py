@@ -1,0 +1,240 @@
+"""What each per-tick message costs across processes: figure 4's ping-pong with parts of the tick removed.
+
+Figure 4 across processes is bounded by the messages of a lockstep tick, not by computation: the
+pipeline runs at about the rate of a ping-pong of its own messages with no computation
+(bench/_pingpong.py; bench_ros.py prints both). This script measures that ping-pong (plant, fault
+manager and follower as three processes, the runner's collector here) with the parts of the tick a
+topic-contract change could remove, one after the other, against the minimal exchange (one Odometry
+out, one JointState back, two processes), interleaved in one run:
+
+1. today's tick: /clock, odometry, ground truth and applied thrusts from the plant; health and
+   diagnosis from the fault manager; command, status and wrench from the follower;
+2. /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
+3. and the observers' streams (applied thrusts, wrench) neither published nor collected;
+4. and the plant not reading the controller status (its divergence check and run end elsewhere);
+5. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
+   token that makes a lockstep run deterministic (the follower then cannot know that no
+   announcement for this tick is on its way);
+6. and the health not on the tick either: the fault manager off the tick altogether, the floor of
+   any three-process protocol in which the controller and the diagnoser see every state.
+
+    .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import _pingpong as pp
+from _common import command, header, ros_environment
+
+from ftquad_msgs_py import make_executor
+
+PERIOD = 0.002
+#: (label, what the step removes), cumulative
+STEPS = (
+    ("today", ""),
+    ("clock10", "/clock on every 10th tick"),
+    ("no_observers", "+ no applied thrusts or wrench"),
+    ("no_status_read", "+ the plant does not read the status"),
+    ("no_diagnosis", "+ no diagnosis on the tick (not deterministic)"),
+    ("no_health", "+ no health on the tick (fault manager off the tick)"),
+)
+
+
+def _removed(step: str) -> set[str]:
+    names = [s for s, _ in STEPS]
+    return set(names[1:names.index(step) + 1])
+
+
+class LeanPlant(pp.PingPlant):
+    def __init__(self, ticks: int, removed: set[str]):
+        pp._Base.__init__(self, "plant_simulator", sim_time=False, lean=False)
+        self.removed = removed
+        self.keys = [k for k in ("clock", "ground_truth", "odom", "rotor_thrust")
+                     if not (k == "rotor_thrust" and "no_observers" in removed)]
+        for key in self.keys:
+            self.publisher(key)
+        self.subscribe("rotor_cmd", self._on_cmd)
+        if "no_health" not in removed:
+            self.subscribe("rotor_health", self._on_health)
+        if "no_status_read" not in removed:
+            self.subscribe("controller_status", lambda msg: None)
+        self.ticks, self.tick = ticks, -1
+        self.cmd = self.health = -1
+        self.start = self.end = None
+
+    def ready(self) -> bool:
+        return (self.count_subscribers(pp.TOPICS["odom"].name) >= 2
+                and self.count_subscribers(pp.TOPICS["ground_truth"].name) >= 1
+                and self.count_publishers(pp.TOPICS["rotor_cmd"].name) >= 1)
+
+    def _publish(self, tick: int) -> None:
+        self.tick = tick
+        ns = tick * pp.PERIOD_NS
+        for key in self.keys:
+            if key == "clock" and "clock10" in self.removed and tick % 10:
+                continue
+            self.send(key, ns)
+
+    def _advance(self) -> None:
+        ns = self.tick * pp.PERIOD_NS
+        if self.cmd == ns and (self.health == ns or "no_health" in self.removed):
+            if self.tick + 1 >= self.ticks:
+                if self.end is None:
+                    self.end = time.perf_counter()
+                return
+            self._publish(self.tick + 1)
+
+
+class LeanFault(pp.PingFault):
+    def __init__(self, removed: set[str]):
+        self.removed = removed
+        super().__init__(lean=False)
+
+    def _on_odom(self, msg) -> None:
+        ns = pp.cv.ns_from_time(msg.header.stamp)
+        if "no_health" not in self.removed:
+            self.send("rotor_health", ns)
+        if "no_diagnosis" not in self.removed:
+            self.send("diagnosis", ns)
+
+
+class LeanFollower(pp.PingFollower):
+    def __init__(self, removed: set[str]):
+        self.removed = removed
+        super().__init__(lean=False)
+
+    def _try(self) -> None:
+        if (self.odom == self.diagnosis or "no_diagnosis" in self.removed) and self.odom > self.answered:
+            self.answered = ns = self.odom
+            for key in ("controller_status", "rotor_cmd", "wrench_cmd"):
+                if not (key == "wrench_cmd" and "no_observers" in self.removed):
+                    self.send(key, ns)
+
+
+class LeanCollector(pp.PingCollector):
+    def __init__(self, removed: set[str]):
+        pp._Base.__init__(self, "ftquad_run", sim_time=False, lean=True)
+        self.count = 0
+        for key in self.KEYS:
+            if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")):
+                self.subscribe(key, self._on_msg)
+
+
+def _role(role: str, step: str, ticks: int, out: str) -> int:
+    import rclpy
+
+    rclpy.init(args=[])
+    removed = _removed(step)
+    executor = make_executor(None)
+    node = {"plant": lambda: LeanPlant(ticks, removed), "fault": lambda: LeanFault(removed),
+            "follower": lambda: LeanFollower(removed)}[role]()
+    executor.add_node(node)
+    try:
+        if role != "plant":
+            while True:
+                executor.spin_once(timeout_sec=1.0)
+        deadline = time.monotonic() + 60.0
+        while not node.ready():
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                print("protocol ping-pong plant: peers not found", file=sys.stderr)
+                return 1
+        time.sleep(0.5)  # let the collector's discovery settle too
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        node.begin()
+        while not node.done:
+            executor.spin_once(timeout_sec=1.0)
+        with open(out, "w") as fh:
+            json.dump({"ticks_per_s": (ticks - 1) / (node.end - node.start)}, fh)
+        return 0
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+def run_step(step: str, ticks: int) -> float:
+    """Real-time factor of the ping-pong with ``step``'s parts of the tick removed (three processes
+    and the collector in this one)."""
+    script = str(Path(__file__).resolve())
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "plant.json")
+        peers = [subprocess.Popen([sys.executable, script, "--role", role, "--step", step]) for role in
+                 ("fault", "follower")]
+        plant = subprocess.Popen([sys.executable, script, "--role", "plant", "--step", step, "--ticks", str(ticks),
+                                  "--out", out])
+        executor = make_executor(None)
+        collector = LeanCollector(_removed(step))
+        executor.add_node(collector)
+        try:
+            while plant.poll() is None:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            for p in peers:
+                p.send_signal(2)
+            for p in peers:
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+            executor.remove_node(collector)
+            collector.destroy_node()
+            executor.shutdown()
+        if plant.returncode != 0:
+            raise RuntimeError(f"protocol ping-pong {step}: the plant process failed")
+        with open(out) as fh:
+            return json.load(fh)["ticks_per_s"] * PERIOD
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--ticks", type=int, default=2000)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--role", choices=("plant", "fault", "follower"), help=argparse.SUPPRESS)
+    parser.add_argument("--step", choices=[s for s, _ in STEPS], default="today", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    ros_environment()
+    if args.role:
+        return _role(args.role, args.step, args.ticks, args.out)
+    import rclpy
+    from bench_ros import pingpong_minimal
+
+    header("Protocol: figure 4's ping-pong across processes with parts of the tick removed")
+    rclpy.init(args=[])
+    try:
+        rates: dict[str, list[float]] = {s: [] for s, _ in STEPS}
+        limits = []
+        for _ in range(args.repeats):
+            limits.append(pingpong_minimal(args.ticks, None))
+            for step, _ in STEPS:
+                rates[step].append(run_step(step, args.ticks))
+            print(f"  (load {os.getloadavg()[0]:.1f}) minimal exchange {limits[-1]:.3f}×, "
+                  + ", ".join(f"{s} {rates[s][-1]:.3f}×" for s, _ in STEPS))
+        limit = statistics.median(limits)
+        print(f"\n  minimal exchange (two processes): {limit:.3f}× real time (median of {args.repeats})")
+        for step, what in STEPS:
+            rate = statistics.median(rates[step])
+            print(f"  {step:<15} {rate:6.3f}×  {100 * rate / limit:4.0f} % of the minimal exchange  {what}")
+        print(f"\n  reproduce: {command('bench_protocol.py', f'--ticks {args.ticks} --repeats {args.repeats}')}")
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
