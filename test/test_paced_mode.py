@@ -129,13 +129,15 @@ def test_a_slow_follower_degrades_the_paced_run_instead_of_tumbling_it(context, 
     after, ref_after = t >= SLOW_RUN["fault.time"], ref.time >= SLOW_RUN["fault.time"]
     assert err[after].max() <= 2.0 * ref.distance[ref_after, 0].max(), (err[after].max(), ref.distance[ref_after].max())
     assert int(follower.follower.mode[0]) == 2
-    # Every step was taken without its own command (the follower answers k only at tick k + 2),
-    # and the plant says so: exactly, in its attribute and on /ftquad/sim_status.
-    assert plant.late_commands == plant.tick == int(round(SLOW_RUN["sim.duration"] / T))
+    # Every step but tick 0's (the pace starts once tick 0 is answered) was taken without its own
+    # command (the follower answers k only at tick k + 2), and the plant says so: exactly, in its
+    # attribute and on /ftquad/sim_status.
+    assert plant.late_commands == plant.tick - 1 and plant.tick == int(round(SLOW_RUN["sim.duration"] / T))
     final = cv.record_from_message(run.statuses[-1], SimStatusRecord)
     assert final.state == "ended" and final.late_commands == plant.late_commands and final.real_time_factor > 0
     # The follower dropped the states it had no time for instead of queueing them.
-    assert follower.skipped_states > 0 and follower.steps + follower.skipped_states <= plant.tick + 1
+    assert follower.skipped_states > 0
+    assert follower.steps + follower.skipped_states <= plant.tick + 1 + plant.resent_ticks  # (tick 0's resends)
     assert follower.steps < plant.tick
 
 
@@ -156,6 +158,67 @@ def test_a_paced_follower_answers_only_the_newest_of_the_states_waiting(context,
         answered = [cv.ns_from_time(m.header.stamp) for m in fake.received["rotor_cmd"]]
         # Today's main answers all five in turn, each one stale by the ones before it.
         assert answered == [4 * NS] and follower.steps == 1 and follower.skipped_states == 4
+    finally:
+        ex.shutdown()
+        for node in (follower, fake):
+            node.destroy_node()
+
+
+def test_paced_event_consumers_get_the_event_sent_before_they_were_matched(context, tmp_path):
+    """Paced health and diagnosis are events (on change, refreshed every 25 ticks). A run can start
+    before the fault manager's writer has matched the follower's or the plant's reader (discovery
+    is asymmetric); with volatile readers the first event (paper.yaml: M2 failed from t = 0) was
+    lost and the follower flew the nominal law until a refresh, switching 50-300 ms late in 6 of 8
+    paced runs. Here the events are sent before the consumers exist at all: both must hold them."""
+    from ftquad_msgs_py.records import DiagnosisRecord, RotorHealthRecord
+
+    params = rs.write_params(tmp_path, {"sim.lockstep": False, "sim.real_time_factor": 0.2, "sim.duration": 0.1})
+    ex = SingleThreadedExecutor()
+    fault = rs.add(ex, rs.Probe(["rotor_cmd"], name="fake_fault_manager"))
+    health, diagnosis = fault.publisher("rotor_health"), fault.publisher("diagnosis")
+    health.publish(cv.record_message(RotorHealthRecord(0, (1.0, 0.0, 1.0, 1.0))))
+    diagnosis.publish(cv.record_message(DiagnosisRecord(0, 2, 0.0, "injected", 0, 0.0, 0.0, 0.0, 0)))
+    follower = rs.add(ex, PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False))
+    plant = rs.add(ex, PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False),
+                                          start_parameter_services=False))
+    try:
+        assert rs.spin_until(ex, lambda: plant._latest_health is not None, 10)
+        assert plant._latest_health.tolist() == [1.0, 0.0, 1.0, 1.0]
+        assert rs.spin_until(ex, lambda: plant.done, 20)
+        assert plant.reason == "completed", plant.detail
+        assert follower.steps > 0 and int(follower.follower.mode[0]) == 2  # the three-rotor law for M2
+    finally:
+        ex.shutdown()
+        for node in (plant, follower, fault):
+            node.destroy_node()
+
+
+def test_a_paced_follower_acts_on_a_diagnosis_in_force_though_a_later_one_came_after_it(context, tmp_path):
+    """The fault manager stamps each diagnosis with the tick it is in force at, one ahead of the
+    state it read, and (while a detection builds up) sends one every tick. A follower a tick
+    behind it then always has a newer diagnosis than its state: the one in force for the state
+    must still be applied (today's main took only the newest, and waited: paced paper.yaml runs
+    switched 0.3-0.7 s late)."""
+    from ftquad_msgs_py.records import DiagnosisRecord
+
+    params = rs.write_params(tmp_path, {"sim.lockstep": False}, base="midflight_fault.yaml")
+    ex = SingleThreadedExecutor()
+    follower = rs.add(ex, PathFollowerNode(cli_args=rs.node_args(params), start_parameter_services=False))
+    fake = rs.add(ex, rs.Probe(["rotor_cmd"], name="fake_plant_and_fault_manager"))
+    odom, diagnosis = fake.publisher("odom"), fake.publisher("diagnosis")
+    sc = Scenario.from_file(params)
+    try:
+        assert rs.spin_until(ex, lambda: odom.get_subscription_count() > 0 and diagnosis.get_subscription_count() > 0,
+                             10)
+        odom.publish(cv.odometry_from_state(sc.initial_state, 0))
+        assert rs.spin_until(ex, lambda: follower.steps == 1, 5)
+        # M2 announced in force from tick 1, then (before the follower sees tick 1) tick 2's report
+        diagnosis.publish(cv.record_message(DiagnosisRecord(1 * NS, 2, 0.002, "injected", 2, 1.0, 1.0, 50.0, 1)))
+        diagnosis.publish(cv.record_message(DiagnosisRecord(2 * NS, 2, 0.002, "injected", 2, 1.0, 1.0, 60.0, 2)))
+        rs.spin_for(ex, 0.3)  # both taken by the follower
+        odom.publish(cv.odometry_from_state(sc.initial_state, 1 * NS))
+        assert rs.spin_until(ex, lambda: follower.steps == 2, 5)
+        assert follower.switches == [(0.002, 2)]  # at tick 1, the state the announcement is in force at
     finally:
         ex.shutdown()
         for node in (follower, fake):
@@ -289,7 +352,8 @@ def test_a_paced_plant_waits_a_bounded_lag_for_the_command_then_holds_and_catche
     monkeypatch.setattr(psn.time, "monotonic", lambda: now[0])
     lag_ticks = int(round(psn.MAX_LAG / T))
     try:
-        plant._start()  # tick 0 sent, the pace counts from now
+        plant._start()  # tick 0 sent
+        plant._start_pace()  # the pace counts from now (as once tick 0 is answered: the test below)
         plant._pace_timer.cancel()  # the test calls the deadline itself
         assert plant.tick == 0 and plant._pace_origin == (1000.0, 0)
         now[0] += 0.5 * T
@@ -312,5 +376,33 @@ def test_a_paced_plant_waits_a_bounded_lag_for_the_command_then_holds_and_catche
         assert plant.tick == overdue
         assert np.array_equal(plant._latest_command, np.full(4, 11.0))  # the newest command, held
         assert plant.max_lag >= psn.MAX_LAG - T
+    finally:
+        plant.destroy_node()
+
+
+def test_a_paced_plant_paces_from_the_answer_to_tick_0_and_sends_it_again_until_then(context, tmp_path, monkeypatch):
+    """A peer whose publisher the plant sees may not have matched the odometry writer yet
+    (discovery is asymmetric): a paced run started at once lost its first 50-130 ms of states in
+    5 of 8 three-process runs. The pace starts when tick 0 is answered; until then tick 0 is sent
+    again (every 0.1 s), sim time does not run, and nothing is counted late."""
+    from ftquad_sim.nodes import plant_simulator_node as psn
+
+    params = rs.write_params(tmp_path, {"sim.lockstep": False, "sim.real_time_factor": 1.0, "sim.duration": 1.0})
+    plant = PlantSimulatorNode(cli_args=rs.node_args(params, sim_time=False), start_parameter_services=False)
+    now = [1000.0]
+    monkeypatch.setattr(psn.time, "monotonic", lambda: now[0])
+    try:
+        plant._start()
+        for _ in range(5):  # 0.5 s without an answer
+            now[0] += 0.1
+            plant._on_watchdog()
+        assert plant._pace_timer is None and plant.tick == 0 and plant.late_commands == 0
+        assert plant.resent_ticks == 5
+        plant._on_command(cv.rotor_message([11.0] * 4, 0))
+        assert plant._pace_timer is not None and plant._pace_origin == (now[0], 0) and plant.tick == 0
+        plant._pace_timer.cancel()
+        now[0] += T
+        plant._on_pace()  # tick 0 steps on its own command, due one period after the answer
+        assert plant.tick == 1 and plant.late_commands == 0
     finally:
         plant.destroy_node()

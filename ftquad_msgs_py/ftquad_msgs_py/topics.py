@@ -55,6 +55,7 @@ __all__ = [
     "BODY_FRAME",
     "ROTOR_NAMES",
         "STREAM_DEPTH",
+    "EVENT_LIVE_QOS",
     "STREAM_QOS",
     "STREAM_LIVE_QOS",
     "LATCHED_QOS",
@@ -91,6 +92,19 @@ STREAM_LIVE_QOS = QoSProfile(
     depth=STREAM_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
+)
+#: What a consumer of an event stream (paced health and diagnosis: published on change and
+#: refreshed every 25 ticks, each in force from the tick it is stamped with) requests: the newest
+#: few samples, also ones published before the subscription was matched (a consumer keeps each
+#: until its tick: the newest is often for a tick not reached yet). A consumer matched a moment
+#: after the first event (asymmetric discovery: the run can start before the writer sees the
+#: reader) otherwise flies without it until a refresh.
+EVENT_DEPTH = 32
+EVENT_LIVE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=EVENT_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -157,6 +171,12 @@ class TopicSpec:
     def live_qos(self) -> QoSProfile:
         """What a control-loop subscriber requests: streams without their history."""
         return STREAM_LIVE_QOS if self.qos_kind == "stream" else _QOS[self.qos_kind]
+
+    @property
+    def event_qos(self) -> QoSProfile:
+        """What a consumer that takes only the newest sample of a stream published as events
+        requests (:data:`EVENT_LIVE_QOS`); other kinds as :attr:`live_qos`."""
+        return EVENT_LIVE_QOS if self.qos_kind == "stream" else self.live_qos
 
     @property
     def qos_text(self) -> str:

@@ -87,6 +87,9 @@ PATH_SAMPLES = 2000
 #: plant sends consecutive ticks, and one bogus far-future stamp would otherwise make every later
 #: state look "older than the last one answered".
 MAX_STAMP_JUMP_NS = 1_000_000_000
+#: Paced: diagnoses kept waiting for a state of their tick at most (one is sent per change or per
+#: 25 ticks; the newest due at a step is the one in force, so dropping the oldest loses none).
+MAX_DUE_DIAGNOSES = 256
 ROTORS = (0, 1, 2, 3, 4)  # 0: none
 ANNOUNCE_MODES = ("injected", "diagnosed")
 SIM_STATES = ("waiting", "running", "ended")
@@ -128,8 +131,11 @@ class PathFollowerNode(Node):
         # Raw: the odometry is read from its CDR bytes (ftquad_msgs_py.cdr), no message objects built.
         self._odom_sub = self.create_subscription(TOPICS["odom"].msg_type, TOPICS["odom"].name, self._on_odom,
                                                   TOPICS["odom"].live_qos, raw=True)
+        # Waited for by stamp in lockstep (a stream); otherwise events, the newest in force (also
+        # one sent before this subscription was matched: topics.EVENT_LIVE_QOS).
+        diagnosis_qos = TOPICS["diagnosis"].live_qos if self.wait_diagnosis else TOPICS["diagnosis"].event_qos
         self._diagnosis_sub = self.create_subscription(TOPICS["diagnosis"].msg_type, TOPICS["diagnosis"].name,
-                                                       self._on_diagnosis, TOPICS["diagnosis"].live_qos, raw=True)
+                                                       self._on_diagnosis, diagnosis_qos, raw=True)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
         # Only until the first step (see _on_fault_status): one entity fewer for the executor after.
@@ -146,7 +152,10 @@ class PathFollowerNode(Node):
         # lockstep: (stamp, law mode, command, step time, follower arrays before) of a step taken
         # while the tick's diagnosis was on its way (_speculate)
         self._speculation: tuple | None = None
-        self._latest_diagnosis: DiagnosisRecord | None = None
+        self._latest_diagnosis: DiagnosisRecord | None = None  # paced: the newest received
+        # paced: the diagnoses received, kept by stamp until a state of their tick is stepped (the
+        # newest one due then is in force; later ones keep waiting)
+        self._due_diagnoses: dict[int, DiagnosisRecord] = {}
         self._last_stamp = -1
         self._cache: tuple | None = None
         self._last_odom_wall: float | None = None
@@ -282,10 +291,10 @@ class PathFollowerNode(Node):
         if not self.paced:
             self._receive_diagnosis(msg)
             return
-        # Paced: only the newest trustworthy diagnosis matters (each carries the announced rotor).
-        for m in reversed([msg, *take_pending(self._diagnosis_sub)]):
-            if self._receive_diagnosis(m):
-                return
+        # Paced: every one waiting, oldest first (events: a few). Each waits for a state of the
+        # tick it is in force at (_diagnosis_in_force): the newest may be for a tick not stepped yet.
+        for m in [msg, *take_pending(self._diagnosis_sub)]:
+            self._receive_diagnosis(m)
 
     def _receive_diagnosis(self, msg) -> bool:
         """Act on one diagnosis; False if it was dropped (untrusted)."""
@@ -298,7 +307,10 @@ class PathFollowerNode(Node):
             return False
         self._diagnosis_seen = True
         if not self.wait_diagnosis:
-            self._latest_diagnosis = record
+            due = self._due_diagnoses
+            self._latest_diagnosis = due[record.stamp_ns] = record
+            if len(due) > MAX_DUE_DIAGNOSES:  # no state for a while: the oldest can never be in force
+                del due[min(due)]
         elif record.stamp_ns > self._last_stamp:
             self._diagnoses[record.stamp_ns] = record
             self._try_step()
@@ -419,17 +431,7 @@ class PathFollowerNode(Node):
                 stamp = max(self._pending)  # answer the newest state; older ones are stale
                 state = self._pending[stamp]
                 self._pending.clear()
-                latest = self._latest_diagnosis
-                if latest is not None and latest.stamp_ns - stamp > MAX_STAMP_JUMP_NS:
-                    # It came before any state (so it could not be checked): never act on it.
-                    self._ignore(TOPICS["diagnosis"].name, f"stamped {latest.stamp_ns * 1e-9:.6g} s, far ahead of "
-                                                           f"the first state answered ({stamp * 1e-9:.6g} s)")
-                    self._latest_diagnosis = latest = None
-                if latest is not None and latest.stamp_ns > stamp:
-                    # In force from a later tick (the fault manager sets tick k+1's from tick k's
-                    # state): the law stays as it is for this state; the next one applies it.
-                    latest = None
-                self._step(stamp, state, latest)
+                self._step(stamp, state, self._diagnosis_in_force(stamp))
                 return
             stamp = min(self._pending)
             diagnosis = self._diagnoses.get(stamp)
@@ -485,6 +487,31 @@ class PathFollowerNode(Node):
             return spec[2], spec[3]
         self._roll_back()
         return None
+
+    def _diagnosis_in_force(self, stamp: int) -> DiagnosisRecord | None:
+        """Paced: the newest diagnosis received that is in force at tick ``stamp`` (ns), None if
+        none came since the last step. One in force from a later tick (the fault manager sets tick
+        k+1's from tick k's state) keeps waiting for a state of its tick, while newer ones arrive:
+        taking only the newest received, a follower one tick behind the fault manager never acted
+        on a stream of diagnoses each stamped a tick ahead of it (persistence changes every tick
+        while a detection builds up): a paced paper.yaml run switched laws 0.3-0.7 s late."""
+        due = self._due_diagnoses
+        if not due:
+            return None
+        if max(due) - stamp > MAX_STAMP_JUMP_NS:
+            # They came before any state (so they could not be checked): never act on them.
+            self._ignore(TOPICS["diagnosis"].name, f"stamped {max(due) * 1e-9:.6g} s, far ahead of "
+                                                   f"the state answered ({stamp * 1e-9:.6g} s)")
+            due.clear()
+            self._latest_diagnosis = None
+            return None
+        in_force = [k for k in due if k <= stamp]
+        if not in_force:
+            return None
+        record = due[max(in_force)]
+        for k in in_force:
+            del due[k]
+        return record
 
     def _apply_announcement(self, diagnosis: DiagnosisRecord | None, stamp: int) -> None:
         if diagnosis is None or not self.scenario.law == "fault_tolerant" and diagnosis.announced_rotor:

@@ -138,9 +138,12 @@ class PlantSimulatorNode(Node):
             TOPICS["controller_status"].msg_type, TOPICS["controller_status"].name, lambda _: None,
             TOPICS["controller_status"].live_qos, raw=True)
         health_owner = self._inbox if self.wait_health else self
+        # Waited for by stamp in lockstep (a stream); otherwise events, the newest in force (also
+        # one sent before this subscription was matched: topics.EVENT_LIVE_QOS).
+        health = TOPICS["rotor_health"]
         self._health_sub = health_owner.create_subscription(
-            TOPICS["rotor_health"].msg_type, TOPICS["rotor_health"].name,
-            (lambda _: None) if self.wait_health else self._on_health, TOPICS["rotor_health"].live_qos, raw=True)
+            health.msg_type, health.name, (lambda _: None) if self.wait_health else self._on_health,
+            health.live_qos if self.wait_health else health.event_qos, raw=True)
         self.health_polls = 0  # lockstep: ticks whose command came before their health (polled for it)
 
         self._trace = tracer("plant_simulator")
@@ -168,6 +171,9 @@ class PlantSimulatorNode(Node):
         self._watchdog = self.create_timer(WATCHDOG_PERIOD, self._on_watchdog, clock=steady)
         self._pace_timer = None
         self._pace_origin = (0.0, 0)  # paced: (wall time, tick) the pace counts from
+        self._awaiting_first_answer = False  # paced: tick 0 sent, the pace not started (_start)
+        self._first_answer_needs_health = False
+        self.resent_ticks = 0  # ticks sent again, unanswered (lockstep; paced: tick 0 only)
         self._created = time.monotonic()
         self._follower_heard = 0.0  # wall time of the follower's last startup heartbeat (0: none)
         self._follower_note = ""
@@ -236,6 +242,9 @@ class PlantSimulatorNode(Node):
         self._take_inbox()  # published before the command: a divergence ends the run first
         if not self.lockstep:
             self._take_commands(msg)
+            if self._awaiting_first_answer:
+                self._try_start_pace()
+                return
             self._pace_steps()  # the tick waiting for this command steps now (if its time has come)
             return
         valid = self._valid_command(msg)
@@ -297,6 +306,8 @@ class PlantSimulatorNode(Node):
     def _on_health(self, msg) -> None:
         if not self.lockstep:
             self._take_healths(msg)
+            if self._awaiting_first_answer:
+                self._try_start_pace()
             return
         valid = self._valid_health(msg)
         if valid is None:
@@ -429,6 +440,14 @@ class PlantSimulatorNode(Node):
             return
         if now - self._last_status >= STATUS_PERIOD:
             self._publish_status()
+        if self._awaiting_first_answer:
+            if now - self._wall_start > self.settings.startup_timeout:
+                self.get_logger().warning(f"tick 0 not answered within lockstep.startup_timeout = "
+                                          f"{self.settings.startup_timeout} s; pacing the run anyway")
+                self._start_pace()
+            elif now - self._sent_at >= min(self.settings.resend_period, 0.1):
+                self._send_tick(resend=True)
+            return
         if not self.lockstep:
             return
         waited = now - self._tick_started
@@ -482,8 +501,26 @@ class PlantSimulatorNode(Node):
         self._wall_start = time.monotonic()
         self._send_tick()
         self._publish_status()
-        if not self.lockstep:
-            self._pace_timer = self._make_pace_timer()
+        # Paced, the pace starts once tick 0 is answered (sent again meanwhile, as in lockstep):
+        # seeing the follower's publisher does not mean its reader has matched the odometry writer
+        # (discovery is asymmetric). Started at once, a paced run lost its first 50-130 ms of
+        # states to discovery in 5 of 8 three-process runs: up to 62 late commands and, with no
+        # command to answer them, a vehicle flying its first tenth of a second unanswered.
+        # The fault manager's answer too, if there is one: it announces nothing before its first state.
+        self._awaiting_first_answer = not self.lockstep
+        self._first_answer_needs_health = self.count_publishers(TOPICS["rotor_health"].name) > 0
+
+    def _try_start_pace(self) -> None:
+        """Paced, before the pace: start it once tick 0 has its command (and health, see _start)."""
+        self._take_healths()
+        if self._latest_command is not None and (not self._first_answer_needs_health or 0 in self._healths):
+            self._start_pace()
+
+    def _start_pace(self) -> None:
+        """Paced: the pace counts from now (tick 0 answered, or no answer within the startup timeout)."""
+        self._awaiting_first_answer = False
+        self._wall_start = time.monotonic()
+        self._pace_timer = self._make_pace_timer()
 
     def _make_pace_timer(self):
         # The pace counts from here: tick k + n is due n·T/real_time_factor after now.
@@ -495,6 +532,8 @@ class PlantSimulatorNode(Node):
     def _send_tick(self, resend: bool = False) -> None:
         """Publish /clock, odometry and ground truth of the current tick (cached for resends)."""
         s = self.stamp(self.tick)
+        if resend:
+            self.resent_ticks += 1
         if not resend or self._tick_msgs is None:
             measured = self.plant.measure()[0]
             # CDR bytes written directly (ftquad_msgs_py.cdr): the same messages, no Python objects.
