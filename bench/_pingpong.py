@@ -288,9 +288,17 @@ def _role_main(argv: list[str]) -> int:
             "follower": lambda: PingFollower(lean=False), "recorder": lambda: NullRecorder(lean=False),
             "min-plant": lambda: MinPlant(args.ticks, lean=False),
             "min-follower": lambda: MinFollower(lean=False)}[args.role]()
+    return serve(node, executor, args.role in ("plant", "min-plant"), args.ticks, args.out)
+
+
+def serve(node, executor, plant: bool, ticks: int, out: str | None) -> int:
+    """A role's process: a plant waits for its peers, runs ``ticks`` ticks and writes
+    ``{'ticks_per_s': ...}`` to ``out``; any other role answers until SIGINT. Shuts rclpy down."""
+    import rclpy
+
     executor.add_node(node)
     try:
-        if args.role in ("plant", "min-plant"):
+        if plant:
             deadline = time.monotonic() + 60.0
             while not node.ready():
                 executor.spin_once(timeout_sec=0.05)
@@ -303,9 +311,9 @@ def _role_main(argv: list[str]) -> int:
             node.begin()
             while not node.done:
                 executor.spin_once(timeout_sec=1.0)
-            if args.out:
-                with open(args.out, "w") as fh:
-                    json.dump({"ticks_per_s": (args.ticks - 1) / (node.end - node.start)}, fh)
+            if out:
+                with open(out, "w") as fh:
+                    json.dump({"ticks_per_s": (ticks - 1) / (node.end - node.start)}, fh)
             return 0
         while True:
             executor.spin_once(timeout_sec=1.0)

@@ -24,12 +24,9 @@ out, one JointState back, two processes), interleaved in one run:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -130,74 +127,23 @@ class LeanCollector(pp.PingCollector):
                 self.subscribe(key, self._on_msg)
 
 
-def _role(role: str, step: str, ticks: int, out: str) -> int:
+def _role(role: str, step: str, ticks: int, out: str | None) -> int:
     import rclpy
 
     rclpy.init(args=[])
     removed = _removed(step)
-    executor = make_executor(None)
     node = {"plant": lambda: LeanPlant(ticks, removed), "fault": lambda: LeanFault(removed),
             "follower": lambda: LeanFollower(removed)}[role]()
-    executor.add_node(node)
-    try:
-        if role != "plant":
-            while True:
-                executor.spin_once(timeout_sec=1.0)
-        deadline = time.monotonic() + 60.0
-        while not node.ready():
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                print("protocol ping-pong plant: peers not found", file=sys.stderr)
-                return 1
-        time.sleep(0.5)  # let the collector's discovery settle too
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.01)
-        node.begin()
-        while not node.done:
-            executor.spin_once(timeout_sec=1.0)
-        with open(out, "w") as fh:
-            json.dump({"ticks_per_s": (ticks - 1) / (node.end - node.start)}, fh)
-        return 0
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    return pp.serve(node, make_executor(None), role == "plant", ticks, out)
 
 
 def run_step(step: str, ticks: int) -> float:
     """Real-time factor of the ping-pong with ``step``'s parts of the tick removed (three processes
     and the collector in this one)."""
-    script = str(Path(__file__).resolve())
-    with tempfile.TemporaryDirectory() as tmp:
-        out = os.path.join(tmp, "plant.json")
-        peers = [subprocess.Popen([sys.executable, script, "--role", role, "--step", step]) for role in
-                 ("fault", "follower")]
-        plant = subprocess.Popen([sys.executable, script, "--role", "plant", "--step", step, "--ticks", str(ticks),
-                                  "--out", out])
-        executor = make_executor(None)
-        collector = LeanCollector(_removed(step))
-        executor.add_node(collector)
-        try:
-            while plant.poll() is None:
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            for p in peers:
-                p.send_signal(2)
-            for p in peers:
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-            executor.remove_node(collector)
-            collector.destroy_node()
-            executor.shutdown()
-        if plant.returncode != 0:
-            raise RuntimeError(f"protocol ping-pong {step}: the plant process failed")
-        with open(out) as fh:
-            return json.load(fh)["ticks_per_s"] * PERIOD
+    from bench_ros import pingpong_processes
+
+    return pingpong_processes(ticks, None, script=str(Path(__file__).resolve()), extra=("--step", step),
+                              collector=LeanCollector(_removed(step)))
 
 
 def main() -> int:

@@ -40,14 +40,17 @@ def pingpong_in_process(ticks: int, executor: str | None, recorder: bool = False
     return run_in_process(ticks, executor, recorder) * PERIOD
 
 
-def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False) -> float:
-    """Plant, fault manager and follower as processes; the collector spins here (as the runner's)."""
+def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False, script: str | None = None,
+                       extra: tuple[str, ...] = (), collector=None) -> float:
+    """Plant, fault manager and follower as processes; the collector spins here (as the runner's).
+    ``script`` (default bench/_pingpong.py) runs a role given ``--role R``, ``extra`` and, for the
+    plant, ``--ticks N --out FILE``; ``collector``: the node spun here (default PingCollector)."""
     from _pingpong import PingCollector
 
     from ftquad_msgs_py import make_executor
 
-    script = str(Path(__file__).with_name("_pingpong.py"))
-    extra = ["--executor", executor] if executor else []
+    script = script or str(Path(__file__).with_name("_pingpong.py"))
+    extra = [*extra, *(["--executor", executor] if executor else [])]
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "plant.json")
         roles = ("fault", "follower") + (("recorder",) if recorder else ())
@@ -55,7 +58,7 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False)
         plant = subprocess.Popen([sys.executable, script, "--role", "plant", "--ticks", str(ticks), "--out", out,
                                   *extra])
         ex = make_executor(executor)
-        collector = PingCollector()
+        collector = collector if collector is not None else PingCollector()
         ex.add_node(collector)
         try:
             while plant.poll() is None:
