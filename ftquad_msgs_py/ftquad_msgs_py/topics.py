@@ -55,6 +55,7 @@ __all__ = [
     "BODY_FRAME",
     "ROTOR_NAMES",
         "STREAM_DEPTH",
+    "EVENT_DEPTH",
     "EVENT_LIVE_QOS",
     "STREAM_QOS",
     "STREAM_LIVE_QOS",
@@ -174,8 +175,8 @@ class TopicSpec:
 
     @property
     def event_qos(self) -> QoSProfile:
-        """What a consumer that takes only the newest sample of a stream published as events
-        requests (:data:`EVENT_LIVE_QOS`); other kinds as :attr:`live_qos`."""
+        """What a consumer of a stream published as events (paced health and diagnosis) requests
+        (:data:`EVENT_LIVE_QOS`); other kinds as :attr:`live_qos`."""
         return EVENT_LIVE_QOS if self.qos_kind == "stream" else self.live_qos
 
     @property
@@ -216,13 +217,13 @@ _TOPIC_LIST = (
               "path_follower", "users"),
     TopicSpec("rotor_health", "/ftquad/rotor_health", "diagnostic_msgs/msg/DiagnosticArray", "stream",
               "lockstep: every control tick (stamp = the tick it applies from); paced: on every change "
-              "and at least every 25 ticks (an event: the paced plant takes the newest)", "—",
+              "and at least every 25 ticks (an event: the paced plant applies the newest due at its tick)", "—",
               "values m1..m4 = injected health in [0, 1] (1 healthy, 0 total loss); simulation truth",
               "fault_manager", "plant_simulator"),
     TopicSpec("diagnosis", "/ftquad/diagnosis", "diagnostic_msgs/msg/DiagnosticArray", "stream",
               "lockstep: every control tick (before the health); paced: when the announced rotor or time, "
               "the best rotor or the persistence changes, and at least every 25 ticks (an event: the paced "
-              "follower takes the newest)", "—",
+              "follower acts on the newest due at the state it answers)", "—",
               "announced_rotor (0 none), announced_time s, residual evidence: best_rotor, loss_estimate, "
               "match, significance; only what the vehicle can know",
               "fault_manager", "path_follower"),

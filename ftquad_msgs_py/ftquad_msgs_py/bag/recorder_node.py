@@ -15,7 +15,8 @@ what the node's clock read then. A 500 Hz system then wakes the recorder 50 time
 instead of ten thousand. For the same reason, once ``/clock`` is recorded in sim time, the node's
 clock is set from the recorded ``/clock`` samples at every batch, and rclpy's own (typed) ``/clock``
 subscription for it is dropped: it ran a Python callback, a wake-up of the recorder's process, at
-every tick of a lockstep run, most of what the recorder cost a multi-process run (issue 13).
+every tick of a lockstep run (issue 13; in one interleaved A/B, most of what the recorder cost a
+multi-process run).
 
 Topics: the ``topics`` parameter, or (empty, the default) every ``/ftquad/...`` topic plus
 ``/clock``, found by polling the graph every ``discovery_period`` seconds; a topic is subscribed

@@ -503,10 +503,10 @@ class PlantSimulatorNode(Node):
         self._publish_status()
         # Paced, the pace starts once tick 0 is answered (sent again meanwhile, as in lockstep):
         # seeing the follower's publisher does not mean its reader has matched the odometry writer
-        # (discovery is asymmetric). Started at once, a paced run lost its first 50-130 ms of
-        # states to discovery in 5 of 8 three-process runs: up to 62 late commands and, with no
-        # command to answer them, a vehicle flying its first tenth of a second unanswered.
-        # The fault manager's answer too, if there is one: it announces nothing before its first state.
+        # (discovery is asymmetric). Started at once, 3 of 4 paced three-process runs of 5 s lost
+        # about their first 0.1 s of states: 49-62 late commands at the start, the vehicle flying
+        # unanswered. The fault manager's answer too, if there is one: it announces nothing
+        # (paper.yaml: M2 failed from t = 0) before its first state.
         self._awaiting_first_answer = not self.lockstep
         self._first_answer_needs_health = self.count_publishers(TOPICS["rotor_health"].name) > 0
 
