@@ -69,7 +69,6 @@ NODE_MODULES = (
 )
 #: The MCAP recorder started by ``--record`` (its ``output`` parameter is the bag directory).
 RECORDER_MODULE = "ftquad_msgs_py.bag.recorder_node"
-RECORDER_NODE = "bag_recorder"
 #: Positions of a lockstep ROS run and the headless run agree to this, m.
 EQUALITY_TOLERANCE = 1e-9
 
@@ -333,17 +332,6 @@ def _make_collector():
             """Topics the collector needs that have no publisher yet."""
             return [TOPICS[k].name for k in self.TOPIC_KEYS if self.count_publishers(TOPICS[k].name) == 0]
 
-        def recorder_missing(self) -> list[str]:
-            """ftquad topics with a publisher that the recorder does not subscribe to yet."""
-            missing = []
-            for spec in TOPICS.values():
-                if self.count_publishers(spec.name) == 0:
-                    missing.append(spec.name)
-                    continue
-                nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(spec.name)}
-                if RECORDER_NODE not in nodes and f"{RECORDER_NODE}_queues" not in nodes:  # its subscriptions' node
-                    missing.append(spec.name)
-            return missing
 
     return Collector()
 
@@ -609,7 +597,10 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
                 raise RunnerError("; ".join(crashed()))
             missing = collector.publishers_matched()
             if recorder is not None and not missing:
-                missing = [name for name in collector.recorder_missing() if name not in recorder.tapped_topics]
+                # Every ftquad topic published and recorded (subscribed, or tapped in one process).
+                covered = {*recorder.recorded_topics, *recorder.tapped_topics}
+                missing = [spec.name for spec in TOPICS.values()
+                           if spec.name not in covered or collector.count_publishers(spec.name) == 0]
                 if not missing:
                     # The latched topics' first samples (published as the nodes start) must reach
                     # the recorder before the run replaces them (the plant's "waiting" status).
@@ -663,7 +654,8 @@ def _run(in_process, record, timeout, compare_headless, log_dir, say, validated,
         while time.monotonic() < grace and not (collector.has_tick(last) and collector.fault_status):
             executor.spin_once(timeout_sec=0.05)
         if record:
-            # The recorder is another subscriber: give it the same chance to get the last tick.
+            # The streams reached the collector through the recorder; what the collector does not
+            # wait for (the health and diagnosis set by the last state, rare topics) gets a second.
             grace = time.monotonic() + 1.0
             while time.monotonic() < grace:
                 executor.spin_once(timeout_sec=0.05)
