@@ -8,7 +8,7 @@ reads, loads, records and plays MCAP bags of these topics.
 """
 
 from .node_main import make_executor, run_node, spin_slice
-from .queues import handle_newest, take_pending
+from .queues import handle_newest, pop_due, take_pending
 from .records import (
     ControllerStatusRecord,
     DiagnosisRecord,
@@ -37,4 +37,5 @@ __all__ = [
     "spin_slice",
     "take_pending",
     "handle_newest",
+    "pop_due",
 ]

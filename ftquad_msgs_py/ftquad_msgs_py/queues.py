@@ -20,7 +20,7 @@ from typing import Any
 
 from rclpy.exceptions import InvalidHandle
 
-__all__ = ["take_pending", "handle_newest"]
+__all__ = ["take_pending", "handle_newest", "pop_due"]
 
 
 def take_pending(subscription: Any, limit: int = 10_000,
@@ -63,3 +63,17 @@ def handle_newest(first: Any, subscription: Any, handle: Callable[[Any], bool],
         if handle(batch[i]):
             return i
     return 0
+
+
+def pop_due(store: dict[int, Any], stamp: int) -> tuple[int, Any] | None:
+    """Events kept by the stamp they are in force from (paced health and diagnosis): the
+    ``(stamp, value)`` of the newest one in force at ``stamp``, every one in force removed (later
+    ones keep waiting for their tick); None if none is."""
+    due = [k for k in store if k <= stamp]
+    if not due:
+        return None
+    newest = max(due)
+    value = store[newest]
+    for k in due:
+        del store[k]
+    return newest, value

@@ -74,6 +74,7 @@ from ftquad_msgs_py import (
     SimStatusRecord,
     cdr,
     handle_newest,
+    pop_due,
     run_node,
     take_pending,
 )
@@ -505,13 +506,8 @@ class PathFollowerNode(Node):
             due.clear()
             self._latest_diagnosis = None
             return None
-        in_force = [k for k in due if k <= stamp]
-        if not in_force:
-            return None
-        record = due[max(in_force)]
-        for k in in_force:
-            del due[k]
-        return record
+        in_force = pop_due(due, stamp)
+        return None if in_force is None else in_force[1]
 
     def _apply_announcement(self, diagnosis: DiagnosisRecord | None, stamp: int) -> None:
         if diagnosis is None or not self.scenario.law == "fault_tolerant" and diagnosis.announced_rotor:

@@ -76,6 +76,7 @@ from ftquad_msgs_py import (
     RotorHealthRecord,
     SimStatusRecord,
     cdr,
+    pop_due,
     run_node,
     take_pending,
 )
@@ -336,13 +337,9 @@ class PlantSimulatorNode(Node):
 
     def _paced_health(self, stamp: int) -> np.ndarray | None:
         """Paced: the newest health that applies at tick ``stamp`` (ns); later ones keep waiting."""
-        due = [k for k in self._healths if k <= stamp]
-        if due:
-            newest = max(due)
-            if newest >= self._latest_health_stamp:
-                self._latest_health, self._latest_health_stamp = self._healths[newest], newest
-            for k in due:
-                del self._healths[k]
+        due = pop_due(self._healths, stamp)
+        if due is not None and due[0] >= self._latest_health_stamp:
+            self._latest_health_stamp, self._latest_health = due
         return self._latest_health
 
     def destroy_node(self):
