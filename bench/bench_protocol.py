@@ -9,13 +9,15 @@ out, one JointState back, two processes), interleaved in one run:
 
 1. today's tick: /clock, odometry, ground truth and applied thrusts from the plant; health and
    diagnosis from the fault manager; command, status and wrench from the follower;
-2. /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
-3. and the observers' streams (applied thrusts, wrench) neither published nor collected;
-4. and the plant not reading the controller status (its divergence check and run end elsewhere);
-5. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
+2. /clock still on every tick, but read by no node of the loop (their clocks follow the stamps of
+   the odometry they are given instead, as the follower and the fault manager do since session 13);
+3. /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
+4. and the observers' streams (applied thrusts, wrench) neither published nor collected;
+5. and the plant not reading the controller status (its divergence check and run end elsewhere);
+6. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
    token that makes a lockstep run deterministic (the follower then cannot know that no
    announcement for this tick is on its way);
-6. and the health not on the tick either: the fault manager off the tick altogether, the floor of
+7. and the health not on the tick either: the fault manager off the tick altogether, the floor of
    any three-process protocol in which the controller and the diagnoser see every state.
 
     .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2]
@@ -39,6 +41,7 @@ PERIOD = 0.002
 #: (label, what the step removes), cumulative
 STEPS = (
     ("today", ""),
+    ("clock_unread", "/clock read by no node of the loop"),
     ("clock10", "/clock on every 10th tick"),
     ("no_observers", "+ no applied thrusts or wrench"),
     ("no_status_read", "+ the plant does not read the status"),
@@ -50,6 +53,14 @@ STEPS = (
 def _removed(step: str) -> set[str]:
     names = [s for s, _ in STEPS]
     return set(names[1:names.index(step) + 1])
+
+
+def _clock_unread(node) -> None:
+    """From the ``clock_unread`` step on, the node drops rclpy's ``/clock`` subscription."""
+    if "clock_unread" in node.removed:
+        from ftquad_msgs_py.sim_clock import StampClock
+
+        StampClock(node)
 
 
 class LeanPlant(pp.PingPlant):
@@ -96,6 +107,7 @@ class LeanFault(pp.PingFault):
     def __init__(self, removed: set[str]):
         self.removed = removed
         super().__init__(lean=False)
+        _clock_unread(self)
 
     def _on_odom(self, msg) -> None:
         ns = pp.cv.ns_from_time(msg.header.stamp)
@@ -109,6 +121,7 @@ class LeanFollower(pp.PingFollower):
     def __init__(self, removed: set[str]):
         self.removed = removed
         super().__init__(lean=False)
+        _clock_unread(self)
 
     def _try(self) -> None:
         if (self.odom == self.diagnosis or "no_diagnosis" in self.removed) and self.odom > self.answered:

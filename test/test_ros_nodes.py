@@ -448,3 +448,71 @@ def test_fault_manager_diagnosed_mode_detects_a_rotor_from_fake_flight(ex, tmp_p
 def test_sim_status_record_is_what_the_runner_reads():
     rec = SimStatusRecord(stamp_ns=NS, state="ended", reason="completed", tick=1)
     assert cv.record_from_message(cv.record_message(rec)) == rec
+
+
+def clock_readers(node) -> set[str]:
+    return {i.node_name for i in node.get_subscriptions_info_by_topic("/clock")}
+
+
+def test_follower_takes_sim_time_from_the_states_it_accepts(ex, tmp_path):
+    """Session 13: in sim time the follower does not read /clock (one reader and one callback fewer
+    per tick); its clock is the stamp of the newest state it accepted, as the plant's /clock after
+    that state would set it. A refused state (non-finite) does not move it."""
+    plant = add(ex, FakePlant())
+    follower, sc = follower_node(tmp_path)
+    add(ex, follower)
+    assert rs.spin_until(ex, lambda: plant.count_subscribers(TOPICS["odom"].name) > 0
+                         and follower.count_publishers(TOPICS["diagnosis"].name) > 0, 10)
+    assert follower.get_parameter("use_sim_time").value is True
+    assert "path_follower" not in clock_readers(plant)
+    x = hover_state(sc)
+    for k in range(3):
+        plant.send(x, k * NS, announced=0)
+        assert rs.spin_until(ex, lambda k=k: k * NS in plant.commands(), 5)
+        assert follower.get_clock().now().nanoseconds == k * NS
+    bad = x.copy()
+    bad[0] = math.nan
+    plant.send(bad, 3 * NS, announced=0)
+    assert rs.spin_until(ex, lambda: follower.refused == 1, 5)
+    assert follower.get_clock().now().nanoseconds == 2 * NS
+
+
+def test_fault_manager_takes_sim_time_from_the_states_it_accepts(ex, tmp_path):
+    """As the follower (above): no /clock reader, the clock at the newest accepted state's stamp."""
+    loop = add(ex, FakeLoop())
+    fm = add(ex, fm_node(tmp_path))
+    assert rs.spin_until(ex, lambda: loop.count_subscribers(TOPICS["odom"].name) > 0, 10)
+    assert fm.get_parameter("use_sim_time").value is True
+    assert "fault_manager" not in clock_readers(loop)
+    run_ticks(ex, loop, range(3))
+    assert fm.get_clock().now().nanoseconds == 2 * NS
+    bad = np.zeros(12)
+    bad[3] = math.inf
+    loop.tick(3, state=bad)
+    assert rs.spin_until(ex, lambda: fm.dropped == 1, 5)
+    assert fm.get_clock().now().nanoseconds == 2 * NS
+
+
+def test_stamp_clock_takes_over_only_in_sim_time_and_clocks_attached_later_agree(ex):
+    """A wall-time node keeps its clock (StampClock inactive, advance does nothing); in sim time
+    the /clock reader goes, and a ROS clock attached after an advance starts at that time, as
+    rclpy's own time source would start it from the last /clock sample."""
+    from ftquad_msgs_py.sim_clock import StampClock
+    from rclpy.clock import ROSClock
+    from rclpy.node import Node
+
+    wall = add(ex, Node("wall_node"))
+    wall_clock = StampClock(wall)
+    wall_clock.advance(5 * NS)
+    assert not wall_clock.active and wall.get_clock().now().nanoseconds > 10**18
+    sim = add(ex, Node("sim_node", parameter_overrides=[Parameter("use_sim_time", value=True)]))
+    assert "sim_node" in clock_readers(sim)
+    stamp_clock = StampClock(sim)
+    assert stamp_clock.active and "sim_node" not in clock_readers(sim)
+    stamp_clock.advance(7 * NS)
+    assert sim.get_clock().now().nanoseconds == 7 * NS
+    later = ROSClock()
+    sim._time_source.attach_clock(later)
+    assert later.now().nanoseconds == 7 * NS
+    stamp_clock.advance(8 * NS)
+    assert later.now().nanoseconds == sim.get_clock().now().nanoseconds == 8 * NS

@@ -58,6 +58,7 @@ import time
 
 import numpy as np
 from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
+from ftquad_msgs_py.sim_clock import StampClock
 from ftquad_msgs_py.trace import tracer
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -139,6 +140,9 @@ class PathFollowerNode(Node):
                                                        self._on_diagnosis, diagnosis_qos, raw=True)
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
+        # In sim time the node's clock follows the stamps of the states it accepts (the plant's
+        # /clock carries the same ones): one reader and one callback fewer per tick.
+        self._sim_clock = StampClock(self)
         # Only until the first step (see _on_fault_status): one entity fewer for the executor after.
         self._fault_status_sub = self.create_subscription(
             TOPICS["fault_status"].msg_type, TOPICS["fault_status"].name, self._on_fault_status,
@@ -378,6 +382,7 @@ class PathFollowerNode(Node):
                                       throttle_duration_sec=1.0)
             return False
         self._pending[stamp] = state
+        self._sim_clock.advance(stamp)
         self._try_step()
         return True
 

@@ -65,12 +65,12 @@ from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 
 from ftquad_msgs_py.bag.publisher_tap import PublisherTap, clock_ns
 from ftquad_msgs_py.bag.writer import COMPRESSIONS, BagWriter, BagWriterError, qos_profile_to_dict
 from ftquad_msgs_py.node_main import run_node
 from ftquad_msgs_py.params_yaml import dump_params
+from ftquad_msgs_py.sim_clock import StampClock
 
 __all__ = ["BagRecorder", "RecorderConfig", "select_topic", "adapt_request_qos", "import_message_type", "main"]
 
@@ -204,7 +204,7 @@ class BagRecorder(Node):
         self._closed = False
         self._warned_time_zero = False
         self._tap: PublisherTap | None = None
-        self._clock_follows_recording = False  # the node's clock is set from the recorded /clock
+        self._stamp_clock: StampClock | None = None  # sim time: the node's clock set from the recorded /clock
         self._listeners: dict[str, Callable[[bytes], None]] = {}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(self.config.discovery_period, self.discover, clock=steady)
@@ -340,15 +340,10 @@ class BagRecorder(Node):
     def _clock_from_recording(self) -> None:
         """In sim time, with ``/clock`` recorded: the node's clock follows the recorded samples
         (set at each batch, :meth:`drain`) instead of rclpy's typed ``/clock`` subscription, which
-        would wake this process once per tick to set it. Left alone if rclpy's time source is not
-        laid out as in Jazzy (``Node._time_source._clock_sub``): then rclpy keeps its subscription."""
-        source = getattr(self, "_time_source", None)
-        subscription = getattr(source, "_clock_sub", None)
-        if not self._sim_time or subscription is None:
-            return
-        self.destroy_subscription(subscription)
-        source._clock_sub = None
-        self._clock_follows_recording = True
+        would wake this process once per tick to set it (:class:`ftquad_msgs_py.sim_clock.StampClock`;
+        rclpy keeps its subscription if its time source is not laid out as in Jazzy)."""
+        if self._sim_time and self._stamp_clock is None:
+            self._stamp_clock = StampClock(self)
 
     def drain(self) -> int:
         """Write every sample waiting in the subscriptions' queues, in receive order; how many."""
@@ -366,9 +361,8 @@ class BagRecorder(Node):
             self._clock_marks.extend(marks)
         if not batch and not tapped:
             return 0
-        if self._clock_follows_recording and self._clock_marks:
-            self.get_clock().set_ros_time_override(Time(nanoseconds=max(self._clock_marks)[1],
-                                                        clock_type=ClockType.ROS_TIME))
+        if self._stamp_clock is not None and self._clock_marks:
+            self._stamp_clock.advance(max(self._clock_marks)[1])
         counts = self.received_by_topic
         listeners = self._listeners
         for name, data, _ in tapped:

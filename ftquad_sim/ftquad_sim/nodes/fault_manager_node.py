@@ -74,6 +74,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from ftquad_msgs_py.param_schema import NodeParameters, RosParameterError
+from ftquad_msgs_py.sim_clock import StampClock
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -147,6 +148,9 @@ class FaultManagerNode(Node):
         self.command_polls = 0  # lockstep: states that came before the previous tick's command
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
+        # In sim time the node's clock follows the stamps of the states it accepts (the plant's
+        # /clock carries the same ones): one reader and one callback fewer per tick.
+        self._sim_clock = StampClock(self)
         self.create_service(Trigger, "~/inject", self._srv_inject)
         self.create_service(Trigger, "~/recover", self._srv_recover)
 
@@ -353,6 +357,7 @@ class FaultManagerNode(Node):
             self.get_logger().warning(f"ignoring odometry at {stamp * 1e-9:.6g} s: {exc}", throttle_duration_sec=1.0)
             return False
         omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
+        self._sim_clock.advance(stamp)
         self._odoms[stamp] = omega
         self._odom_seen[stamp] = self._odom_seen.get(stamp, 0) + 1
         self._try_process()
