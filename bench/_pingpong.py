@@ -4,9 +4,11 @@ Same nodes (plant, fault manager, path follower, plus the runner's collector), s
 and message types, same per-tick dependencies as the lockstep pipeline, with realistic payloads
 (built once with the project's converters and only re-stamped): per tick the plant publishes
 /clock, the ground truth, the odometry and the applied rotor thrusts; the fault manager answers the
-odometry with the rotor health and the diagnosis; the follower answers the odometry and the
-diagnosis with the rotor command, the wrench and its status; the plant waits for the command and
-the health of the tick before the next one; the collector subscribes to what the runner's does.
+odometry with the rotor health and the diagnosis of the next tick (tick k's state sets tick k+1's:
+the fault manager is off the tick's critical path, as the nodes' since session 9; its first answer
+also sets its own tick's); the follower answers the odometry, once the diagnosis of its tick is in,
+with the rotor command, the wrench and its status; the plant waits for the command and the health
+of the tick before the next one; the collector subscribes to what the runner's does.
 No computation: what it measures is what rclpy and the middleware cost for this traffic.
 
 Run in one process (``run_in_process``) or as separate processes (``python bench/_pingpong.py
@@ -30,6 +32,8 @@ from ftquad_msgs_py import TOPICS, make_executor
 from ftquad_msgs_py import converters as cv
 
 PERIOD_NS = 2_000_000  # the 2 ms control period
+#: What the plant publishes per tick, in the node's order (the odometry the peers answer first).
+PLANT_KEYS = ("odom", "clock", "ground_truth", "rotor_thrust")
 
 
 def _messages() -> dict:
@@ -82,7 +86,7 @@ class PingPlant(_Base):
 
     def __init__(self, ticks: int, lean: bool = True):
         super().__init__("plant_simulator", sim_time=False, lean=lean)
-        for key in ("clock", "ground_truth", "odom", "rotor_thrust"):
+        for key in PLANT_KEYS:
             self.publisher(key)
         self.subscribe("rotor_cmd", self._on_cmd)
         self.subscribe("rotor_health", self._on_health)
@@ -102,7 +106,7 @@ class PingPlant(_Base):
     def _publish(self, tick: int) -> None:
         self.tick = tick
         ns = tick * PERIOD_NS
-        for key in ("clock", "ground_truth", "odom", "rotor_thrust"):
+        for key in PLANT_KEYS:
             self.send(key, ns)
 
     def _on_cmd(self, msg) -> None:
@@ -110,12 +114,12 @@ class PingPlant(_Base):
         self._advance()
 
     def _on_health(self, msg) -> None:
-        self.health = cv.ns_from_time(msg.header.stamp)
+        self.health = max(self.health, cv.ns_from_time(msg.header.stamp))
         self._advance()
 
     def _advance(self) -> None:
         ns = self.tick * PERIOD_NS
-        if self.cmd == ns and self.health == ns:
+        if self.cmd == ns and self.health >= ns:
             if self.tick + 1 >= self.ticks:
                 if self.end is None:
                     self.end = time.perf_counter()
@@ -128,7 +132,8 @@ class PingPlant(_Base):
 
 
 class PingFault(_Base):
-    """Answers each odometry with the health and the diagnosis of its stamp."""
+    """Answers tick k's odometry with the diagnosis and the health of tick k + 1 (the first one
+    also with its own tick's), the diagnosis first, as the fault manager node does."""
 
     def __init__(self, lean: bool = True):
         super().__init__("fault_manager", sim_time=True, lean=lean)
@@ -137,16 +142,25 @@ class PingFault(_Base):
         self.subscribe("odom", self._on_odom)
         self.subscribe("rotor_cmd", lambda msg: None)
         self.send("fault_status", 0)
+        self.answered = -1
 
     def _on_odom(self, msg) -> None:
         ns = cv.ns_from_time(msg.header.stamp)
-        self.send("rotor_health", ns)
+        if ns <= self.answered:
+            return
+        for tick in ((ns,) if self.answered < 0 else ()) + (ns + PERIOD_NS,):
+            self.answer(tick)
+        self.answered = ns
+
+    def answer(self, ns: int) -> None:
+        """The outputs in force at the tick of ``ns``."""
         self.send("diagnosis", ns)
+        self.send("rotor_health", ns)
 
 
 class PingFollower(_Base):
-    """Answers the odometry once the diagnosis of the same stamp is there (lockstep with the
-    fault manager) with the command, the wrench and the status."""
+    """Answers the odometry once the diagnosis of its tick is there (lockstep with the fault
+    manager, which sent it a tick ahead) with the command, the wrench and the status."""
 
     def __init__(self, lean: bool = True):
         super().__init__("path_follower", sim_time=True, lean=lean)
@@ -163,13 +177,13 @@ class PingFollower(_Base):
         self._try()
 
     def _on_diagnosis(self, msg) -> None:
-        self.diagnosis = cv.ns_from_time(msg.header.stamp)
+        self.diagnosis = max(self.diagnosis, cv.ns_from_time(msg.header.stamp))
         self._try()
 
     def _try(self) -> None:
-        if self.odom == self.diagnosis and self.odom > self.answered:
+        if self.diagnosis >= self.odom > self.answered:
             self.answered = ns = self.odom
-            for key in ("rotor_cmd", "wrench_cmd", "controller_status"):
+            for key in ("controller_status", "rotor_cmd", "wrench_cmd"):  # the lockstep node's order
                 self.send(key, ns)
 
 

@@ -7,17 +7,22 @@ manager and follower as three processes, the runner's collector here) with the p
 topic-contract change could remove, one after the other, against the minimal exchange (one Odometry
 out, one JointState back, two processes), interleaved in one run:
 
-1. today's tick: /clock, odometry, ground truth and applied thrusts from the plant; health and
-   diagnosis from the fault manager; command, status and wrench from the follower;
-2. /clock still on every tick, but read by no node of the loop (their clocks follow the stamps of
-   the odometry they are given instead, as the follower and the fault manager do since session 13);
-3. /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
+1. session 12's tick: odometry, /clock, ground truth and applied thrusts from the plant; the
+   diagnosis and the health of the next tick from the fault manager; status, command and wrench
+   from the follower; the follower and the fault manager read /clock;
+2. today's tick: /clock still on every tick, but read by no node of the loop (their clocks follow
+   the stamps of the odometry they are given, as the nodes' do since session 13);
+3. and /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
 4. and the observers' streams (applied thrusts, wrench) neither published nor collected;
 5. and the plant not reading the controller status (its divergence check and run end elsewhere);
-6. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
+6. and no ground truth, no status and nothing collected: the deterministic floor, the fewest
+   messages a deterministic three-process lockstep tick needs with a diagnoser that sees every
+   state and command: the odometry to the follower and the fault manager, the command to the
+   plant and the fault manager, the health to the plant and the diagnosis to the follower;
+7. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
    token that makes a lockstep run deterministic (the follower then cannot know that no
    announcement for this tick is on its way);
-7. and the health not on the tick either: the fault manager off the tick altogether, the floor of
+8. and the health not on the tick either: the fault manager off the tick altogether, the floor of
    any three-process protocol in which the controller and the diagnoser see every state.
 
     .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2]
@@ -40,11 +45,12 @@ from ftquad_msgs_py import make_executor
 PERIOD = 0.002
 #: (label, what the step removes), cumulative
 STEPS = (
-    ("today", ""),
-    ("clock_unread", "/clock read by no node of the loop"),
+    ("session12", "session 12's tick: the follower and the fault manager read /clock"),
+    ("clock_unread", "today's: /clock read by no node of the loop"),
     ("clock10", "/clock on every 10th tick"),
     ("no_observers", "+ no applied thrusts or wrench"),
     ("no_status_read", "+ the plant does not read the status"),
+    ("floor", "+ no ground truth, status or collector (deterministic floor)"),
     ("no_diagnosis", "+ no diagnosis on the tick (not deterministic)"),
     ("no_health", "+ no health on the tick (fault manager off the tick)"),
 )
@@ -67,8 +73,8 @@ class LeanPlant(pp.PingPlant):
     def __init__(self, ticks: int, removed: set[str]):
         pp._Base.__init__(self, "plant_simulator", sim_time=False, lean=False)
         self.removed = removed
-        self.keys = [k for k in ("clock", "ground_truth", "odom", "rotor_thrust")
-                     if not (k == "rotor_thrust" and "no_observers" in removed)]
+        self.keys = [k for k in pp.PLANT_KEYS if not (k == "rotor_thrust" and "no_observers" in removed
+                                                      or k == "ground_truth" and "floor" in removed)]
         for key in self.keys:
             self.publisher(key)
         self.subscribe("rotor_cmd", self._on_cmd)
@@ -82,7 +88,7 @@ class LeanPlant(pp.PingPlant):
 
     def ready(self) -> bool:
         return (self.count_subscribers(pp.TOPICS["odom"].name) >= 2
-                and self.count_subscribers(pp.TOPICS["ground_truth"].name) >= 1
+                and ("floor" in self.removed or self.count_subscribers(pp.TOPICS["ground_truth"].name) >= 1)
                 and self.count_publishers(pp.TOPICS["rotor_cmd"].name) >= 1)
 
     def _publish(self, tick: int) -> None:
@@ -95,7 +101,7 @@ class LeanPlant(pp.PingPlant):
 
     def _advance(self) -> None:
         ns = self.tick * pp.PERIOD_NS
-        if self.cmd == ns and (self.health == ns or "no_health" in self.removed):
+        if self.cmd == ns and (self.health >= ns or "no_health" in self.removed):
             if self.tick + 1 >= self.ticks:
                 if self.end is None:
                     self.end = time.perf_counter()
@@ -109,12 +115,11 @@ class LeanFault(pp.PingFault):
         super().__init__(lean=False)
         _clock_unread(self)
 
-    def _on_odom(self, msg) -> None:
-        ns = pp.cv.ns_from_time(msg.header.stamp)
-        if "no_health" not in self.removed:
-            self.send("rotor_health", ns)
+    def answer(self, ns: int) -> None:
         if "no_diagnosis" not in self.removed:
             self.send("diagnosis", ns)
+        if "no_health" not in self.removed:
+            self.send("rotor_health", ns)
 
 
 class LeanFollower(pp.PingFollower):
@@ -124,10 +129,11 @@ class LeanFollower(pp.PingFollower):
         _clock_unread(self)
 
     def _try(self) -> None:
-        if (self.odom == self.diagnosis or "no_diagnosis" in self.removed) and self.odom > self.answered:
+        if (self.diagnosis >= self.odom or "no_diagnosis" in self.removed) and self.odom > self.answered:
             self.answered = ns = self.odom
             for key in ("controller_status", "rotor_cmd", "wrench_cmd"):
-                if not (key == "wrench_cmd" and "no_observers" in self.removed):
+                if not (key == "wrench_cmd" and "no_observers" in self.removed
+                        or key == "controller_status" and "floor" in self.removed):
                     self.send(key, ns)
 
 
@@ -135,7 +141,7 @@ class LeanCollector(pp.PingCollector):
     def __init__(self, removed: set[str]):
         pp._Base.__init__(self, "ftquad_run", sim_time=False, lean=True)
         self.count = 0
-        for key in self.KEYS:
+        for key in self.KEYS if "floor" not in removed else ():
             if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")):
                 self.subscribe(key, self._on_msg)
 
@@ -164,7 +170,7 @@ def main() -> int:
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--role", choices=("plant", "fault", "follower"), help=argparse.SUPPRESS)
-    parser.add_argument("--step", choices=[s for s, _ in STEPS], default="today", help=argparse.SUPPRESS)
+    parser.add_argument("--step", choices=[s for s, _ in STEPS], default="clock_unread", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     ros_environment()
