@@ -55,6 +55,7 @@ def context() -> Iterator[None]:
 @dataclass
 class SlowRun:
     plant: PlantSimulatorNode
+    manager: FaultManagerNode
     follower: PathFollowerNode
     errors: np.ndarray  # (steps, 2): sim time of the state answered (s), its transversal error (m)
     statuses: list  # every /ftquad/sim_status message received
@@ -108,7 +109,7 @@ def run_with_slow_follower(tmp_path, overrides: dict, slow_ticks: int) -> SlowRu
         for node in (manager, follower, probe):
             node.destroy_node()
     plant.destroy_node()
-    return SlowRun(plant, follower, np.array(errors), probe.received["sim_status"])
+    return SlowRun(plant, manager, follower, np.array(errors), probe.received["sim_status"])
 
 
 def test_a_slow_follower_degrades_the_paced_run_instead_of_tumbling_it(context, tmp_path):
@@ -139,6 +140,35 @@ def test_a_slow_follower_degrades_the_paced_run_instead_of_tumbling_it(context, 
     assert follower.skipped_states > 0
     assert follower.steps + follower.skipped_states <= plant.tick + 1 + plant.resent_ticks  # (tick 0's resends)
     assert follower.steps < plant.tick
+
+
+def test_a_paced_diagnoser_pairs_each_state_with_the_command_its_step_really_held(context, tmp_path):
+    """Session 13: the diagnoser's residual pairs tick k's state with the command applied over the
+    step into it. Paced, a late step holds an older command than tick k−1's, and the plant now says
+    which (/ftquad/held_rotor_cmd). Before, the fault manager paired the state with tick k−1's
+    command, or restarted its window when there was none: with the follower two ticks late on every
+    step (it answers every other state) the window restarted every other tick, M2's failure at 3 s
+    was never detected, the follower flew the nominal law on three rotors and the run ended
+    "tumbling" (at 4.5 s, a body rate of 114 rad/s, on the commit before)."""
+    overrides = dict(SLOW_RUN, **{"diagnoser.announce": "diagnosed", "fault.rotor": 2, **rs.TEST_NOISE})
+    run = run_with_slow_follower(tmp_path, overrides, SLOW_TICKS)
+    plant, manager, follower = run.plant, run.manager, run.follower
+    assert plant.reason == "completed", plant.detail
+    # Every step but tick 0's held a command, and the fault manager paired each such state with it.
+    assert plant.late_commands == plant.tick - 1
+    assert manager.held_commands >= plant.late_commands - 2  # (the last steps' states may be unprocessed)
+    # Detected as in lockstep: within the documented bound (W + P − 1)·T = 24 ms, no false alarm,
+    # announced a period later; the flight stays within 2× the lockstep excursion.
+    fault_time = overrides["fault.time"]
+    assert manager.detected_rotor == 2 and manager.false_alarms == 0
+    assert 0.0 < manager.detected_time - fault_time <= 0.024 + 1e-9
+    assert follower.switches and follower.switches[0][1] == 2
+    # at the first state it answers from the announced tick on (it answers about one in three)
+    assert manager.detected_time + T <= follower.switches[0][0] + 1e-9 <= manager.detected_time + 6 * T
+    ref = simulate(Scenario.from_file(CONFIG_DIR / "midflight_fault.yaml", overrides))
+    t, err = run.errors[:, 0], run.errors[:, 1]
+    after, ref_after = t >= fault_time, ref.time >= fault_time
+    assert err[after].max() <= 2.0 * ref.distance[ref_after, 0].max(), (err[after].max(), ref.distance[ref_after].max())
 
 
 def test_a_paced_follower_answers_only_the_newest_of_the_states_waiting(context, tmp_path):

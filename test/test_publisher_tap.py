@@ -42,7 +42,8 @@ def test_a_tapped_in_process_bag_equals_the_dds_recorded_bag(tmp_path, monkeypat
                            record=str(tmp_path / "dds"))
     assert tapped_run.ok and dds_run.ok, (tapped_run.problems, dds_run.problems)
     tapped, dds = _messages(tmp_path / "tapped"), _messages(tmp_path / "dds")
-    assert sorted(tapped) == sorted(dds) == sorted(spec.name for spec in TOPICS.values())
+    # every topic but the paced plant's held commands, never sent in lockstep
+    assert sorted(tapped) == sorted(dds) == sorted(spec.name for spec in TOPICS.values() if spec.key != "held_command")
     streams = [spec.name for spec in TOPICS.values() if spec.qos_kind in ("stream", "clock")]
     for name in streams:
         assert len(tapped[name]) >= 201, name  # every tick of 0.4 s

@@ -128,9 +128,10 @@ VIEW_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-_QOS = {"stream": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS, "view": VIEW_QOS}
+_QOS = {"stream": STREAM_QOS, "event": STREAM_QOS, "latched": LATCHED_QOS, "clock": CLOCK_QOS, "view": VIEW_QOS}
 _QOS_TEXT = {
     "stream": f"reliable, keep last {STREAM_DEPTH}, transient local (control loop subscribes volatile)",
+    "event": f"reliable, keep last {STREAM_DEPTH}, transient local (its consumer requests the newest {EVENT_DEPTH})",
     "latched": "reliable, keep last 1, transient local (latched)",
     "clock": "reliable, keep last 1, volatile",
     "view": "reliable, keep last 10, volatile",
@@ -145,7 +146,8 @@ class TopicSpec:
         key: short name used in code (``TOPICS[key]``).
         name: absolute topic name.
         type_name: ROS type, ``pkg/msg/Type``.
-        qos_kind: "stream", "latched", "clock" or "view".
+        qos_kind: "stream", "event" (published only when something happens, offered as a
+            stream, consumed as :attr:`event_qos`), "latched", "clock" or "view".
         rate: when it is published.
         frame: header.frame_id (and child_frame_id) or "—".
         units: what the numbers mean.
@@ -170,14 +172,17 @@ class TopicSpec:
 
     @property
     def live_qos(self) -> QoSProfile:
-        """What a control-loop subscriber requests: streams without their history."""
+        """What a control-loop subscriber requests: streams without their history, events as
+        :attr:`event_qos`."""
+        if self.qos_kind == "event":
+            return EVENT_LIVE_QOS
         return STREAM_LIVE_QOS if self.qos_kind == "stream" else _QOS[self.qos_kind]
 
     @property
     def event_qos(self) -> QoSProfile:
         """What a consumer of a stream published as events (paced health and diagnosis) requests
         (:data:`EVENT_LIVE_QOS`); other kinds as :attr:`live_qos`."""
-        return EVENT_LIVE_QOS if self.qos_kind == "stream" else self.live_qos
+        return EVENT_LIVE_QOS if self.qos_kind in ("stream", "event") else self.live_qos
 
     @property
     def qos_text(self) -> str:
@@ -194,7 +199,9 @@ class TopicSpec:
 _TOPIC_LIST = (
     TopicSpec("clock", "/clock", "rosgraph_msgs/msg/Clock", "clock",
               "every control tick (right after the tick's odometry)",
-              "—", "sim time, s", "plant_simulator", "every use_sim_time node"),
+              "—", "sim time, s", "plant_simulator",
+              "the recorder, other use_sim_time nodes (the follower and the fault manager set their clocks "
+              "from the stamps of the states they accept and do not read it)"),
     TopicSpec("odom", "/ftquad/odom", "nav_msgs/msg/Odometry", "stream", "every control tick",
               f"{WORLD_FRAME} → {BODY_FRAME}",
               "pose: position m, orientation unit quaternion (body FRD in world NED); "
@@ -207,6 +214,12 @@ _TOPIC_LIST = (
     TopicSpec("rotor_cmd", "/ftquad/rotor_cmd", "sensor_msgs/msg/JointState", "stream",
               "once per state received (stamp = the state's stamp)", BODY_FRAME,
               "effort = commanded thrust of m1..m4, N", "path_follower", "plant_simulator, fault_manager"),
+    TopicSpec("held_command", "/ftquad/held_rotor_cmd", "sensor_msgs/msg/JointState", "event",
+              "paced: for every step taken without its tick's command (late), before the next odometry "
+              "(stamp = the step's tick); never in lockstep", BODY_FRAME,
+              "effort = the command of m1..m4 the plant held over that step instead, N (what the rotors' "
+              "controllers were last told: no health in it)",
+              "plant_simulator", "fault_manager (pairs each state with the command its step really applied)"),
     TopicSpec("rotor_thrust", "/ftquad/rotor_thrust", "sensor_msgs/msg/JointState", "stream",
               "every control tick", BODY_FRAME,
               "effort = thrust m1..m4 actually applied (health and motor lag included), N",

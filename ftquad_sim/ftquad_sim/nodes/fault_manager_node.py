@@ -145,6 +145,12 @@ class FaultManagerNode(Node):
             self.create_timer(PACED_BATCH_PERIOD, self._on_paced_batch, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._command_sub = self._inbox.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                             lambda _: None, TOPICS["rotor_cmd"].live_qos, raw=True)
+        # Paced: the command a late step held instead of its tick's own (the plant says which).
+        held = TOPICS["held_command"]
+        self._held_sub = None if self.lockstep else self._inbox.create_subscription(
+            held.msg_type, held.name, lambda _: None, held.event_qos, raw=True)
+        self._held: dict[int, np.ndarray] = {}  # paced: stamp of a late step's tick → the command held
+        self.held_commands = 0  # paced: states paired with the command their step held (not their tick's)
         self.command_polls = 0  # lockstep: states that came before the previous tick's command
         self.create_subscription(TOPICS["sim_status"].msg_type, TOPICS["sim_status"].name, self._on_sim_status,
                                  TOPICS["sim_status"].live_qos)
@@ -239,16 +245,21 @@ class FaultManagerNode(Node):
         return super().destroy_node()
 
     def _take_commands(self) -> None:
-        """Every rotor command waiting in the inbox (cheap: each is stored by stamp)."""
+        """Every rotor command waiting in the inbox (cheap: each is stored by stamp), and, paced,
+        every command the plant held over a late step."""
         for m in take_pending(self._command_sub):
             self._receive_command(m, process=False)
+        if self._held_sub is not None:
+            for m in take_pending(self._held_sub):
+                self._receive_command(m, process=False, store=self._held)
 
     def _take_and_process(self) -> None:
         self._take_commands()
         self._try_process()
 
-    def _receive_command(self, msg, process: bool = True) -> None:
-        """Store one valid rotor command by stamp (and process what it completes, if ``process``)."""
+    def _receive_command(self, msg, process: bool = True, store: dict | None = None) -> None:
+        """Store one valid rotor command by stamp in ``store`` (the commands answered; or the held
+        ones), and process what it completes, if ``process``."""
         try:  # raw bytes (cdr.rotor_command), or a message
             stamp, thrusts = cdr.rotor_command(msg)
         except cv.ConversionError as exc:
@@ -261,7 +272,7 @@ class FaultManagerNode(Node):
                                       throttle_duration_sec=1.0)
             return
         if stamp >= self._last_stamp - self.period_ns:
-            self._commands[stamp] = thrusts
+            (self._commands if store is None else store)[stamp] = thrusts
         if process:
             self._try_process()
 
@@ -378,13 +389,20 @@ class FaultManagerNode(Node):
             omega = self._odoms.pop(stamp)
             self._odom_seen.pop(stamp, None)
             command = self._commands.get(previous) if stamp > 0 else None
-            if not self.lockstep and self._last_stamp >= 0 and previous != self._last_stamp:
-                command = None  # paced: a gap since the last state processed restarts the window
+            if not self.lockstep:
+                held = self._held.pop(previous, None)
+                if held is not None:  # the step from tick k-1 held an older command: that one acted
+                    command = held
+                    self.held_commands += 1
+                if self._last_stamp >= 0 and previous != self._last_stamp:
+                    command = None  # a gap since the last state processed restarts the window
             if self.lockstep and stamp > 0 and command is None:
                 self.get_logger().warning(f"no rotor command for t = {previous * 1e-9:.6g} s: residual window restarts")
             self._process(stamp, omega, command)
             for old in [k for k in self._commands if k < stamp]:
                 del self._commands[old]
+            for old in [k for k in self._held if k < stamp]:
+                del self._held[old]
 
     # --- one tick -----------------------------------------------------------------------------
 

@@ -124,7 +124,7 @@ class PlantSimulatorNode(Node):
         self.wait_health = st.lockstep and st.wait_for_fault_manager
 
         self._pub = {key: self.create_publisher(TOPICS[key].msg_type, TOPICS[key].name, TOPICS[key].qos)
-                     for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status")}
+                     for key in ("clock", "odom", "ground_truth", "rotor_thrust", "sim_status", "held_command")}
         # Raw: the commands are read from their CDR bytes (cdr.rotor_command), no message objects built.
         self._command_sub = self.create_subscription(TOPICS["rotor_cmd"].msg_type, TOPICS["rotor_cmd"].name,
                                                      self._on_command, TOPICS["rotor_cmd"].live_qos, raw=True)
@@ -624,6 +624,10 @@ class PlantSimulatorNode(Node):
             return
         if late:
             self.late_commands += 1
+            # Which command the rotors really got over this step, for the diagnoser: it pairs the
+            # next state with tick k's command otherwise, one the rotors never saw. Sent before
+            # that state goes out, so it is normally in by the time the state is diagnosed.
+            self._pub["held_command"].publish(cdr.rotor_bytes(command, s))
         try:
             for _ in range(self.substeps):
                 self.plant.step(command, self.scenario.plant_step)
