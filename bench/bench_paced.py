@@ -13,16 +13,25 @@ against the 2 ms period.
 With ``--processes composed`` (or ``both``, the default: each config both ways, interleaved) the
 fault manager and the path follower run as one process (``ftquad_nodes``), the plant as the other.
 
+With ``--hogs N`` N busy-looping processes share the machine with each run (the issue's "two CPU
+hogs": the run must still complete, stay on the path and count its late commands honestly); a
+config whose diagnoser announces (``diagnosed_fault``) also prints its detection latency against
+the headless run's.
+
     .venv/bin/python bench/bench_paced.py [--duration 60] [--configs paper midflight_fault] [--no-record]
-        [--processes three|composed|both]
+        [--processes three|composed|both] [--hogs N]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import glob
 import os
+import subprocess
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +83,18 @@ def round_trip(trace_dir: str) -> list[str]:
     return lines
 
 
+@contextlib.contextmanager
+def cpu_hogs(count: int) -> Iterator[None]:
+    """``count`` processes spinning a busy loop while the body runs (stopped, by PID, after)."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--duration", type=float, default=60.0, help="sim time of each run, s")
@@ -82,7 +103,10 @@ def main() -> None:
     parser.add_argument("--no-trace", action="store_true", help="no per-tick timestamps")
     parser.add_argument("--processes", choices=("three", "composed", "both"), default="both",
                         help="node processes: three, or the plant + ftquad_nodes (fault manager and follower)")
+    parser.add_argument("--hogs", type=int, default=0, help="busy-looping processes running beside each run")
     args = parser.parse_args()
+    if args.hogs < 0:
+        parser.error(f"--hogs: must be 0 or more, got {args.hogs}")
     ros_environment()
     from _ros_profile import node_processes
     from ftquad_control.headless import simulate
@@ -94,7 +118,8 @@ def main() -> None:
            + " + runner)")
     layouts = {"three": [False], "composed": [True], "both": [False, True]}[args.processes]
     for name, composed in [(n, c) for n in args.configs for c in layouts]:
-        label = f"{name}.yaml, " + ("2 processes (plant; fault manager + follower)" if composed else "3 processes")
+        label = f"{name}.yaml, " + ("2 processes (plant; fault manager + follower)" if composed else "3 processes") \
+            + (f", {args.hogs} CPU hogs" if args.hogs else "")
         params = str(ROOT / "config" / f"{name}.yaml")
         overrides = {"sim.lockstep": False, "sim.duration": args.duration}
         try:
@@ -107,7 +132,7 @@ def main() -> None:
             if not args.no_trace:
                 os.environ["FTQUAD_TRACE_DIR"] = trace
             try:
-                with node_processes(composed):
+                with node_processes(composed), cpu_hogs(args.hogs):
                     run = run_scenario(params, overrides, record=None if args.no_record else os.path.join(tmp, "bag"))
             finally:
                 os.environ.pop("FTQUAD_TRACE_DIR", None)
@@ -122,7 +147,16 @@ def main() -> None:
             ratio = m[key] / ref[key] if ref.get(key) else float("nan")
             ref_text = f"{ref[key]:.3g} m" if ref.get(key) else "n/a"
             opts = f"--duration {args.duration:g} --configs {name}" + (" --no-record" if args.no_record else "") \
-                + f" --processes {'composed' if composed else 'three'}"
+                + f" --processes {'composed' if composed else 'three'}" \
+                + (f" --hogs {args.hogs}" if args.hogs else "") + (" --no-trace" if args.no_trace else "")
+            detection = ""
+            if m.get("ros_announce_mode") == "diagnosed" or m.get("announce_mode") == "diagnosed":
+                def ms(run: dict, key: str) -> str:
+                    return "none" if run.get(key) is None else f"{1e3 * run[key]:.0f} ms"
+
+                detection = (f"; the failure detected after {ms(m, 'diagnoser_latency_s')} and the law switched "
+                             f"after {ms(m, 'detection_latency_s')} (headless {ms(ref, 'diagnoser_latency_s')} / "
+                             f"{ms(ref, 'detection_latency_s')}), false alarm {m.get('false_alarm')}")
             held = "met" if rtf >= RTF_TARGET else "NOT met"
             figure(f"paced {label}, late commands", 100 * late, "% of ticks", f"≤ {100 * LATE_TARGET:g} %",
                    late <= LATE_TARGET, command("bench_paced.py", opts),
@@ -130,7 +164,7 @@ def main() -> None:
                         f"largest lag behind the wall clock {1e3 * m['max_lag_s']:.1f} ms, {m['late_commands']} late "
                         f"of {int(round(args.duration / 0.002))} ticks; last-third error {m[key]:.3g} m vs headless "
                         f"{ref_text} ({ratio:.2f}×, target ≤ {ERROR_RATIO_TARGET:g}×); status "
-                        f"{m.get('exit_status')}; load average {load:.1f} at the end")
+                        f"{m.get('exit_status')}{detection}; load average {load:.1f} at the end")
             if not args.no_trace:
                 print("    where the round trip goes (per tick, wall time):")
                 for line in round_trip(trace):
