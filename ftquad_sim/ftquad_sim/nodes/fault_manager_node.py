@@ -10,7 +10,8 @@ the health the plant applies from that tick on. Faults come from
   of ``fault.*`` (re-arms the schedule; a time already past injects at the next tick).
 
 Diagnoser (what the vehicle knows, to the path follower): it reads only the odometry and the
-rotor commands — never the injected truth — and runs :class:`ftquad_sim.diagnosis.ResidualDiagnoser`
+rotor commands (paced, also the commands the plant held over late steps) — never the injected
+truth — and runs :class:`ftquad_sim.diagnosis.ResidualDiagnoser`
 (its compiled twin :class:`ftquad_sim.compiled_diagnosis.CompiledResidualDiagnoser` with ``sim.engine:
 compiled``, the default with numba: the headless runner's compiled loop runs the same kernel).
 It publishes ``/ftquad/diagnosis`` every tick with the rotor the controller must treat as failed:
@@ -52,8 +53,11 @@ it first); in lockstep, a state that comes first has the inbox polled for it (ev
 Paced (``sim.lockstep: false``) nobody waits for it: the odometry waits in the inbox too, and a timer
 takes it in batches every ``PACED_BATCH_PERIOD`` (4 ms of wall time: one wake-up per two ticks, not
 one per tick, off the follower's and the plant's cores), processing the states in order with the
-commands in by then; a backlog longer than ``PACED_BATCH_MAX`` states is stale work (only the
-newest are processed, the rest counted in ``skipped_states``). A state that does not follow the last
+commands in by then. Each state is paired with the command that acted over the step into it: tick
+k−1's, or, for a step the plant took without it (a late command), the one the plant says it held
+(``/ftquad/held_rotor_cmd``, taken from the inbox with the commands). A backlog longer than
+``PACED_BATCH_MAX`` states is stale work (only the newest are processed, the rest counted in
+``skipped_states``). A state that does not follow the last
 one processed by exactly one tick is a gap for the diagnoser (its residual window restarts: its
 one-period prediction from the last rates does not span a gap). The health and the diagnosis
 thus go out up to 4 ms later than a callback per state would send them.

@@ -19,7 +19,9 @@ Modes (``sim.lockstep``):
   at the due time if it came earlier); without it the plant waits, at most ``MAX_LAG`` (10 ms)
   behind the wall clock, and then steps with the newest command received (never one older than the
   last applied), counting the step in ``late_commands`` (``/ftquad/sim_status``, the runner's
-  metrics; ``max_lag`` there is the largest lag of a step). Sim time thus never runs ahead of the
+  metrics; ``max_lag`` there is the largest lag of a step) and telling the fault manager which
+  command it held (``/ftquad/held_rotor_cmd``, stamped with the step's tick, before the next
+  odometry: the diagnoser pairs the next state with it). Sim time thus never runs ahead of the
   wall clock and never falls more than ``MAX_LAG`` (plus a period) behind it for long: a plant
   that was descheduled or slow steps every overdue tick (up to ``MAX_CATCH_UP`` per callback).
   Commands and health that piled up while the plant was busy are taken at once and only the
