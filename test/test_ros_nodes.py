@@ -215,6 +215,29 @@ def test_follower_answers_each_state_after_its_diagnosis_exactly_like_the_core(e
     assert np.all(np.isfinite(wrench))
 
 
+def test_a_lockstep_follower_does_not_call_a_resend_gap_stale(ex, tmp_path):
+    """Session 13: a lockstep plant sends an unanswered tick again after lockstep.resend_period, so
+    a first state whose command was lost (writers not matched yet at a cold start) is followed by a
+    gap of one resend period. With controller.stale_timeout below it, the follower reported "stale
+    odometry" then (seen under ros2 launch on a cold cache); now its limit in lockstep is at least
+    two resend periods, as the fault manager's. A plant really gone is still reported."""
+    fake = add(ex, FakePlant())
+    node, sc = follower_node(tmp_path, **{"lockstep.wait_for_fault_manager": False, "controller.stale_timeout": 0.3,
+                                          "lockstep.resend_period": 0.4})
+    add(ex, node)
+    assert rs.spin_until(ex, lambda: fake.count_subscribers(TOPICS["odom"].name) > 0, 10)
+    x = hover_state(sc)
+    fake.send(x, 0)
+    assert rs.spin_until(ex, lambda: 0 in fake.commands(), 5)
+    rs.spin_for(ex, 0.6)  # a resend period and a half: above stale_timeout, below two resend periods
+    assert not any(s.holding for s in fake.statuses())
+    fake.send(x, 0)  # the resend, answered from the cache
+    assert rs.spin_until(ex, lambda: len(fake.received["rotor_cmd"]) == 2, 5)
+    assert rs.spin_until(ex, lambda: any("stale odometry" in s.note for s in fake.statuses()), 3)
+    stale = [s for s in fake.statuses() if s.holding][0]
+    assert "limit 0.8 s" in stale.note
+
+
 def test_a_restarted_follower_takes_the_announced_rotor_from_the_latched_fault_status(ex, tmp_path):
     """A follower started after M2 was announced flies its very first command with the M2 law, even
     answering at once (no per-tick diagnosis to wait for); a later diagnosis still rules."""

@@ -243,7 +243,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     _p("controller.min_normalized_det", _D, None, "DECOUPLING_SINGULAR below this normalized det D (default 1e-9).",
        0.0, 1.0),
     _p("controller.stale_timeout", _D, 0.5,
-       "Wall time without a new state after which the follower reports stale odometry, s (ROS only).",
+       "Wall time without a new state after which the follower reports stale odometry, s (ROS only; "
+       "in lockstep at least two lockstep.resend_period).",
        0.0, None, "> 0"),
     # simulation
     _p("sim.step", _D, None, "Plant RK4 step, s (default 0.001).", 0.0, 0.1, "(0, 0.1]"),

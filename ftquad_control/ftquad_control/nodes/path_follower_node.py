@@ -43,8 +43,9 @@ second from 2 s on, so the plant knows the follower is alive and keeps waiting f
 It never publishes NaN: a state that is non-finite or breaks the contract is not answered (the
 status says why); a singular linearization is reported in the status (law status flags and a
 note) and the follower's command stays finite and within the rotor limits. No new odometry for
-``controller.stale_timeout`` s of wall time is reported as stale (unless ``/ftquad/sim_status``
-says the run has ended).
+``controller.stale_timeout`` s of wall time (in lockstep at least two ``lockstep.resend_period``:
+the plant resends an unanswered tick) is reported as stale (unless ``/ftquad/sim_status`` says the
+run has ended).
 
     ros2 run ftquad_control path_follower --ros-args --params-file config/paper.yaml
 """
@@ -422,10 +423,16 @@ class PathFollowerNode(Node):
         if self._last_odom_wall is None or self._stale_reported or self.run_ended:
             return
         age = time.monotonic() - self._last_odom_wall
-        if age > self.settings.stale_timeout:
+        limit = self.settings.stale_timeout
+        if not self.paced:
+            # A lockstep plant sends an unanswered tick again after lockstep.resend_period: one lost
+            # message (a start whose writers were not matched yet) is a gap of a resend period, not
+            # a silent plant. The fault manager's watchdog has the same floor.
+            limit = max(limit, 2.0 * self.settings.resend_period)
+        if age > limit:
             self._stale_reported = True
-            note = f"stale odometry: no new state for {age:.3g} s (controller.stale_timeout = " \
-                   f"{self.settings.stale_timeout} s); no command sent until it resumes"
+            note = f"stale odometry: no new state for {age:.3g} s (limit {limit:.3g} s: controller.stale_timeout, " \
+                   f"in lockstep at least two lockstep.resend_period); no command sent until it resumes"
             self.get_logger().warning(note)
             self._publish_status_only(self._last_stamp if self._last_stamp >= 0 else 0, note)
 
