@@ -17,8 +17,13 @@ same time.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from rclpy.clock_type import ClockType
 from rclpy.time import Time
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 __all__ = ["StampClock"]
 
@@ -30,7 +35,7 @@ class StampClock:
     in sim time, or rclpy's time source is not laid out as expected; :meth:`advance` then does
     nothing and rclpy keeps setting the clock)."""
 
-    def __init__(self, node) -> None:
+    def __init__(self, node: Node) -> None:
         source = getattr(node, "_time_source", None)
         subscription = getattr(source, "_clock_sub", None)
         clocks = getattr(source, "_associated_clocks", None)
