@@ -395,18 +395,17 @@ class FaultManagerNode(Node):
             command = self._commands.get(previous) if stamp > 0 else None
             if not self.lockstep:
                 held = self._held.pop(previous, None)
-                if held is not None:  # the step from tick k-1 held an older command: that one acted
-                    command = held
-                    self.held_commands += 1
                 if self._last_stamp >= 0 and previous != self._last_stamp:
                     command = None  # a gap since the last state processed restarts the window
+                elif held is not None:  # the step from tick k-1 held an older command: that one acted
+                    command = held
+                    self.held_commands += 1
             if self.lockstep and stamp > 0 and command is None:
                 self.get_logger().warning(f"no rotor command for t = {previous * 1e-9:.6g} s: residual window restarts")
             self._process(stamp, omega, command)
-            for old in [k for k in self._commands if k < stamp]:
-                del self._commands[old]
-            for old in [k for k in self._held if k < stamp]:
-                del self._held[old]
+            for store in (self._commands, self._held):
+                for old in [k for k in store if k < stamp]:
+                    del store[old]
 
     # --- one tick -----------------------------------------------------------------------------
 
