@@ -7,8 +7,10 @@ and message types, same per-tick dependencies as the lockstep pipeline, with rea
 odometry with the rotor health and the diagnosis of the next tick (tick k's state sets tick k+1's:
 the fault manager is off the tick's critical path, as the nodes' since session 9; its first answer
 also sets its own tick's); the follower answers the odometry, once the diagnosis of its tick is in,
-with the rotor command, the wrench and its status; the plant waits for the command and the health
-of the tick before the next one; the collector subscribes to what the runner's does.
+with its status, the rotor command and the wrench; the plant waits for the command and the health
+of the tick before the next one; the collector subscribes to what the runner's does; the follower
+and the fault manager read no /clock (as the nodes since session 13). Each class takes the set of
+parts of the tick to leave out (``REMOVABLE``; bench/bench_protocol.py).
 No computation: what it measures is what rclpy and the middleware cost for this traffic.
 
 Run in one process (``run_in_process``) or as separate processes (``python bench/_pingpong.py
@@ -25,6 +27,7 @@ import time
 
 import numpy as np
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
+from ftquad_msgs_py.sim_clock import StampClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -34,6 +37,13 @@ from ftquad_msgs_py import converters as cv
 PERIOD_NS = 2_000_000  # the 2 ms control period
 #: What the plant publishes per tick, in the node's order (the odometry the peers answer first).
 PLANT_KEYS = ("odom", "clock", "ground_truth", "rotor_thrust")
+#: Parts of the tick the ping-pong can leave out, in the order bench/bench_protocol.py removes them:
+#: the /clock readers of the follower and the fault manager; /clock on all but every 10th tick; the
+#: observers' applied thrusts and wrench; the plant's read of the status; the ground truth, the
+#: status and the collector (what is left is the deterministic floor); the diagnosis; the health.
+REMOVABLE = ("clock_unread", "clock10", "no_observers", "no_status_read", "floor", "no_diagnosis", "no_health")
+#: Today's tick: the follower and the fault manager read no /clock (ftquad_msgs_py.sim_clock).
+TODAY = frozenset({"clock_unread"})
 
 
 def _messages() -> dict:
@@ -84,29 +94,45 @@ class _Base(Node):
 class PingPlant(_Base):
     """Publishes a tick, waits for the command and the health with its stamp, publishes the next."""
 
-    def __init__(self, ticks: int, lean: bool = True):
+    def __init__(self, ticks: int, lean: bool = True, removed: frozenset[str] = TODAY):
         super().__init__("plant_simulator", sim_time=False, lean=lean)
-        for key in PLANT_KEYS:
+        self.removed = removed
+        self.keys = [k for k in PLANT_KEYS if not (k == "rotor_thrust" and "no_observers" in removed
+                                                   or k == "ground_truth" and "floor" in removed)]
+        for key in self.keys:
             self.publisher(key)
         self.subscribe("rotor_cmd", self._on_cmd)
-        self.subscribe("rotor_health", self._on_health)
-        self.subscribe("controller_status", lambda msg: None)
+        if "no_health" not in removed:
+            self.subscribe("rotor_health", self._on_health)
+        if "no_status_read" not in removed:
+            self.subscribe("controller_status", lambda msg: None)
         self.ticks, self.tick = ticks, -1
         self.cmd = self.health = -1
         self.start = self.end = None
 
     def ready(self) -> bool:
-        return all(self.count_subscribers(TOPICS[k].name) for k in ("odom", "ground_truth", "rotor_thrust")) and all(
-            self.count_publishers(TOPICS[k].name) for k in ("rotor_cmd", "rotor_health", "controller_status"))
+        """Both peers read the odometry, someone every other stream, the peers' answers are published."""
+        answers = ["rotor_cmd"] + ["rotor_health"] * ("no_health" not in self.removed) \
+            + ["controller_status"] * ("no_status_read" not in self.removed)
+        return (self.count_subscribers(TOPICS["odom"].name) >= 2
+                and all(self.count_subscribers(TOPICS[k].name) for k in self.keys if k not in ("odom", "clock"))
+                and all(self.count_publishers(TOPICS[k].name) for k in answers))
 
     def begin(self) -> None:
-        self.start = time.perf_counter()
+        self._publish(0)
+
+    def resend_first(self) -> None:
+        """Tick 0 again (see :func:`_run_plant`)."""
         self._publish(0)
 
     def _publish(self, tick: int) -> None:
         self.tick = tick
+        if tick == 1:
+            self.start = time.perf_counter()  # the clock runs from tick 0's answer (_run_plant)
         ns = tick * PERIOD_NS
-        for key in PLANT_KEYS:
+        for key in self.keys:
+            if key == "clock" and "clock10" in self.removed and tick % 10:
+                continue
             self.send(key, ns)
 
     def _on_cmd(self, msg) -> None:
@@ -119,7 +145,7 @@ class PingPlant(_Base):
 
     def _advance(self) -> None:
         ns = self.tick * PERIOD_NS
-        if self.cmd == ns and self.health >= ns:
+        if self.cmd == ns and (self.health >= ns or "no_health" in self.removed):
             if self.tick + 1 >= self.ticks:
                 if self.end is None:
                     self.end = time.perf_counter()
@@ -131,49 +157,70 @@ class PingPlant(_Base):
         return self.end is not None
 
 
+def _clock_unread(node: _Base, removed: frozenset[str]) -> None:
+    """As the nodes do since session 13: no rclpy ``/clock`` reader (``clock_unread`` removed)."""
+    if "clock_unread" in removed:
+        StampClock(node)
+
+
 class PingFault(_Base):
     """Answers tick k's odometry with the diagnosis and the health of tick k + 1 (the first one
     also with its own tick's), the diagnosis first, as the fault manager node does."""
 
-    def __init__(self, lean: bool = True):
+    def __init__(self, lean: bool = True, removed: frozenset[str] = TODAY):
         super().__init__("fault_manager", sim_time=True, lean=lean)
+        self.removed = removed
         for key in ("rotor_health", "diagnosis", "fault_status"):
             self.publisher(key)
         self.subscribe("odom", self._on_odom)
         self.subscribe("rotor_cmd", lambda msg: None)
+        _clock_unread(self, removed)
         self.send("fault_status", 0)
         self.answered = -1
 
     def _on_odom(self, msg) -> None:
         ns = cv.ns_from_time(msg.header.stamp)
-        if ns <= self.answered:
+        if ns < self.answered:
             return
-        for tick in ((ns,) if self.answered < 0 else ()) + (ns + PERIOD_NS,):
+        first = self.answered < 0 or ns == self.answered == 0  # (tick 0 sent again: its answer too)
+        for tick in ((ns,) if first else ()) + (ns + PERIOD_NS,):
             self.answer(tick)
         self.answered = ns
 
     def answer(self, ns: int) -> None:
         """The outputs in force at the tick of ``ns``."""
-        self.send("diagnosis", ns)
-        self.send("rotor_health", ns)
+        if "no_diagnosis" not in self.removed:
+            self.send("diagnosis", ns)
+        if "no_health" not in self.removed:
+            self.send("rotor_health", ns)
 
 
 class PingFollower(_Base):
     """Answers the odometry once the diagnosis of its tick is there (lockstep with the fault
     manager, which sent it a tick ahead) with the command, the wrench and the status."""
 
-    def __init__(self, lean: bool = True):
+    def __init__(self, lean: bool = True, removed: frozenset[str] = TODAY):
         super().__init__("path_follower", sim_time=True, lean=lean)
+        self.removed = removed
         for key in ("rotor_cmd", "wrench_cmd", "controller_status"):
             self.publisher(key)
+        # the lockstep node's order: status, command, wrench
+        self.answers = [k for k in ("controller_status", "rotor_cmd", "wrench_cmd")
+                        if not (k == "wrench_cmd" and "no_observers" in removed
+                                or k == "controller_status" and "floor" in removed)]
         self.subscribe("odom", self._on_odom)
         self.subscribe("diagnosis", self._on_diagnosis)
         self.subscribe("sim_status", lambda msg: None)
+        _clock_unread(self, removed)
         self.odom = self.diagnosis = -1
         self.answered = -1
 
     def _on_odom(self, msg) -> None:
         self.odom = cv.ns_from_time(msg.header.stamp)
+        if self.odom == self.answered:  # sent again: its answer was lost
+            for key in self.answers:
+                self.send(key, self.odom)
+            return
         self._try()
 
     def _on_diagnosis(self, msg) -> None:
@@ -181,9 +228,9 @@ class PingFollower(_Base):
         self._try()
 
     def _try(self) -> None:
-        if self.diagnosis >= self.odom > self.answered:
+        if (self.diagnosis >= self.odom or "no_diagnosis" in self.removed) and self.odom > self.answered:
             self.answered = ns = self.odom
-            for key in ("controller_status", "rotor_cmd", "wrench_cmd"):  # the lockstep node's order
+            for key in self.answers:
                 self.send(key, ns)
 
 
@@ -202,8 +249,11 @@ class MinPlant(_Base):
         return bool(self.count_subscribers(TOPICS["odom"].name) and self.count_publishers(TOPICS["rotor_cmd"].name))
 
     def begin(self) -> None:
-        self.start = time.perf_counter()
         self.tick = 0
+        self.send("odom", 0)
+
+    def resend_first(self) -> None:
+        """Tick 0 again (see :func:`_run_plant`)."""
         self.send("odom", 0)
 
     def _on_cmd(self, msg) -> None:
@@ -214,6 +264,8 @@ class MinPlant(_Base):
                 self.end = time.perf_counter()
             return
         self.tick += 1
+        if self.tick == 1:
+            self.start = time.perf_counter()  # the clock runs from tick 0's answer (_run_plant)
         self.send("odom", self.tick * PERIOD_NS)
 
     @property
@@ -236,11 +288,12 @@ class PingCollector(_Base):
     KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status", "fault_status",
             "sim_status")
 
-    def __init__(self):
+    def __init__(self, removed: frozenset[str] = TODAY):
         super().__init__("ftquad_run", sim_time=False, lean=True)
         self.count = 0
-        for key in self.KEYS:
-            self.subscribe(key, self._on_msg)
+        for key in self.KEYS if "floor" not in removed else ():
+            if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")):
+                self.subscribe(key, self._on_msg)
 
     def _on_msg(self, msg) -> None:
         self.count += 1
@@ -261,6 +314,27 @@ class NullRecorder(Node):
         self.count += 1
 
 
+#: Tick 0 is sent again after this long unanswered, s of wall time.
+FIRST_RESEND = 0.1
+
+
+def _run_plant(plant, executor, ticks: int) -> float:
+    """Run the ping-pong from ``plant`` (PingPlant or MinPlant, its peers found); ticks per second.
+
+    Seeing a peer's reader does not mean the peer's writer has matched this plant's reader yet
+    (discovery is asymmetric), and a lost answer would stop a ping-pong that never resends. So, as
+    the plant node does, tick 0 is sent again every FIRST_RESEND s until it is answered (the peers
+    answer a repeat), and the clock runs from tick 1 on: the rate of ticks 1..N-1."""
+    plant.begin()
+    sent = time.monotonic()
+    while not plant.done:
+        executor.spin_once(timeout_sec=0.05)
+        if plant.start is None and time.monotonic() - sent > FIRST_RESEND:
+            plant.resend_first()
+            sent = time.monotonic()
+    return (ticks - 2) / (plant.end - plant.start)
+
+
 def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool = False) -> float:
     """Ticks per second of the ping-pong with all four nodes (and the null recorder) in one executor."""
     executor = make_executor(executor_kind)
@@ -274,10 +348,7 @@ def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool 
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
                 raise RuntimeError("ping-pong: the nodes did not discover each other")
-        plant.begin()
-        while not plant.done:
-            executor.spin_once(timeout_sec=1.0)
-        return (ticks - 1) / (plant.end - plant.start)
+        return _run_plant(plant, executor, ticks)
     finally:
         for node in nodes:
             executor.remove_node(node)
@@ -322,12 +393,10 @@ def serve(node, executor, plant: bool, ticks: int, out: str | None) -> int:
             time.sleep(0.5)  # let the collector's discovery settle too
             for _ in range(20):
                 executor.spin_once(timeout_sec=0.01)
-            node.begin()
-            while not node.done:
-                executor.spin_once(timeout_sec=1.0)
+            rate = _run_plant(node, executor, ticks)
             if out:
                 with open(out, "w") as fh:
-                    json.dump({"ticks_per_s": (ticks - 1) / (node.end - node.start)}, fh)
+                    json.dump({"ticks_per_s": rate}, fh)
             return 0
         while True:
             executor.spin_once(timeout_sec=1.0)

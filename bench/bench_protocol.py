@@ -34,7 +34,6 @@ import argparse
 import os
 import statistics
 import sys
-import time
 from pathlib import Path
 
 import _pingpong as pp
@@ -54,96 +53,12 @@ STEPS = (
     ("no_diagnosis", "+ no diagnosis on the tick (not deterministic)"),
     ("no_health", "+ no health on the tick (fault manager off the tick)"),
 )
+assert tuple(s for s, _ in STEPS[1:]) == pp.REMOVABLE, "the steps are _pingpong's removable parts, in order"
 
 
-def _removed(step: str) -> set[str]:
+def _removed(step: str) -> frozenset[str]:
     names = [s for s, _ in STEPS]
-    return set(names[1:names.index(step) + 1])
-
-
-def _clock_unread(node) -> None:
-    """From the ``clock_unread`` step on, the node drops rclpy's ``/clock`` subscription."""
-    if "clock_unread" in node.removed:
-        from ftquad_msgs_py.sim_clock import StampClock
-
-        StampClock(node)
-
-
-class LeanPlant(pp.PingPlant):
-    def __init__(self, ticks: int, removed: set[str]):
-        pp._Base.__init__(self, "plant_simulator", sim_time=False, lean=False)
-        self.removed = removed
-        self.keys = [k for k in pp.PLANT_KEYS if not (k == "rotor_thrust" and "no_observers" in removed
-                                                      or k == "ground_truth" and "floor" in removed)]
-        for key in self.keys:
-            self.publisher(key)
-        self.subscribe("rotor_cmd", self._on_cmd)
-        if "no_health" not in removed:
-            self.subscribe("rotor_health", self._on_health)
-        if "no_status_read" not in removed:
-            self.subscribe("controller_status", lambda msg: None)
-        self.ticks, self.tick = ticks, -1
-        self.cmd = self.health = -1
-        self.start = self.end = None
-
-    def ready(self) -> bool:
-        return (self.count_subscribers(pp.TOPICS["odom"].name) >= 2
-                and ("floor" in self.removed or self.count_subscribers(pp.TOPICS["ground_truth"].name) >= 1)
-                and self.count_publishers(pp.TOPICS["rotor_cmd"].name) >= 1)
-
-    def _publish(self, tick: int) -> None:
-        self.tick = tick
-        ns = tick * pp.PERIOD_NS
-        for key in self.keys:
-            if key == "clock" and "clock10" in self.removed and tick % 10:
-                continue
-            self.send(key, ns)
-
-    def _advance(self) -> None:
-        ns = self.tick * pp.PERIOD_NS
-        if self.cmd == ns and (self.health >= ns or "no_health" in self.removed):
-            if self.tick + 1 >= self.ticks:
-                if self.end is None:
-                    self.end = time.perf_counter()
-                return
-            self._publish(self.tick + 1)
-
-
-class LeanFault(pp.PingFault):
-    def __init__(self, removed: set[str]):
-        self.removed = removed
-        super().__init__(lean=False)
-        _clock_unread(self)
-
-    def answer(self, ns: int) -> None:
-        if "no_diagnosis" not in self.removed:
-            self.send("diagnosis", ns)
-        if "no_health" not in self.removed:
-            self.send("rotor_health", ns)
-
-
-class LeanFollower(pp.PingFollower):
-    def __init__(self, removed: set[str]):
-        self.removed = removed
-        super().__init__(lean=False)
-        _clock_unread(self)
-
-    def _try(self) -> None:
-        if (self.diagnosis >= self.odom or "no_diagnosis" in self.removed) and self.odom > self.answered:
-            self.answered = ns = self.odom
-            for key in ("controller_status", "rotor_cmd", "wrench_cmd"):
-                if not (key == "wrench_cmd" and "no_observers" in self.removed
-                        or key == "controller_status" and "floor" in self.removed):
-                    self.send(key, ns)
-
-
-class LeanCollector(pp.PingCollector):
-    def __init__(self, removed: set[str]):
-        pp._Base.__init__(self, "ftquad_run", sim_time=False, lean=True)
-        self.count = 0
-        for key in self.KEYS if "floor" not in removed else ():
-            if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")):
-                self.subscribe(key, self._on_msg)
+    return frozenset(names[1:names.index(step) + 1])
 
 
 def _role(role: str, step: str, ticks: int, out: str | None) -> int:
@@ -151,8 +66,9 @@ def _role(role: str, step: str, ticks: int, out: str | None) -> int:
 
     rclpy.init(args=[])
     removed = _removed(step)
-    node = {"plant": lambda: LeanPlant(ticks, removed), "fault": lambda: LeanFault(removed),
-            "follower": lambda: LeanFollower(removed)}[role]()
+    node = {"plant": lambda: pp.PingPlant(ticks, lean=False, removed=removed),
+            "fault": lambda: pp.PingFault(lean=False, removed=removed),
+            "follower": lambda: pp.PingFollower(lean=False, removed=removed)}[role]()
     return pp.serve(node, make_executor(None), role == "plant", ticks, out)
 
 
@@ -162,7 +78,7 @@ def run_step(step: str, ticks: int) -> float:
     from bench_ros import pingpong_processes
 
     return pingpong_processes(ticks, None, script=str(Path(__file__).resolve()), extra=("--step", step),
-                              collector=LeanCollector(_removed(step)))
+                              collector=pp.PingCollector(_removed(step)))
 
 
 def main() -> int:
