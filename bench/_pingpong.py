@@ -26,12 +26,13 @@ import sys
 import time
 
 import numpy as np
+from ftquad_msgs_py.cdr import restamped
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.sim_clock import StampClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ftquad_msgs_py import TOPICS, make_executor
+from ftquad_msgs_py import TOPICS, make_executor, take_pending
 from ftquad_msgs_py import converters as cv
 
 PERIOD_NS = 2_000_000  # the 2 ms control period
@@ -42,6 +43,13 @@ PLANT_KEYS = ("odom", "clock", "ground_truth", "rotor_thrust")
 #: observers' applied thrusts and wrench; the plant's read of the status; the ground truth, the
 #: status and the collector (what is left is the deterministic floor); the diagnosis; the health.
 REMOVABLE = ("clock_unread", "clock10", "no_observers", "no_status_read", "floor", "no_diagnosis", "no_health")
+#: Further parts, removed only in bench/bench_protocol.py's proposal rows: the collector takes no
+#: per-tick stream (only the latched statuses: a run measured by the plant's own figures).
+#: the fault manager a tick further ahead (tick k's state sets tick k+2's outputs, so the loop
+#: rarely waits for them).
+#: /clock not published (nobody subscribes to it in these runs: a volatile topic, so skipping it then is
+#: not observable).
+PROPOSAL_PARTS = ("no_collector", "fm_ahead", "clock_unsubscribed")
 #: Today's tick: the follower and the fault manager read no /clock (ftquad_msgs_py.sim_clock).
 TODAY = frozenset({"clock_unread"})
 
@@ -72,11 +80,29 @@ def _stamp(msg, ns: int):
     return msg
 
 
+#: The wire: raw CDR bytes both ways (each message serialized once and re-stamped, the stamp read
+#: from the bytes), as the nodes' hot messages are (``ftquad_msgs_py.cdr``) and the cheapest rclpy
+#: does (about 1.8× the typed exchange's rate here, session 14); or, with ``--typed`` in a role's
+#: process, typed messages (rclpy serializes each publish and builds a message per delivery), the
+#: wire of every ping-pong before session 14.
+RAW = True
+
+
+def stamp_of(msg) -> int:
+    """The header (or /clock) stamp of a message as received, ns."""
+    return cv.stamp_from_cdr(msg) if msg.__class__ is bytes else cv.ns_from_time(msg.header.stamp)
+
+
 class _Base(Node):
     def __init__(self, name: str, sim_time: bool, lean: bool):
         overrides = [Parameter("use_sim_time", value=True)] if sim_time else []
         super().__init__(name, parameter_overrides=overrides, start_parameter_services=not lean)
+        self.raw = RAW
         self.msgs = _messages()
+        if self.raw:
+            from rclpy.serialization import serialize_message
+
+            self.msgs = {key: serialize_message(msg) for key, msg in self.msgs.items()}
         self.pub = {}
 
     def publisher(self, key: str):
@@ -85,10 +111,26 @@ class _Base(Node):
 
     def subscribe(self, key: str, callback):
         spec = TOPICS[key]  # as the nodes do: the loop subscribes without the streams' history
-        self.create_subscription(spec.msg_type, spec.name, callback, spec.live_qos)
+        self.create_subscription(spec.msg_type, spec.name, callback, spec.live_qos, raw=self.raw)
+
+    def inbox_subscribe(self, key: str, qos=None):
+        """A subscription the node drains itself (no callback, no wake-up), as the nodes' inboxes
+        (``ftquad_sim/nodes/_inbox.py``): on a second node no executor spins."""
+        if not hasattr(self, "_inbox"):
+            self._inbox = Node(f"_{self.get_name()}_inbox", context=self.context, start_parameter_services=False,
+                               enable_rosout=False, use_global_arguments=False)
+        spec = TOPICS[key]
+        return self._inbox.create_subscription(spec.msg_type, spec.name, lambda _: None, qos or spec.live_qos,
+                                               raw=self.raw)
+
+    def destroy_node(self):
+        if hasattr(self, "_inbox"):
+            self._inbox.destroy_node()
+        return super().destroy_node()
 
     def send(self, key: str, ns: int) -> None:
-        self.pub[key].publish(_stamp(self.msgs[key], ns))
+        msg = self.msgs[key]
+        self.pub[key].publish(restamped(msg, ns) if self.raw else _stamp(msg, ns))
 
 
 class PingPlant(_Base):
@@ -102,10 +144,12 @@ class PingPlant(_Base):
         for key in self.keys:
             self.publisher(key)
         self.subscribe("rotor_cmd", self._on_cmd)
+        # as the plant node: the health and the status wait in an inbox, taken with the command
+        self.inbox = []
         if "no_health" not in removed:
-            self.subscribe("rotor_health", self._on_health)
+            self.inbox.append((self.inbox_subscribe("rotor_health"), self._on_health))
         if "no_status_read" not in removed:
-            self.subscribe("controller_status", lambda msg: None)
+            self.inbox.append((self.inbox_subscribe("controller_status"), lambda msg: None))
         self.ticks, self.tick = ticks, -1
         self.cmd = self.health = -1
         self.start = self.end = None
@@ -115,7 +159,8 @@ class PingPlant(_Base):
         answers = ["rotor_cmd"] + ["rotor_health"] * ("no_health" not in self.removed) \
             + ["controller_status"] * ("no_status_read" not in self.removed)
         return (self.count_subscribers(TOPICS["odom"].name) >= 2
-                and all(self.count_subscribers(TOPICS[k].name) for k in self.keys if k not in ("odom", "clock"))
+                and ("no_collector" in self.removed
+                     or all(self.count_subscribers(TOPICS[k].name) for k in self.keys if k not in ("odom", "clock")))
                 and all(self.count_publishers(TOPICS[k].name) for k in answers))
 
     def begin(self) -> None:
@@ -131,17 +176,30 @@ class PingPlant(_Base):
             self.start = time.perf_counter()  # the clock runs from tick 0's answer (_run_plant)
         ns = tick * PERIOD_NS
         for key in self.keys:
-            if key == "clock" and "clock10" in self.removed and tick % 10:
+            if key == "clock" and ("clock10" in self.removed and tick % 10 or "clock_unsubscribed" in self.removed):
                 continue
             self.send(key, ns)
 
     def _on_cmd(self, msg) -> None:
-        self.cmd = cv.ns_from_time(msg.header.stamp)
+        self.cmd = stamp_of(msg)
+        self._take_inbox()
+        if self._waiting_for_health():  # sent before the command, by another process: poll for it
+            deadline = time.monotonic() + 0.02
+            while self._waiting_for_health() and time.monotonic() < deadline:
+                time.sleep(0.0001)
+                self._take_inbox()
         self._advance()
 
+    def _take_inbox(self) -> None:
+        for sub, handle in self.inbox:
+            for msg in take_pending(sub):
+                handle(msg)
+
+    def _waiting_for_health(self) -> bool:
+        return "no_health" not in self.removed and self.health < self.tick * PERIOD_NS
+
     def _on_health(self, msg) -> None:
-        self.health = max(self.health, cv.ns_from_time(msg.header.stamp))
-        self._advance()
+        self.health = max(self.health, stamp_of(msg))
 
     def _advance(self) -> None:
         ns = self.tick * PERIOD_NS
@@ -173,17 +231,20 @@ class PingFault(_Base):
         for key in ("rotor_health", "diagnosis", "fault_status"):
             self.publisher(key)
         self.subscribe("odom", self._on_odom)
-        self.subscribe("rotor_cmd", lambda msg: None)
+        self.commands = self.inbox_subscribe("rotor_cmd")  # as the node: taken with each state
         _clock_unread(self, removed)
         self.send("fault_status", 0)
         self.answered = -1
 
     def _on_odom(self, msg) -> None:
-        ns = cv.ns_from_time(msg.header.stamp)
+        take_pending(self.commands)
+        ns = stamp_of(msg)
         if ns < self.answered:
             return
         first = self.answered < 0 or ns == self.answered == 0  # (tick 0 sent again: its answer too)
-        for tick in ((ns,) if first else ()) + (ns + PERIOD_NS,):
+        ahead = 2 if "fm_ahead" in self.removed else 1
+        ticks = tuple(ns + i * PERIOD_NS for i in range(ahead)) if first else ()
+        for tick in ticks + (ns + ahead * PERIOD_NS,):
             self.answer(tick)
         self.answered = ns
 
@@ -216,7 +277,7 @@ class PingFollower(_Base):
         self.answered = -1
 
     def _on_odom(self, msg) -> None:
-        self.odom = cv.ns_from_time(msg.header.stamp)
+        self.odom = stamp_of(msg)
         if self.odom == self.answered:  # sent again: its answer was lost
             for key in self.answers:
                 self.send(key, self.odom)
@@ -224,7 +285,7 @@ class PingFollower(_Base):
         self._try()
 
     def _on_diagnosis(self, msg) -> None:
-        self.diagnosis = max(self.diagnosis, cv.ns_from_time(msg.header.stamp))
+        self.diagnosis = max(self.diagnosis, stamp_of(msg))
         self._try()
 
     def _try(self) -> None:
@@ -257,7 +318,7 @@ class MinPlant(_Base):
         self.send("odom", 0)
 
     def _on_cmd(self, msg) -> None:
-        if cv.ns_from_time(msg.header.stamp) != self.tick * PERIOD_NS:
+        if stamp_of(msg) != self.tick * PERIOD_NS:
             return
         if self.tick + 1 >= self.ticks:
             if self.end is None:
@@ -279,11 +340,12 @@ class MinFollower(_Base):
     def __init__(self, lean: bool = True):
         super().__init__("path_follower", sim_time=False, lean=lean)
         self.publisher("rotor_cmd")
-        self.subscribe("odom", lambda msg: self.send("rotor_cmd", cv.ns_from_time(msg.header.stamp)))
+        self.subscribe("odom", lambda msg: self.send("rotor_cmd", stamp_of(msg)))
 
 
 class PingCollector(_Base):
-    """Subscribes to the topics the runner's collector does (and does nothing with them)."""
+    """Subscribes to the topics the runner's collector does and, as it, takes the per-tick streams
+    from an inbox every 50 ms of wall time (the latched statuses by callback); keeps nothing."""
 
     KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status", "fault_status",
             "sim_status")
@@ -291,12 +353,23 @@ class PingCollector(_Base):
     def __init__(self, removed: frozenset[str] = TODAY):
         super().__init__("ftquad_run", sim_time=False, lean=True)
         self.count = 0
+        self.streams = []
+        latched = ("fault_status", "sim_status")
         for key in self.KEYS if "floor" not in removed else ():
-            if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")):
-                self.subscribe(key, self._on_msg)
+            if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")
+                    or "no_collector" in removed and key not in latched):
+                if key in latched:
+                    self.subscribe(key, self._on_msg)
+                else:
+                    self.streams.append(self.inbox_subscribe(key, TOPICS[key].qos))  # as the runner's
+        self.create_timer(0.05, self._drain)
 
     def _on_msg(self, msg) -> None:
         self.count += 1
+
+    def _drain(self) -> None:
+        for sub in self.streams:
+            self.count += len(take_pending(sub))
 
 
 class NullRecorder(Node):
@@ -365,7 +438,10 @@ def _role_main(argv: list[str]) -> int:
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--out", default=None, help="plant: write {'ticks_per_s': ...} here")
     parser.add_argument("--executor", default=None)
+    parser.add_argument("--typed", action="store_true", help="typed messages on the wire, not raw bytes (see RAW)")
     args = parser.parse_args(argv)
+    global RAW
+    RAW = not args.typed
     rclpy.init(args=[])
     executor = make_executor(args.executor)
     # Separate processes keep their parameter services, as the real nodes run by ftquad_run do.

@@ -54,11 +54,30 @@ STEPS = (
     ("no_health", "+ no health on the tick (fault manager off the tick)"),
 )
 assert tuple(s for s, _ in STEPS[1:]) == pp.REMOVABLE, "the steps are _pingpong's removable parts, in order"
+REMOVABLE_FLOOR = pp.REMOVABLE[:pp.REMOVABLE.index("floor") + 1]
+#: Protocols that keep the topic contract, each today's tick with the parts named removed:
+#: (label, removed parts, what it is)
+PROPOSALS = (
+    ("no_collector", {"no_collector"}, "today's, the collector off the streams"),
+    ("health_event", {"no_collector", "no_health"},
+     "and the health an event (its revision in the diagnosis and the status)"),
+    ("health_event_no_obs", {"no_collector", "no_health", "no_observers"},
+     "and the observers' streams only when subscribed"),
+    ("fm_ahead", {"no_collector", "fm_ahead"}, "the collector off, the fault manager two ticks ahead"),
+    ("fm_ahead_health_event", {"no_collector", "fm_ahead", "no_health"}, "and the health an event"),
+    ("no_collector_clock", {"no_collector", "clock_unsubscribed"},
+     "the collector off, /clock published only while subscribed (here: never)"),
+    ("health_event_clock", {"no_collector", "clock_unsubscribed", "no_health"}, "and the health an event"),
+    ("fewest", set(REMOVABLE_FLOOR) | {"no_health"},
+     "the fewest deliveries of any deterministic tick: the floor with the health an event"),
+)
 
 
 def _removed(step: str) -> frozenset[str]:
     names = [s for s, _ in STEPS]
-    return frozenset(names[1:names.index(step) + 1])
+    if step in names:
+        return frozenset(names[1:names.index(step) + 1])
+    return pp.TODAY | next(parts for label, parts, _ in PROPOSALS if label == step)
 
 
 def _role(role: str, step: str, ticks: int, out: str | None) -> int:
@@ -74,10 +93,11 @@ def _role(role: str, step: str, ticks: int, out: str | None) -> int:
 
 def run_step(step: str, ticks: int) -> float:
     """Real-time factor of the ping-pong with ``step``'s parts of the tick removed (three processes
-    and the collector in this one)."""
+    and the collector in this one), on the wire of ``pp.RAW``."""
     from bench_ros import pingpong_processes
 
-    return pingpong_processes(ticks, None, script=str(Path(__file__).resolve()), extra=("--step", step),
+    extra = ("--step", step) + (() if pp.RAW else ("--typed",))
+    return pingpong_processes(ticks, None, script=str(Path(__file__).resolve()), extra=extra,
                               collector=pp.PingCollector(_removed(step)))
 
 
@@ -86,9 +106,14 @@ def main() -> int:
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--role", choices=("plant", "fault", "follower"), help=argparse.SUPPRESS)
-    parser.add_argument("--step", choices=[s for s, _ in STEPS], default="clock_unread", help=argparse.SUPPRESS)
+    parser.add_argument("--step", choices=[s for s, _ in STEPS] + [p for p, _, _ in PROPOSALS], default="clock_unread",
+                        help=argparse.SUPPRESS)
+    parser.add_argument("--only", nargs="+", metavar="ROW", help="measure these rows only (labels as printed)")
     parser.add_argument("--out", help=argparse.SUPPRESS)
+    parser.add_argument("--typed", action="store_true",
+                        help="typed messages on the wire (every ping-pong before session 14), not raw bytes")
     args = parser.parse_args()
+    pp.RAW = not args.typed
     ros_environment()
     if args.role:
         return _role(args.role, args.step, args.ticks, args.out)
@@ -98,20 +123,27 @@ def main() -> int:
     header("Protocol: figure 4's ping-pong across processes with parts of the tick removed")
     rclpy.init(args=[])
     try:
-        rates: dict[str, list[float]] = {s: [] for s, _ in STEPS}
+        rows = [(s, w) for s, w in STEPS] + [(p, w) for p, _, w in PROPOSALS]
+        if args.only:
+            rows = [(s, w) for s, w in rows if s in args.only]
+        rates: dict[str, list[float]] = {s: [] for s, _ in rows}
         limits = []
         for _ in range(args.repeats):
-            limits.append(pingpong_minimal(args.ticks, None))
-            for step, _ in STEPS:
+            limits.append(pingpong_minimal(args.ticks, None, typed=args.typed))
+            for step, _ in rows:
                 rates[step].append(run_step(step, args.ticks))
             print(f"  (load {os.getloadavg()[0]:.1f}) minimal exchange {limits[-1]:.3f}×, "
-                  + ", ".join(f"{s} {rates[s][-1]:.3f}×" for s, _ in STEPS))
+                  + ", ".join(f"{s} {rates[s][-1]:.3f}×" for s, _ in rows))
         limit = statistics.median(limits)
-        print(f"\n  minimal exchange (two processes): {limit:.3f}× real time (median of {args.repeats})")
-        for step, what in STEPS:
+        wire = "typed messages" if args.typed else "raw CDR bytes, as the nodes' hot messages"
+        print(f"\n  minimal exchange (two processes): {limit:.3f}× real time (median of {args.repeats}); wire: {wire}")
+        for step, what in rows:
+            if step == PROPOSALS[0][0]:
+                print("  proposals (today's tick, the topic contract kept):")
             rate = statistics.median(rates[step])
             print(f"  {step:<15} {rate:6.3f}×  {100 * rate / limit:4.0f} % of the minimal exchange  {what}")
-        print(f"\n  reproduce: {command('bench_protocol.py', f'--ticks {args.ticks} --repeats {args.repeats}')}")
+        opts = f"--ticks {args.ticks} --repeats {args.repeats}" + (" --typed" if args.typed else "")
+        print(f"\n  reproduce: {command('bench_protocol.py', opts)}")
     finally:
         rclpy.try_shutdown()
     return 0

@@ -3,8 +3,10 @@
 The pipeline: ``ftquad_run config/paper.yaml`` (plant simulator, fault manager and path follower,
 lockstep, 2 ms ticks), its real-time factor as the runner reports it. The limit (issue 13): the
 cheapest lockstep exchange rclpy can do here, one Odometry out and one JointState back per tick
-between two processes (bench/_pingpong.py MinPlant / MinFollower), as a real-time factor (ticks
-per second × 2 ms). Also printed: a ping-pong of the pipeline's own messages between the same
+between two processes (bench/_pingpong.py MinPlant / MinFollower), as raw CDR bytes both ways (the
+nodes' wire; typed messages run at about 0.55 of its rate, and were the limit until session 14,
+which made the figure look better than it was), as a real-time factor (ticks per second × 2 ms).
+Also printed: a ping-pong of the pipeline's own messages between the same
 nodes with the same per-tick dependencies and no computation (what the protocol costs). All are
 measured in this run, interleaved, in each mode; the figure is pipeline / minimal. Target ≥ 70 %.
 As processes it also runs the pipeline with two (the plant; ``ftquad_nodes``: the fault manager and
@@ -80,11 +82,12 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False,
             return json.load(fh)["ticks_per_s"] * PERIOD
 
 
-def pingpong_minimal(ticks: int, executor: str | None) -> float:
+def pingpong_minimal(ticks: int, executor: str | None, typed: bool = False) -> float:
     """The cheapest lockstep exchange rclpy can do here: one state (Odometry) out, one command
-    (JointState) back per tick, between two processes (bench/_pingpong.py MinPlant, MinFollower)."""
+    (JointState) back per tick, between two processes (bench/_pingpong.py MinPlant, MinFollower),
+    as raw CDR bytes; ``typed``: as typed messages (the limit every session before 14 used)."""
     script = str(Path(__file__).with_name("_pingpong.py"))
-    extra = ["--executor", executor] if executor else []
+    extra = (["--executor", executor] if executor else []) + (["--typed"] if typed else [])
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "plant.json")
         follower = subprocess.Popen([sys.executable, script, "--role", "min-follower", *extra])
@@ -118,9 +121,10 @@ def main() -> None:
     rclpy.init(args=[])
     try:
         for mode, in_process in (("in-process", True), ("separate processes", False)):
-            ratios, flow_ratios, limits, flows, rtfs, composed = [], [], [], [], [], []
+            ratios, flow_ratios, limits, flows, rtfs, composed, typed = [], [], [], [], [], [], []
             for _ in range(args.repeats):
                 limit = pingpong_minimal(ticks, args.executor)
+                typed.append(pingpong_minimal(ticks, args.executor, typed=True))
                 flow = (pingpong_in_process if in_process else pingpong_processes)(ticks, args.executor)
                 rtf = run_pipeline(args.duration, in_process, executor=args.executor)
                 limits.append(limit)
@@ -128,9 +132,10 @@ def main() -> None:
                 rtfs.append(rtf)
                 ratios.append(rtf / limit)
                 flow_ratios.append(rtf / flow)
-                print(f"  {mode} (load {os.getloadavg()[0]:.1f}): minimal exchange {limit:.3f}×, ping-pong of the "
-                      f"pipeline's messages {flow:.3f}×, pipeline {rtf:.3f}× real time → {100 * rtf / limit:.0f} % "
-                      f"of the minimal exchange, {100 * rtf / flow:.0f} % of the same-messages ping-pong")
+                print(f"  {mode} (load {os.getloadavg()[0]:.1f}): minimal exchange {limit:.3f}× (typed messages "
+                      f"{typed[-1]:.3f}×), ping-pong of the pipeline's messages {flow:.3f}×, pipeline {rtf:.3f}× real "
+                      f"time → {100 * rtf / limit:.0f} % of the minimal exchange ({100 * rtf / typed[-1]:.0f} % of the "
+                      f"typed one), {100 * rtf / flow:.0f} % of the same-messages ping-pong")
                 if not in_process:
                     composed.append(run_pipeline(args.duration, False, executor=args.executor, composed=True))
                     print(f"  two processes (plant; fault manager + follower) (load {os.getloadavg()[0]:.1f}): "
@@ -140,7 +145,10 @@ def main() -> None:
             figure(f"ROS pipeline {mode}, fraction of the minimal lockstep exchange", 100 * ratio, "%",
                    f"≥ {100 * TARGET:.0f} %", ratio >= TARGET, command("bench_ros.py", opts),
                    note=f"pipeline {statistics.median(rtfs):.3f}× real time, minimal exchange (one Odometry out, one "
-                        f"JointState back, two processes) {statistics.median(limits):.3f}×; ping-pong of the "
+                        f"JointState back, two processes, raw CDR bytes) {statistics.median(limits):.3f}× (as typed "
+                        f"messages, the limit before session 14: {statistics.median(typed):.3f}×, the pipeline "
+                        f"{100 * statistics.median(r / t for r, t in zip(rtfs, typed, strict=True)):.0f} % of it); "
+                        f"ping-pong of the "
                         f"pipeline's own messages {statistics.median(flows):.3f}× "
                         f"({100 * statistics.median(flow_ratios):.0f} % of it); medians of {args.repeats}, "
                         f"interleaved, load average {os.getloadavg()[0]:.1f}")
