@@ -41,7 +41,7 @@ PLANT_KEYS = ("odom", "clock", "ground_truth", "rotor_thrust")
 #: Parts of the tick the ping-pong can leave out, in the order bench/bench_protocol.py removes them:
 #: the /clock readers of the follower and the fault manager; /clock on all but every 10th tick; the
 #: observers' applied thrusts and wrench; the plant's read of the status; the ground truth, the
-#: status and the collector (what is left is the deterministic floor); the diagnosis; the health.
+#: status and the collector (what is left is session 13's "deterministic floor"); the diagnosis; the health.
 REMOVABLE = ("clock_unread", "clock10", "no_observers", "no_status_read", "floor", "no_diagnosis", "no_health")
 #: Further parts, removed only in bench/bench_protocol.py's proposal rows: the collector takes no
 #: per-tick stream (only the latched statuses: a run measured by the plant's own figures).

@@ -1,8 +1,8 @@
 """What each per-tick message costs across processes: figure 4's ping-pong with parts of the tick removed.
 
-Figure 4 across processes is bounded by the messages of a lockstep tick, not by computation: the
-pipeline runs at about the rate of a ping-pong of its own messages with no computation
-(bench/_pingpong.py; bench_ros.py prints both). This script measures that ping-pong (plant, fault
+Figure 4's pipeline across processes runs at 41-48 % of a ping-pong of its own messages with no
+computation (bench/_pingpong.py; bench_ros.py prints both; session 14, on the nodes' raw wire), so
+the messages are part of its tick, not all of it. This script measures that ping-pong (plant, fault
 manager and follower as three processes, the runner's collector here) with the parts of the tick a
 topic-contract change could remove, one after the other, against the minimal exchange (one Odometry
 out, one JointState back, two processes), interleaved in one run:
@@ -15,17 +15,21 @@ out, one JointState back, two processes), interleaved in one run:
 3. and /clock on every 10th tick only (the nodes' clocks then step 20 ms at a time; bag log times too);
 4. and the observers' streams (applied thrusts, wrench) neither published nor collected;
 5. and the plant not reading the controller status (its divergence check and run end elsewhere);
-6. and no ground truth, no status and nothing collected: the deterministic floor, the fewest
-   messages a deterministic three-process lockstep tick needs with a diagnoser that sees every
-   state and command: the odometry to the follower and the fault manager, the command to the
-   plant and the fault manager, the health to the plant and the diagnosis to the follower;
+6. and no ground truth, no status and nothing collected (session 13's "deterministic floor"): the
+   odometry to the follower and the fault manager, the command to the plant and the fault
+   manager, the health to the plant and the diagnosis to the follower;
 7. and the diagnosis not on the tick (the follower answers the odometry alone): this drops the
    token that makes a lockstep run deterministic (the follower then cannot know that no
    announcement for this tick is on its way);
-8. and the health not on the tick either: the fault manager off the tick altogether, the floor of
-   any three-process protocol in which the controller and the diagnoser see every state.
+8. and the health not on the tick either: the fault manager off the tick altogether.
 
-    .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2]
+Then protocols that keep the topic contract (``PROPOSALS``: today's tick with the runner's
+collector off the streams, the health an event, the fault manager two ticks ahead, /clock only
+while subscribed) and the fewest deliveries any deterministic tick can have (the floor with the
+health an event: odometry and command to two processes each, the diagnosis to one). The wire is
+raw CDR bytes, as the nodes' (``--typed``: the typed messages of every run before session 14).
+
+    .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2] [--only ROW ...] [--typed]
 """
 
 from __future__ import annotations
@@ -55,7 +59,8 @@ STEPS = (
 )
 assert tuple(s for s, _ in STEPS[1:]) == pp.REMOVABLE, "the steps are _pingpong's removable parts, in order"
 REMOVABLE_FLOOR = pp.REMOVABLE[:pp.REMOVABLE.index("floor") + 1]
-#: Protocols that keep the topic contract, each today's tick with the parts named removed:
+#: Other protocols, each today's tick with the parts named removed (the topic contract kept unless the
+#: label says otherwise):
 #: (label, removed parts, what it is)
 PROPOSALS = (
     ("no_collector", {"no_collector"}, "today's, the collector off the streams"),
@@ -69,7 +74,7 @@ PROPOSALS = (
      "the collector off, /clock published only while subscribed (here: never)"),
     ("health_event_clock", {"no_collector", "clock_unsubscribed", "no_health"}, "and the health an event"),
     ("fewest", set(REMOVABLE_FLOOR) | {"no_health"},
-     "the fewest deliveries of any deterministic tick: the floor with the health an event"),
+     "the fewest deliveries of any deterministic tick: the floor with the health an event (not the contract)"),
 )
 
 
@@ -139,7 +144,7 @@ def main() -> int:
         print(f"\n  minimal exchange (two processes): {limit:.3f}× real time (median of {args.repeats}); wire: {wire}")
         for step, what in rows:
             if step == PROPOSALS[0][0]:
-                print("  proposals (today's tick, the topic contract kept):")
+                print("  other protocols (the topic contract kept unless said):")
             rate = statistics.median(rates[step])
             print(f"  {step:<15} {rate:6.3f}×  {100 * rate / limit:4.0f} % of the minimal exchange  {what}")
         opts = f"--ticks {args.ticks} --repeats {args.repeats}" + (" --typed" if args.typed else "")
