@@ -8,14 +8,16 @@ odometry with the rotor health and the diagnosis of the next tick (tick k's stat
 the fault manager is off the tick's critical path, as the nodes' since session 9; its first answer
 also sets its own tick's); the follower answers the odometry, once the diagnosis of its tick is in,
 with its status, the rotor command and the wrench; the plant waits for the command and the health
-of the tick before the next one; the collector subscribes to what the runner's does; the follower
+of the tick before the next one; the collector takes what the runner's does, as it does (from an
+inbox every 50 ms, or in one process from the publishers: ``PublisherTap``); the follower
 and the fault manager read no /clock (as the nodes since session 13). Each class takes the set of
 parts of the tick to leave out (``REMOVABLE``; bench/bench_protocol.py).
 No computation: what it measures is what rclpy and the middleware cost for this traffic.
 
 Run in one process (``run_in_process``) or as separate processes (``python bench/_pingpong.py
 --role plant|fault|follower``), like ``ftquad_run`` and ``ftquad_run --in-process``. ``NullRecorder``
-(``--role recorder``) adds what recording costs the messaging: raw subscriptions to every topic.
+(in the runner's process, as ``ftquad_run --record`` has it; ``--role recorder`` for a process of
+its own) adds what recording costs the messaging: every topic taken as the recorder takes it, dropped.
 """
 
 from __future__ import annotations
@@ -155,12 +157,14 @@ class PingPlant(_Base):
         self.start = self.end = None
 
     def ready(self) -> bool:
-        """Both peers read the odometry, someone every other stream, the peers' answers are published."""
+        """Both peers read the odometry, someone every other stream (or taps it), the peers' answers
+        are published."""
         answers = ["rotor_cmd"] + ["rotor_health"] * ("no_health" not in self.removed) \
             + ["controller_status"] * ("no_status_read" not in self.removed)
         return (self.count_subscribers(TOPICS["odom"].name) >= 2
                 and ("no_collector" in self.removed
-                     or all(self.count_subscribers(TOPICS[k].name) for k in self.keys if k not in ("odom", "clock")))
+                     or all(self.count_subscribers(TOPICS[k].name) or getattr(self.pub[k], "_ftquad_tapped", False)
+                            for k in self.keys if k not in ("odom", "clock")))
                 and all(self.count_publishers(TOPICS[k].name) for k in answers))
 
     def begin(self) -> None:
@@ -350,17 +354,20 @@ class PingCollector(_Base):
     KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status", "fault_status",
             "sim_status")
 
-    def __init__(self, removed: frozenset[str] = TODAY):
+    def __init__(self, removed: frozenset[str] = TODAY, tap_nodes: list | None = None):
+        from ftquad_msgs_py.bag.publisher_tap import PublisherTap
+
         super().__init__("ftquad_run", sim_time=False, lean=True)
         self.count = 0
         self.streams = []
+        self.tap = PublisherTap(sim_time=False) if tap_nodes else None
         latched = ("fault_status", "sim_status")
         for key in self.KEYS if "floor" not in removed else ():
             if not ("no_observers" in removed and key in ("rotor_thrust", "wrench_cmd")
                     or "no_collector" in removed and key not in latched):
                 if key in latched:
                     self.subscribe(key, self._on_msg)
-                else:
+                elif self.tap is None or TOPICS[key].name not in self.tap.install(tap_nodes, [TOPICS[key].name]):
                     self.streams.append(self.inbox_subscribe(key, TOPICS[key].qos))  # as the runner's
         self.create_timer(0.05, self._drain)
 
@@ -370,21 +377,52 @@ class PingCollector(_Base):
     def _drain(self) -> None:
         for sub in self.streams:
             self.count += len(take_pending(sub))
+        if self.tap is not None:
+            self.count += len(self.tap.take()[0])
+
+    def destroy_node(self):
+        if self.tap is not None:
+            self.tap.uninstall()
+        return super().destroy_node()
 
 
 class NullRecorder(Node):
-    """What the MCAP recorder costs the messaging alone: a raw (serialized) subscription to every
-    ftquad topic with its QoS, dropping the bytes."""
+    """What the MCAP recorder costs the messaging alone, taking what it takes as it does and dropping
+    the bytes: every ftquad topic with its QoS, raw, from the queues of a node no executor spins,
+    drained every 20 ms (``recorder_node.DRAIN_PERIOD``); with ``tap_nodes`` (nodes of this process,
+    as ``ftquad_run --in-process`` composes them) the stream and ``/clock`` topics from their
+    publishers as they publish (``PublisherTap``), as the recorder's tap does."""
 
-    def __init__(self, lean: bool = True):
-        super().__init__("bag_recorder", parameter_overrides=[Parameter("use_sim_time", value=True)],
-                         start_parameter_services=not lean)
+    def __init__(self, lean: bool = True, tap_nodes: list | None = None):
+        from ftquad_msgs_py.bag.publisher_tap import PublisherTap
+
+        # No use_sim_time: rclpy would add a /clock reader with a Python callback per tick, which the
+        # recorder has not had since session 12 (its clock follows the /clock samples it records).
+        super().__init__("bag_recorder", start_parameter_services=not lean)
         self.count = 0
-        for spec in TOPICS.values():
-            self.create_subscription(spec.msg_type, spec.name, self._on_bytes, spec.qos, raw=True)
+        self.tap = None
+        tapped: set[str] = set()
+        if tap_nodes:
+            self.tap = PublisherTap(sim_time=True)
+            tapped = set(self.tap.install(tap_nodes, [spec.name for spec in TOPICS.values()
+                                                      if spec.qos_kind in ("stream", "clock")]))
+        self._queues = Node("bag_recorder_queues", context=self.context, start_parameter_services=False,
+                            enable_rosout=False, use_global_arguments=False)
+        self.subs = [self._queues.create_subscription(spec.msg_type, spec.name, lambda _: None, spec.qos, raw=True)
+                     for spec in TOPICS.values() if spec.name not in tapped]
+        self.create_timer(0.02, self.drain)
 
-    def _on_bytes(self, data: bytes) -> None:
-        self.count += 1
+    def drain(self) -> None:
+        for sub in self.subs:
+            self.count += len(take_pending(sub))
+        if self.tap is not None:
+            self.count += len(self.tap.take()[0])
+
+    def destroy_node(self):
+        if self.tap is not None:
+            self.tap.uninstall()
+        self._queues.destroy_node()
+        return super().destroy_node()
 
 
 #: Tick 0 is sent again after this long unanswered, s of wall time.
@@ -411,8 +449,14 @@ def _run_plant(plant, executor, ticks: int) -> float:
 def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool = False) -> float:
     """Ticks per second of the ping-pong with all four nodes (and the null recorder) in one executor."""
     executor = make_executor(executor_kind)
-    nodes = [PingCollector(), PingPlant(ticks), PingFault(), PingFollower()] + ([NullRecorder()] if recorder else [])
-    plant = nodes[1]
+    loop = [PingPlant(ticks), PingFault(), PingFollower()]
+    # As ftquad_run in one process: the collector, or the recorder that hands it the streams, taps
+    # the loop's publishers instead of subscribing.
+    if recorder:
+        nodes = [PingCollector(TODAY | {"no_collector"}), *loop, NullRecorder(tap_nodes=loop)]
+    else:
+        nodes = [PingCollector(tap_nodes=loop), *loop]
+    plant = loop[0]
     for node in nodes:
         executor.add_node(node)
     try:

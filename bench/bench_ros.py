@@ -44,10 +44,12 @@ def pingpong_in_process(ticks: int, executor: str | None, recorder: bool = False
 
 def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False, script: str | None = None,
                        extra: tuple[str, ...] = (), collector=None) -> float:
-    """Plant, fault manager and follower as processes; the collector spins here (as the runner's).
-    ``script`` (default bench/_pingpong.py) runs a role given ``--role R``, ``extra`` and, for the
-    plant, ``--ticks N --out FILE``; ``collector``: the node spun here (default PingCollector)."""
-    from _pingpong import PingCollector
+    """Plant, fault manager and follower as processes; the collector spins here (as the runner's),
+    and with ``recorder`` the null recorder too, handing the collector its streams (as
+    ``ftquad_run --record`` does). ``script`` (default bench/_pingpong.py) runs a role given
+    ``--role R``, ``extra`` and, for the plant, ``--ticks N --out FILE``; ``collector``: the node
+    spun here (default PingCollector)."""
+    from _pingpong import TODAY, NullRecorder, PingCollector
 
     from ftquad_msgs_py import make_executor
 
@@ -55,13 +57,15 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False,
     extra = [*extra, *(["--executor", executor] if executor else [])]
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "plant.json")
-        roles = ("fault", "follower") + (("recorder",) if recorder else ())
-        peers = [subprocess.Popen([sys.executable, script, "--role", role, *extra]) for role in roles]
+        peers = [subprocess.Popen([sys.executable, script, "--role", role, *extra]) for role in ("fault", "follower")]
         plant = subprocess.Popen([sys.executable, script, "--role", "plant", "--ticks", str(ticks), "--out", out,
                                   *extra])
         ex = make_executor(executor)
-        collector = collector if collector is not None else PingCollector()
-        ex.add_node(collector)
+        if collector is None:
+            collector = PingCollector(TODAY | {"no_collector"}) if recorder else PingCollector()
+        here = [collector] + ([NullRecorder(lean=False)] if recorder else [])
+        for node in here:
+            ex.add_node(node)
         try:
             while plant.poll() is None:
                 ex.spin_once(timeout_sec=0.05)
@@ -73,8 +77,9 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False,
                     p.wait(10)
                 except subprocess.TimeoutExpired:
                     p.kill()
-            ex.remove_node(collector)
-            collector.destroy_node()
+            for node in here:
+                ex.remove_node(node)
+                node.destroy_node()
             ex.shutdown()
         if plant.returncode != 0:
             raise RuntimeError("ping-pong plant process failed")
