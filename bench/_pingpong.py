@@ -106,6 +106,9 @@ class _Base(Node):
 
             self.msgs = {key: serialize_message(msg) for key, msg in self.msgs.items()}
         self.pub = {}
+        self.taken = 0  # samples taken from drained subscriptions and the tap (dropped)
+        self.drained: list = []  # subscriptions of the inbox that drain() empties
+        self.tap = None  # a PublisherTap that drain() empties
 
     def publisher(self, key: str):
         spec = TOPICS[key]
@@ -115,7 +118,7 @@ class _Base(Node):
         spec = TOPICS[key]  # as the nodes do: the loop subscribes without the streams' history
         self.create_subscription(spec.msg_type, spec.name, callback, spec.live_qos, raw=self.raw)
 
-    def inbox_subscribe(self, key: str, qos=None):
+    def inbox_subscribe(self, key: str, qos=None, raw: bool | None = None):
         """A subscription the node drains itself (no callback, no wake-up), as the nodes' inboxes
         (``ftquad_sim/nodes/_inbox.py``): on a second node no executor spins."""
         if not hasattr(self, "_inbox"):
@@ -123,9 +126,18 @@ class _Base(Node):
                                enable_rosout=False, use_global_arguments=False)
         spec = TOPICS[key]
         return self._inbox.create_subscription(spec.msg_type, spec.name, lambda _: None, qos or spec.live_qos,
-                                               raw=self.raw)
+                                               raw=self.raw if raw is None else raw)
+
+    def drain(self) -> None:
+        """Take (and drop) what waits in ``drained`` and the tap."""
+        for sub in self.drained:
+            self.taken += len(take_pending(sub))
+        if self.tap is not None:
+            self.taken += len(self.tap.take()[0])
 
     def destroy_node(self):
+        if self.tap is not None:
+            self.tap.uninstall()
         if hasattr(self, "_inbox"):
             self._inbox.destroy_node()
         return super().destroy_node()
@@ -358,8 +370,6 @@ class PingCollector(_Base):
         from ftquad_msgs_py.bag.publisher_tap import PublisherTap
 
         super().__init__("ftquad_run", sim_time=False, lean=True)
-        self.count = 0
-        self.streams = []
         self.tap = PublisherTap(sim_time=False) if tap_nodes else None
         latched = ("fault_status", "sim_status")
         for key in self.KEYS if "floor" not in removed else ():
@@ -368,25 +378,14 @@ class PingCollector(_Base):
                 if key in latched:
                     self.subscribe(key, self._on_msg)
                 elif self.tap is None or TOPICS[key].name not in self.tap.install(tap_nodes, [TOPICS[key].name]):
-                    self.streams.append(self.inbox_subscribe(key, TOPICS[key].qos))  # as the runner's
-        self.create_timer(0.05, self._drain)
+                    self.drained.append(self.inbox_subscribe(key, TOPICS[key].qos))  # as the runner's
+        self.create_timer(0.05, self.drain)
 
     def _on_msg(self, msg) -> None:
-        self.count += 1
-
-    def _drain(self) -> None:
-        for sub in self.streams:
-            self.count += len(take_pending(sub))
-        if self.tap is not None:
-            self.count += len(self.tap.take()[0])
-
-    def destroy_node(self):
-        if self.tap is not None:
-            self.tap.uninstall()
-        return super().destroy_node()
+        self.taken += 1
 
 
-class NullRecorder(Node):
+class NullRecorder(_Base):
     """What the MCAP recorder costs the messaging alone, taking what it takes as it does and dropping
     the bytes: every ftquad topic with its QoS, raw, from the queues of a node no executor spins,
     drained every 20 ms (``recorder_node.DRAIN_PERIOD``); with ``tap_nodes`` (nodes of this process,
@@ -398,31 +397,15 @@ class NullRecorder(Node):
 
         # No use_sim_time: rclpy would add a /clock reader with a Python callback per tick, which the
         # recorder has not had since session 12 (its clock follows the /clock samples it records).
-        super().__init__("bag_recorder", start_parameter_services=not lean)
-        self.count = 0
-        self.tap = None
+        super().__init__("bag_recorder", sim_time=False, lean=lean)
         tapped: set[str] = set()
         if tap_nodes:
             self.tap = PublisherTap(sim_time=True)
             tapped = set(self.tap.install(tap_nodes, [spec.name for spec in TOPICS.values()
                                                       if spec.qos_kind in ("stream", "clock")]))
-        self._queues = Node("bag_recorder_queues", context=self.context, start_parameter_services=False,
-                            enable_rosout=False, use_global_arguments=False)
-        self.subs = [self._queues.create_subscription(spec.msg_type, spec.name, lambda _: None, spec.qos, raw=True)
-                     for spec in TOPICS.values() if spec.name not in tapped]
+        self.drained = [self.inbox_subscribe(key, spec.qos, raw=True)
+                        for key, spec in TOPICS.items() if spec.name not in tapped]
         self.create_timer(0.02, self.drain)
-
-    def drain(self) -> None:
-        for sub in self.subs:
-            self.count += len(take_pending(sub))
-        if self.tap is not None:
-            self.count += len(self.tap.take()[0])
-
-    def destroy_node(self):
-        if self.tap is not None:
-            self.tap.uninstall()
-        self._queues.destroy_node()
-        return super().destroy_node()
 
 
 #: Tick 0 is sent again after this long unanswered, s of wall time.
