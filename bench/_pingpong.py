@@ -106,6 +106,8 @@ class _Base(Node):
 
             self.msgs = {key: serialize_message(msg) for key, msg in self.msgs.items()}
         self.pub = {}
+        self.sent: dict[str, int] = {}  # key → messages published
+        self.last_sent: dict[str, int] = {}  # key → the stamp of the newest one, ns
         self.taken = 0  # samples taken from drained subscriptions and the tap (dropped)
         self.drained: list = []  # subscriptions of the inbox that drain() empties
         self.tap = None  # a PublisherTap that drain() empties
@@ -145,6 +147,8 @@ class _Base(Node):
     def send(self, key: str, ns: int) -> None:
         msg = self.msgs[key]
         self.pub[key].publish(restamped(msg, ns) if self.raw else _stamp(msg, ns))
+        self.sent[key] = self.sent.get(key, 0) + 1
+        self.last_sent[key] = ns
 
 
 class PingPlant(_Base):
@@ -370,6 +374,7 @@ class PingCollector(_Base):
         from ftquad_msgs_py.bag.publisher_tap import PublisherTap
 
         super().__init__("ftquad_run", sim_time=False, lean=True)
+        self.latched = 0  # latched statuses received (by callback)
         self.tap = PublisherTap(sim_time=False) if tap_nodes else None
         latched = ("fault_status", "sim_status")
         for key in self.KEYS if "floor" not in removed else ():
@@ -382,7 +387,7 @@ class PingCollector(_Base):
         self.create_timer(0.05, self.drain)
 
     def _on_msg(self, msg) -> None:
-        self.taken += 1
+        self.latched += 1
 
 
 class NullRecorder(_Base):
@@ -429,16 +434,19 @@ def _run_plant(plant, executor, ticks: int) -> float:
     return (ticks - 2) / (plant.end - plant.start)
 
 
-def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool = False) -> float:
-    """Ticks per second of the ping-pong with all four nodes (and the null recorder) in one executor."""
+def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool = False,
+                   removed: frozenset[str] = TODAY, keep: list | None = None) -> float:
+    """Ticks per second of the ping-pong with all four nodes (and the null recorder) in one executor,
+    ``removed`` parts of the tick left out; ``keep`` (a list) gets the nodes, drained, once the run
+    is over (test/test_bench_pingpong.py reads what each sent and took)."""
     executor = make_executor(executor_kind)
-    loop = [PingPlant(ticks), PingFault(), PingFollower()]
+    loop = [PingPlant(ticks, removed=removed), PingFault(removed=removed), PingFollower(removed=removed)]
     # As ftquad_run in one process: the collector, or the recorder that hands it the streams, taps
     # the loop's publishers instead of subscribing.
     if recorder:
-        nodes = [PingCollector(TODAY | {"no_collector"}), *loop, NullRecorder(tap_nodes=loop)]
+        nodes = [PingCollector(removed | {"no_collector"}), *loop, NullRecorder(tap_nodes=loop)]
     else:
-        nodes = [PingCollector(tap_nodes=loop), *loop]
+        nodes = [PingCollector(removed, tap_nodes=loop), *loop]
     plant = loop[0]
     for node in nodes:
         executor.add_node(node)
@@ -451,9 +459,12 @@ def run_in_process(ticks: int, executor_kind: str | None = None, recorder: bool 
         return _run_plant(plant, executor, ticks)
     finally:
         for node in nodes:
+            node.drain()
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
+        if keep is not None:
+            keep.extend(nodes)
 
 
 def _role_main(argv: list[str]) -> int:
