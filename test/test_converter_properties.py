@@ -599,3 +599,40 @@ def test_a_repeated_record_decodes_as_a_fresh_one(cls):
         with pytest.raises(cv.ConversionError):
             cdr.decode_record(bytes(bad), cls)
     check()
+
+
+def _decodes_to_itself(record) -> bool:
+    """Every field holds exactly the class its text decodes to (no None, no int in a float field)."""
+    return all(value is not None and _has_type(kind.removesuffix("|None"), value)
+               for kind, value in ((k, getattr(record, n)) for n, k in _fields(type(record)).items()))
+
+
+@pytest.mark.parametrize("cls", RECORD_CLASSES, ids=lambda c: c.__name__)
+def test_a_record_read_back_in_the_process_that_wrote_it_is_what_decoding_gives(cls):
+    """In one process (``ftquad_run --in-process``, ``ftquad_nodes``) a reader that takes the very
+    bytes record_bytes just wrote gets the record itself instead of a decoding (cdr._ENCODED). It
+    must be what decoding the bytes gives, field by field and type by type; a record whose values
+    decode to other classes (None, an int in a float field, a numpy scalar) is decoded as before,
+    and so are other bytes."""
+    from ftquad_msgs_py import cdr
+
+    float_fields = [n for n, k in _fields(cls).items() if k in ("float", "float|None")]
+
+    @settings(max_examples=60, deadline=None)
+    @given(records(cls), st.booleans(), st.data())
+    def check(record, spoil, data):
+        if spoil and float_fields:  # a value that encodes to the same text but decodes to a float
+            name = data.draw(st.sampled_from(float_fields), label="field")
+            value = data.draw(st.sampled_from([1, np.float64(0.5), np.int64(2)]), label="value")
+            record = dataclasses.replace(record, **{name: value})
+        raw = cdr.record_bytes(record)
+        handed = cdr.record_from_cdr(raw, cls)
+        assert (handed is record) == _decodes_to_itself(record)
+        cdr._ENCODED.pop(cls, None)
+        decoded = cdr.record_from_cdr(raw, cls)
+        assert decoded is not None and decoded is not record
+        assert all(_same_value(getattr(handed, f.name), getattr(decoded, f.name)) for f in dataclasses.fields(cls))
+        cdr.record_bytes(record)
+        assert cdr.record_from_cdr(cdr.restamped(raw, record.stamp_ns + 1), cls) is not record
+
+    check()

@@ -30,6 +30,7 @@ import array
 import struct
 from collections.abc import Sequence
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -225,6 +226,47 @@ def _value_text(value) -> str:
     return _encode(value)
 
 
+#: cls → (bytes, record) of the last record of that class this process encoded with plain values
+#: (see :func:`_plain`). A reader in the same process (``ftquad_run --in-process``, ``ftquad_nodes``)
+#: that takes exactly those bytes gets the record back without decoding them (record_from_cdr),
+#: much as rclcpp's intra-process delivery hands over the message itself (rclpy has none): equal
+#: bytes are the encoding of that record, and a plain record is what decoding them gives.
+_ENCODED: dict[type, tuple[bytes, Any]] = {}
+_KINDS = {"float": float, "int": int, "bool": bool, "str": str}
+_FIELD_KINDS: dict[type, tuple[tuple[type, type | None], ...]] = {}
+
+
+def _field_kinds(cls) -> tuple[tuple[type, type | None], ...]:
+    """(class, item class) of what decoding gives each field of ``cls`` (stamp_ns left out), from its
+    annotation: ``float`` (float, None), ``tuple[bool, ...]`` (tuple, bool); cached."""
+    kinds = _FIELD_KINDS.get(cls)
+    if kinds is None:
+        import dataclasses
+
+        out = []
+        for f in dataclasses.fields(cls):
+            if f.name == "stamp_ns":
+                continue
+            base = str(f.type).replace(" ", "").removesuffix("|None")
+            if base.startswith("tuple["):
+                out.append((tuple, _KINDS[base[len("tuple["):].split(",")[0]]))
+            else:
+                out.append((_KINDS[base], None))
+        kinds = _FIELD_KINDS[cls] = tuple(out)
+    return kinds
+
+
+def _plain(values, kinds) -> bool:
+    """Every value of exactly the class decoding its text gives (a float in a float field, not an
+    int; a tuple of bools; no None, no numpy scalar): then the record is its bytes' decoding."""
+    for value, (kind, item) in zip(values, kinds, strict=True):
+        if value.__class__ is not kind:
+            return False
+        if item is not None and not all(v.__class__ is item for v in value):
+            return False
+    return True
+
+
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
     buf = bytearray(_HEADER_LE)
@@ -238,15 +280,19 @@ def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     fields = _record_fields(type(record))
     buf += _ZEROS[-len(buf) % 4]
     buf += _PACK_U32(len(fields))
-    for name, key in fields:
+    values = [getattr(record, name) for name, _ in fields]
+    for (_, key), value in zip(fields, values, strict=True):
         buf += _ZEROS[-len(buf) % 4]
         buf += key
         buf += _ZEROS[-len(buf) % 4]
-        raw = _value_text(getattr(record, name)).encode()  # _cdr_string inlined: ~1 µs of a status's 11
+        raw = _value_text(value).encode()  # _cdr_string inlined: ~1 µs of a status's 11
         buf += _PACK_U32(len(raw) + 1)
         buf += raw
         buf += b"\0"
-    return bytes(buf)
+    data = bytes(buf)
+    if _plain(values, _field_kinds(record.__class__)):
+        _ENCODED[record.__class__] = (data, record)
+    return data
 
 
 def restamped(data: bytes, stamp_ns: int) -> bytes:
@@ -398,6 +444,9 @@ def record_from_cdr(data: bytes, cls):
     ``converters.record_from_message``) then decides, and names what it refuses. Values parse as
     record_from_message parses them, in about half the time of the general path (a lockstep tick
     decodes two or three records: a controller status 17 instead of 39 µs here)."""
+    encoded = _ENCODED.get(cls)
+    if encoded is not None and encoded[0] == data:
+        return encoded[1]
     fields = _record_fields(cls)
     decoders = _decoders(cls)
     try:
