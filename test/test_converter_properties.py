@@ -636,3 +636,40 @@ def test_a_record_read_back_in_the_process_that_wrote_it_is_what_decoding_gives(
         assert cdr.record_from_cdr(cdr.restamped(raw, record.stamp_ns + 1), cls) is not record
 
     check()
+
+
+#: Values that compare equal but are written differently (0.0 and -0.0, 1 and True and 1.0), or never
+#: equal themselves (NaN), and numpy scalars: what a cache of the last value written must not mix up.
+_LOOKALIKES = [0.0, -0.0, 1.0, 1, True, False, 0, math.nan, math.inf, np.float64(0.5), 0.5, np.int64(2), 2]
+
+
+@pytest.mark.parametrize("cls", RECORD_CLASSES, ids=lambda c: c.__name__)
+def test_records_written_one_after_another_are_each_the_converters_message(cls):
+    """record_bytes keeps each field's last value and its bytes, so a value that repeats (a mode, a
+    flag) is not formatted again. Over runs of records whose fields take look-alike values in turn,
+    every record's bytes must still be record_message's message (and be handed over in the process
+    exactly when its values are what decoding gives)."""
+    from ftquad_msgs_py import cdr
+
+    names = [n for n, kind in _fields(cls).items() if not kind.startswith("tuple")]  # scalars only
+
+    @settings(max_examples=40, deadline=None)
+    @given(records(cls), st.data())
+    def check(base, data):
+        if not names:
+            return
+        for _ in range(8):
+            changes = {n: data.draw(st.sampled_from(_LOOKALIKES), label=n)
+                       for n in data.draw(st.lists(st.sampled_from(names), max_size=4, unique=True), label="fields")}
+            record = dataclasses.replace(base, **changes)
+            try:
+                message = cv.record_message(record)
+            except cv.ConversionError:  # e.g. a number in a str field: refused by both
+                with pytest.raises(cv.ConversionError):
+                    cdr.record_bytes(record)
+                continue
+            raw = cdr.record_bytes(record)
+            assert deserialize_message(raw, DiagnosticArray) == message
+            assert (cdr.record_from_cdr(raw, cls) is record) == _decodes_to_itself(record)
+
+    check()

@@ -227,7 +227,7 @@ def _value_text(value) -> str:
 
 
 #: cls → (bytes, record) of the last record of that class this process encoded with plain values
-#: (see :func:`_plain`). A reader in the same process (``ftquad_run --in-process``, ``ftquad_nodes``)
+#: (see :func:`record_bytes`). A reader in the same process (``ftquad_run --in-process``, ``ftquad_nodes``)
 #: that takes exactly those bytes gets the record back without decoding them (record_from_cdr),
 #: much as rclcpp's intra-process delivery hands over the message itself (rclpy has none): equal
 #: bytes are the encoding of that record, and a plain record is what decoding them gives.
@@ -256,42 +256,75 @@ def _field_kinds(cls) -> tuple[tuple[type, type | None], ...]:
     return kinds
 
 
-def _plain(values, kinds) -> bool:
-    """Every value of exactly the class decoding its text gives (a float in a float field, not an
-    int; a tuple of bools; no None, no numpy scalar): then the record is its bytes' decoding."""
-    for value, (kind, item) in zip(values, kinds, strict=True):
-        if value.__class__ is not kind:
-            return False
-        if item is not None and not all(v.__class__ is item for v in value):
-            return False
-    return True
+#: (record class, hardware_id) → how record_bytes writes it: see :func:`_record_plan`.
+_RECORD_PLANS: dict[tuple[type, str], tuple] = {}
+#: Classes whose equal values have equal text (a float too, but for 0.0 / -0.0 and NaN: not kept).
+_KEPT_CLASSES = (int, bool, str, float)
+
+
+def _record_plan(cls, hardware_id: str) -> tuple:
+    """What does not change between two records of ``cls``: the fields' getter; each key as a CDR
+    string with the padding before it (one per alignment, 0..3 bytes) and after it (its value
+    starts 4-aligned); the name, the hardware id and the field count as CDR bytes; the class each
+    field decodes to (:func:`_field_kinds`); and, per field, the last value written with its
+    bytes (a value that repeats, a mode or a flag, is not formatted again)."""
+    import operator
+
+    fields = _record_fields(cls)
+    names = [name for name, _ in fields]
+    getter = operator.attrgetter(*names)
+    if len(names) == 1:  # attrgetter of one name gives the value, not a tuple
+        one = getter
+
+        def getter(record):
+            return (one(record),)
+    keys = tuple(tuple(_ZEROS[pad] + key + _ZEROS[-len(key) % 4] for pad in range(4)) for _, key in fields)
+    plan = (getter, keys, b"\0\0\0" + _cdr_string(cls.NAME), _cdr_string(hardware_id), _PACK_U32(len(fields)),
+            _field_kinds(cls), [None] * len(fields))
+    _RECORD_PLANS[(cls, hardware_id)] = plan
+    return plan
 
 
 def record_bytes(record, hardware_id: str = "ftquad") -> bytes:
     """The CDR bytes of :func:`~ftquad_msgs_py.converters.record_message` (same arguments)."""
+    cls = record.__class__
+    plan = _RECORD_PLANS.get((cls, hardware_id)) or _record_plan(cls, hardware_id)
+    getter, keys, name, hardware, count, kinds, kept = plan
     buf = bytearray(_HEADER_LE)
     buf += _stamp_bytes(record.stamp_ns)
     buf += _EMPTY_FRAME_ONE_STATUS
     buf.append(record.level())
+    buf += name  # after the level byte at 25: 3 bytes to the next 4-aligned offset
     # Every string starts 4-aligned (relative to the payload, which starts 4-aligned itself).
-    for text in (record.NAME, record.summary(), hardware_id):
-        buf += _ZEROS[-len(buf) % 4]
-        buf += _cdr_string(text)
-    fields = _record_fields(type(record))
     buf += _ZEROS[-len(buf) % 4]
-    buf += _PACK_U32(len(fields))
-    values = [getattr(record, name) for name, _ in fields]
-    for (_, key), value in zip(fields, values, strict=True):
-        buf += _ZEROS[-len(buf) % 4]
-        buf += key
-        buf += _ZEROS[-len(buf) % 4]
-        raw = _value_text(value).encode()  # _cdr_string inlined: ~1 µs of a status's 11
-        buf += _PACK_U32(len(raw) + 1)
-        buf += raw
-        buf += b"\0"
+    raw = record.summary().encode()
+    buf += _PACK_U32(len(raw) + 1)
+    buf += raw
+    buf += b"\0"
+    buf += _ZEROS[-len(buf) % 4]
+    buf += hardware
+    buf += _ZEROS[-len(buf) % 4]
+    buf += count
+    plain = True  # every value of the class decoding gives (see _ENCODED)
+    for i, value in enumerate(getter(record)):
+        buf += keys[i][-len(buf) % 4]
+        kind = value.__class__
+        last = kept[i]
+        if last is not None and last[0] is kind and last[1] == value and (kind is not float or value):
+            buf += last[2]
+            plain = plain and last[3]
+            continue
+        raw = _value_text(value).encode()  # _cdr_string inlined
+        text = _PACK_U32(len(raw) + 1) + raw + b"\0"
+        buf += text
+        field_kind, item = kinds[i]
+        is_plain = kind is field_kind and (item is None or all(v.__class__ is item for v in value))
+        plain = plain and is_plain
+        if kind in _KEPT_CLASSES:
+            kept[i] = (kind, value, text, is_plain)
     data = bytes(buf)
-    if _plain(values, _field_kinds(record.__class__)):
-        _ENCODED[record.__class__] = (data, record)
+    if plain:
+        _ENCODED[cls] = (data, record)
     return data
 
 
