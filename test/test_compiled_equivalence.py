@@ -249,6 +249,18 @@ def test_follower_matches_reference_through_a_switch(paths):
     assert fast.engine == "compiled" and ref.engine == "numpy"
     rng = np.random.default_rng(5)
     x, _ = states_near(paths["paper_curve"], rng, 3)
+
+    def same_linearizations(step, a, b):
+        assert a.linearizations.keys() == b.linearizations.keys()
+        for mode, (idx, lin) in a.linearizations.items():
+            ridx, rlin = b.linearizations[mode]
+            np.testing.assert_array_equal(idx, ridx)
+            for name in LIN_FIELDS:
+                assert_field(getattr(lin, name), getattr(rlin, name), f"step {step} mode {mode}: {name}")
+
+    # the compiled engine builds a command's linearizations when first read: every other step's
+    # are read only after the run, so they must still be that step's
+    unread = []
     for step in range(40):
         if step == 10:
             for f in (ref, fast):
@@ -262,15 +274,15 @@ def test_follower_matches_reference_through_a_switch(paths):
             assert_field(getattr(a, name), getattr(b, name), f"step {step}: {name}")
         for name in ("mode", "status", "saturated"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"step {step}: {name}")
-        assert a.linearizations.keys() == b.linearizations.keys()
-        for mode, (idx, lin) in a.linearizations.items():
-            ridx, rlin = b.linearizations[mode]
-            np.testing.assert_array_equal(idx, ridx)
-            for name in LIN_FIELDS:
-                assert_field(getattr(lin, name), getattr(rlin, name), f"step {step} mode {mode}: {name}")
+        if step % 2:
+            unread.append((step, a, b))
+        else:
+            same_linearizations(step, a, b)
         for name in ("thrust", "thrust_rate", "lam"):
             assert_field(getattr(fast, name), getattr(ref, name), f"step {step}: follower.{name}")
         x[:, 6:9] += 0.002 * x[:, 9:12]
+    for step, a, b in unread:
+        same_linearizations(step, a, b)
     with pytest.raises(ValueError, match="expected shape"):
         fast.step(np.zeros((2, 12)))
 

@@ -10,6 +10,7 @@ its engine is ``"compiled"``.
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator, Mapping
 
 import numpy as np
 
@@ -56,6 +57,37 @@ def linearization_from_record(rec: np.ndarray, status: np.ndarray, nominal: bool
         status=status[:, L.ST_STATUS if solved else L.ST_LINEARIZED],
         reference=rec[_REF].reshape(n, 3, 5) if coning and not nominal else None,
     )
+
+
+class _Linearizations(Mapping):
+    """A step's ``FollowerCommand.linearizations`` (mode → (indices, Linearization)), built from the
+    kernel's records when first read: the follower node never reads them, and building the views
+    every control tick was a few per cent of one (session 14). The records are this step's own
+    arrays, so what is read later is this step's."""
+
+    __slots__ = ("_args", "_built")
+
+    def __init__(self, core: CompiledFollowerCore, rec: np.ndarray, status: np.ndarray, mode: np.ndarray):
+        self._args = (core, rec, status, mode)
+        self._built: dict | None = None
+
+    def _dict(self) -> dict:
+        if self._built is None:
+            core, rec, status, mode = self._args
+            self._built = core.linearizations(rec, status, mode)
+        return self._built
+
+    def __getitem__(self, mode: int):
+        return self._dict()[mode]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._dict())
+
+    def __len__(self) -> int:
+        return len(self._dict())
+
+    def __repr__(self) -> str:
+        return repr(self._dict())
 
 
 class CompiledLaw:
@@ -214,7 +246,7 @@ class CompiledFollowerCore:
             arc_length=cmd[_CARC],
             yaw_rate=cmd[_CYAW],
             det=cmd[_CDET],
-            linearizations=self.linearizations(rec, status, modes),
+            linearizations=_Linearizations(self, rec, status, modes),
         )
 
     def linearizations(self, rec: np.ndarray, status: np.ndarray, mode: np.ndarray) -> dict:

@@ -6,6 +6,7 @@ Its own module so that the numpy follower (:mod:`.path_follower`) and the compil
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,7 +61,8 @@ class FollowerCommand:
         arc_length: (N,) π, m.
         yaw_rate: (N,) ψ̇, rad/s.
         det: (N,) det D of the active law.
-        linearizations: mode → (indices, Linearization) for the modes evaluated.
+        linearizations: mode → (indices, Linearization) for the modes evaluated (a dict, or on the
+            compiled engine a mapping built when first read).
     """
 
     rotor_thrusts: np.ndarray
@@ -74,4 +76,4 @@ class FollowerCommand:
     arc_length: np.ndarray
     yaw_rate: np.ndarray
     det: np.ndarray
-    linearizations: dict[int, tuple[np.ndarray, Linearization]]
+    linearizations: Mapping[int, tuple[np.ndarray, Linearization]]
