@@ -476,7 +476,8 @@ def record_from_cdr(data: bytes, cls):
     stamp), or None when the bytes deviate in any way; the general path (:func:`diagnostic_view`,
     ``converters.record_from_message``) then decides, and names what it refuses. Values parse as
     record_from_message parses them, in about half the time of the general path (a lockstep tick
-    decodes two or three records: a controller status 17 instead of 39 µs here)."""
+    decodes two or three records: a controller status 17 instead of 39 µs here). The very bytes
+    this process last wrote for ``cls`` give that record itself, not decoded (``_ENCODED``)."""
     encoded = _ENCODED.get(cls)
     if encoded is not None and encoded[0] == data:
         return encoded[1]
