@@ -31,6 +31,7 @@ import numpy as np
 from ftquad_msgs_py.cdr import restamped
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.sim_clock import StampClock
+from ftquad_sim.nodes._inbox import inbox_node, poll
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -121,11 +122,10 @@ class _Base(Node):
         self.create_subscription(spec.msg_type, spec.name, callback, spec.live_qos, raw=self.raw)
 
     def inbox_subscribe(self, key: str, qos=None, raw: bool | None = None):
-        """A subscription the node drains itself (no callback, no wake-up), as the nodes' inboxes
-        (``ftquad_sim/nodes/_inbox.py``): on a second node no executor spins."""
+        """A subscription the node drains itself (no callback, no wake-up), on the nodes' kind of
+        inbox (``ftquad_sim.nodes._inbox.inbox_node``: a second node no executor spins)."""
         if not hasattr(self, "_inbox"):
-            self._inbox = Node(f"_{self.get_name()}_inbox", context=self.context, start_parameter_services=False,
-                               enable_rosout=False, use_global_arguments=False)
+            self._inbox = inbox_node(self)
         spec = TOPICS[key]
         return self._inbox.create_subscription(spec.msg_type, spec.name, lambda _: None, qos or spec.live_qos,
                                                raw=self.raw if raw is None else raw)
@@ -202,12 +202,8 @@ class PingPlant(_Base):
 
     def _on_cmd(self, msg) -> None:
         self.cmd = stamp_of(msg)
-        self._take_inbox()
-        if self._waiting_for_health():  # sent before the command, by another process: poll for it
-            deadline = time.monotonic() + 0.02
-            while self._waiting_for_health() and time.monotonic() < deadline:
-                time.sleep(0.0001)
-                self._take_inbox()
+        # the health was sent before the command, by another process: polled for as the plant does
+        poll(self._take_inbox, lambda: not self._waiting_for_health())
         self._advance()
 
     def _take_inbox(self) -> None:
@@ -365,7 +361,8 @@ class MinFollower(_Base):
 
 class PingCollector(_Base):
     """Subscribes to the topics the runner's collector does and, as it, takes the per-tick streams
-    from an inbox every 50 ms of wall time (the latched statuses by callback); keeps nothing."""
+    from an inbox every 50 ms of wall time (``scenario_runner.DRAIN_PERIOD``; the latched statuses by
+    callback); keeps nothing."""
 
     KEYS = ("ground_truth", "rotor_cmd", "rotor_thrust", "wrench_cmd", "controller_status", "fault_status",
             "sim_status")
@@ -384,7 +381,9 @@ class PingCollector(_Base):
                     self.subscribe(key, self._on_msg)
                 elif self.tap is None or TOPICS[key].name not in self.tap.install(tap_nodes, [TOPICS[key].name]):
                     self.drained.append(self.inbox_subscribe(key, TOPICS[key].qos))  # as the runner's
-        self.create_timer(0.05, self.drain)
+        from ftquad_control.tools.scenario_runner import DRAIN_PERIOD
+
+        self.create_timer(DRAIN_PERIOD, self.drain)  # the runner's collector's batches
 
     def _on_msg(self, msg) -> None:
         self.latched += 1
@@ -399,6 +398,7 @@ class NullRecorder(_Base):
 
     def __init__(self, lean: bool = True, tap_nodes: list | None = None):
         from ftquad_msgs_py.bag.publisher_tap import PublisherTap
+        from ftquad_msgs_py.bag.recorder_node import DRAIN_PERIOD
 
         # No use_sim_time: rclpy would add a /clock reader with a Python callback per tick, which the
         # recorder has not had since session 12 (its clock follows the /clock samples it records).
@@ -410,7 +410,7 @@ class NullRecorder(_Base):
                                                       if spec.qos_kind in ("stream", "clock")]))
         self.drained = [self.inbox_subscribe(key, spec.qos, raw=True)
                         for key, spec in TOPICS.items() if spec.name not in tapped]
-        self.create_timer(0.02, self.drain)
+        self.create_timer(DRAIN_PERIOD, self.drain)
 
 
 #: Tick 0 is sent again after this long unanswered, s of wall time.
