@@ -38,6 +38,7 @@ from .converters import (
     ConversionError,
     _decoders,
     _encode,
+    _field_type_parts,
     _rotate,
     diagnostic_record,
     float_problem,
@@ -232,7 +233,7 @@ def _value_text(value) -> str:
 #: much as rclcpp's intra-process delivery hands over the message itself (rclpy has none): equal
 #: bytes are the encoding of that record, and a plain record is what decoding them gives.
 _ENCODED: dict[type, tuple[bytes, Any]] = {}
-_KINDS = {"float": float, "int": int, "bool": bool, "str": str}
+_KINDS = {"float": float, "int": int, "bool": bool, "str": str, "tuple": tuple}
 _FIELD_KINDS: dict[type, tuple[tuple[type, type | None], ...]] = {}
 
 
@@ -245,13 +246,9 @@ def _field_kinds(cls) -> tuple[tuple[type, type | None], ...]:
 
         out = []
         for f in dataclasses.fields(cls):
-            if f.name == "stamp_ns":
-                continue
-            base = str(f.type).replace(" ", "").removesuffix("|None")
-            if base.startswith("tuple["):
-                out.append((tuple, _KINDS[base[len("tuple["):].split(",")[0]]))
-            else:
-                out.append((_KINDS[base], None))
+            if f.name != "stamp_ns":
+                kind, item, _ = _field_type_parts(str(f.type))  # as converters._decoder reads it
+                out.append((_KINDS[kind], None if item is None else _KINDS[item]))
         kinds = _FIELD_KINDS[cls] = tuple(out)
     return kinds
 

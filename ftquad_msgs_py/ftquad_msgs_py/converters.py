@@ -360,10 +360,19 @@ def _encode(value) -> str:
     raise ConversionError(f"cannot encode {value!r} as a diagnostic value")
 
 
-def _decoder(type_text: str):
+def _field_type_parts(type_text: str) -> tuple[str, str | None, bool]:
+    """(kind, item kind, optional) of a record field's annotation: ``float | None`` gives
+    ("float", None, True), ``tuple[bool, ...]`` ("tuple", "bool", False)."""
     t = type_text.replace(" ", "")
     optional = t.endswith("|None")
     base = t[: -len("|None")] if optional else t
+    if base.startswith("tuple["):
+        return "tuple", base[len("tuple["):].split(",")[0], optional
+    return base, None, optional
+
+
+def _decoder(type_text: str):
+    base, item_kind, optional = _field_type_parts(type_text)
 
     def scalar(kind: str):
         if kind == "float":
@@ -380,8 +389,8 @@ def _decoder(type_text: str):
             return parse_bool
         raise ConversionError(f"unsupported record field type {type_text!r}")
 
-    if base.startswith("tuple["):
-        item = scalar(base[len("tuple["):].split(",")[0])
+    if base == "tuple":
+        item = scalar(item_kind)
 
         def parse_tuple(text: str):
             return tuple(item(v) for v in text.split(",")) if text else ()
