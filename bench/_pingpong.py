@@ -26,9 +26,10 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
-from ftquad_msgs_py.cdr import restamped
+from ftquad_msgs_py.cdr import odometry_bytes, odometry_view, restamped, rotor_bytes, rotor_command
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.sim_clock import StampClock
 from ftquad_sim.nodes._inbox import inbox_node, poll
@@ -53,6 +54,9 @@ REMOVABLE = ("clock_unread", "clock10", "no_observers", "no_status_read", "floor
 #: /clock not published (nobody subscribes to it in these runs: a volatile topic, so skipping it then is
 #: not observable).
 PROPOSAL_PARTS = ("no_collector", "fm_ahead", "clock_unsubscribed")
+#: Not a part removed but one added (bench_protocol.py's bare rows): each node also does on the tick
+#: the computation any implementation of it has to do there, on the nodes' wire (:class:`TickKernels`).
+KERNELS = "kernels"
 #: Today's tick: the follower and the fault manager read no /clock (ftquad_msgs_py.sim_clock).
 TODAY = frozenset({"clock_unread"})
 
@@ -72,6 +76,91 @@ def _messages() -> dict:
                                                                       9.49, -0.0123, (False,) * 4)),
         "fault_status": cv.record_message(FaultStatusRecord(0, "injected", 2, 0.0, 0.0, 0, None, None, 2, 0.0)),
     }
+
+
+def _scenario():
+    from ftquad_control.scenario import Scenario
+
+    return Scenario.from_file(Path(__file__).resolve().parents[1] / "config" / "paper.yaml")
+
+
+class TickKernels:
+    """The computation on the tick that no implementation of the nodes can leave out (``KERNELS``):
+    paper.yaml's compiled plant, path follower and residual diagnoser (the nodes' own engines), in
+    closed loop, with the conversions of the messages they read and write on the nodes' wire.
+
+    * plant: reads the command's thrusts (``cdr.rotor_command``), steps the plant over the tick
+      (``sim.plant_step`` substeps) and writes the odometry of the measured state and the ground
+      truth (``cdr.odometry_bytes``);
+    * follower: reads the odometry (``cdr.odometry_view``, ``converters.state_from_odometry``), steps
+      the path follower and writes the thrusts it computed (``cdr.rotor_bytes``);
+    * fault manager: reads the state's body rates and the newest command and steps the diagnoser.
+
+    paper.yaml's fault (M2 lost at 0 s, announced) is in force from the first tick, so the follower
+    runs the three-rotor law as in the pipeline. Everything else the nodes do per tick (checks,
+    records, logs, watchdogs, traces) is not here: a ping-pong with these kernels bounds any
+    deterministic pipeline built on them. One role's kernel is built per process (``role``)."""
+
+    def __init__(self, role: str):
+        sc = _scenario()
+        self.role = role
+        self.yaw: float | None = None
+        self.command: np.ndarray | None = None  # the newest thrusts read (plant, fault manager), N
+        self.steps = 0  # kernel steps taken
+        fault = sc.fault if sc.fault.rotor and sc.fault.time == 0.0 else None
+        if role == "plant":
+            from ftquad_sim.compiled_plant import CompiledPlant
+
+            self.plant = CompiledPlant(sc.plant_vehicle, sc.plant_rotors, sc.initial_state, sc.noise)
+            if fault:
+                health = np.ones(4)
+                health[fault.rotor - 1] = fault.health
+                self.plant.set_health(health)
+            self.substeps, self.plant_step = round(sc.control_period / sc.plant_step), sc.plant_step
+        elif role == "follower":
+            from ftquad_control.headless import build_follower
+
+            self.follower = build_follower(sc, size=1)
+            if fault and sc.law == "fault_tolerant":
+                self.follower.announce_fault(fault.rotor)
+        else:
+            from ftquad_control.headless import diagnoser_params
+            from ftquad_sim.compiled_diagnosis import CompiledResidualDiagnoser
+
+            self.diagnoser = CompiledResidualDiagnoser(sc.vehicle, sc.rotors, sc.control_period,
+                                                       diagnoser_params(sc),
+                                                       initial_thrust=sc.vehicle.hover_thrust / 4.0)
+
+    # plant
+    def read_command(self, msg) -> None:
+        self.command = rotor_command(msg)[1]
+
+    def step_plant(self) -> None:
+        for _ in range(self.substeps):
+            self.plant.step(self.command, self.plant_step)
+        self.steps += 1
+
+    def odometry(self, ns: int) -> bytes:
+        return odometry_bytes(self.plant.measure()[0], ns)
+
+    def ground_truth(self, ns: int) -> bytes:
+        return odometry_bytes(self.plant.state[0], ns)
+
+    # follower
+    def answer(self, msg, ns: int) -> bytes:
+        state = cv.state_from_odometry(odometry_view(msg), self.yaw)
+        self.yaw = float(state[2])
+        command = self.follower.step(state[None, :])
+        self.steps += 1
+        return rotor_bytes(command.rotor_thrusts[0], ns)
+
+    # fault manager
+    def diagnose(self, msg, commands: list) -> None:
+        for data in commands:
+            self.read_command(data)
+        rate = odometry_view(msg).twist.twist.angular
+        self.diagnoser.update(np.array([rate.x, rate.y, rate.z]), self.command)
+        self.steps += 1
 
 
 def _stamp(msg, ns: int):
@@ -144,9 +233,21 @@ class _Base(Node):
             self._inbox.destroy_node()
         return super().destroy_node()
 
-    def send(self, key: str, ns: int) -> None:
+    def payload(self, key: str, ns: int):
+        """What ``send`` publishes for ``key`` at ``ns``: the realistic payload, re-stamped."""
         msg = self.msgs[key]
-        self.pub[key].publish(restamped(msg, ns) if self.raw else _stamp(msg, ns))
+        return restamped(msg, ns) if self.raw else _stamp(msg, ns)
+
+    def kernels(self, role: str, removed: frozenset[str]) -> TickKernels | None:
+        """This role's :class:`TickKernels` if ``removed`` adds them (raw wire only), else None."""
+        if KERNELS not in removed:
+            return None
+        if not self.raw:
+            raise ValueError("the kernels read and write the nodes' raw wire: not with --typed")
+        return TickKernels(role)
+
+    def send(self, key: str, ns: int) -> None:
+        self.pub[key].publish(self.payload(key, ns))
         self.sent[key] = self.sent.get(key, 0) + 1
         self.last_sent[key] = ns
 
@@ -171,6 +272,12 @@ class PingPlant(_Base):
         self.ticks, self.tick = ticks, -1
         self.cmd = self.health = -1
         self.start = self.end = None
+        self.kernel = self.kernels("plant", removed)
+
+    def payload(self, key: str, ns: int):
+        if self.kernel is not None and key in ("odom", "ground_truth"):
+            return self.kernel.odometry(ns) if key == "odom" else self.kernel.ground_truth(ns)
+        return super().payload(key, ns)
 
     def ready(self) -> bool:
         """Both peers read the odometry, someone every other stream (or taps it), the peers' answers
@@ -202,6 +309,8 @@ class PingPlant(_Base):
 
     def _on_cmd(self, msg) -> None:
         self.cmd = stamp_of(msg)
+        if self.kernel is not None and self.cmd == self.tick * PERIOD_NS:
+            self.kernel.read_command(msg)
         # the health was sent before the command, by another process: polled for as the plant does
         poll(self._take_inbox, lambda: not self._waiting_for_health())
         self._advance()
@@ -224,6 +333,8 @@ class PingPlant(_Base):
                 if self.end is None:
                     self.end = time.perf_counter()
                 return
+            if self.kernel is not None:
+                self.kernel.step_plant()
             self._publish(self.tick + 1)
 
     @property
@@ -251,12 +362,15 @@ class PingFault(_Base):
         _clock_unread(self, removed)
         self.send("fault_status", 0)
         self.answered = -1
+        self.kernel = self.kernels("fault", removed)
 
     def _on_odom(self, msg) -> None:
-        take_pending(self.commands)
+        commands = take_pending(self.commands)
         ns = stamp_of(msg)
         if ns < self.answered:
             return
+        if self.kernel is not None and ns > self.answered:
+            self.kernel.diagnose(msg, commands)
         first = self.answered < 0 or ns == self.answered == 0  # (tick 0 sent again: its answer too)
         ahead = 2 if "fm_ahead" in self.removed else 1
         ticks = tuple(ns + i * PERIOD_NS for i in range(ahead)) if first else ()
@@ -291,9 +405,17 @@ class PingFollower(_Base):
         _clock_unread(self, removed)
         self.odom = self.diagnosis = -1
         self.answered = -1
+        self.kernel = self.kernels("follower", removed)
+        self.odom_msg = self.command = None
+
+    def payload(self, key: str, ns: int):
+        if self.kernel is not None and key == "rotor_cmd":
+            return self.command
+        return super().payload(key, ns)
 
     def _on_odom(self, msg) -> None:
         self.odom = stamp_of(msg)
+        self.odom_msg = msg
         if self.odom == self.answered:  # sent again: its answer was lost
             for key in self.answers:
                 self.send(key, self.odom)
@@ -307,6 +429,8 @@ class PingFollower(_Base):
     def _try(self) -> None:
         if (self.diagnosis >= self.odom or "no_diagnosis" in self.removed) and self.odom > self.answered:
             self.answered = ns = self.odom
+            if self.kernel is not None:
+                self.command = self.kernel.answer(self.odom_msg, ns)
             for key in self.answers:
                 self.send(key, ns)
 

@@ -29,7 +29,14 @@ while subscribed) and the fewest deliveries any deterministic tick can have (the
 health an event: odometry and command to two processes each, the diagnosis to one). The wire is
 raw CDR bytes, as the nodes' (``--typed``: the typed messages of every run before session 14).
 
+Last, bare pipelines (``BARE``, session 15): protocols with the kernels on the tick
+(``_pingpong.TickKernels``: the compiled plant, path follower and diagnoser of paper.yaml in closed
+loop, with the conversions of what they read and write, none of the nodes' other Python). The one
+on the fewest deliveries is a measured bound on any deterministic pipeline built on these kernels
+with rclpy on this machine. ``--in-process`` runs every row with the four nodes in one process.
+
     .venv/bin/python bench/bench_protocol.py [--ticks 2000] [--repeats 2] [--only ROW ...] [--typed]
+        [--in-process]
 """
 
 from __future__ import annotations
@@ -76,13 +83,26 @@ PROPOSALS = (
     ("fewest", set(REMOVABLE_FLOOR) | {"no_health"},
      "the fewest deliveries of any deterministic tick: the floor with the health an event (not the contract)"),
 )
+#: Bare pipelines: a protocol with the kernels on the tick (``pp.TickKernels``: paper.yaml's compiled
+#: plant, path follower and diagnoser in closed loop, with the conversions of what they read and
+#: write, and nothing else of the nodes'): what the pipeline could reach on that protocol were the
+#: nodes' own per-tick Python free. ``fewest_kernels`` bounds every deterministic pipeline with
+#: these kernels on this machine.
+BARE = (
+    ("today_kernels", {pp.KERNELS}, "today's tick with the kernels"),
+    ("health_event_kernels", {"no_collector", "no_health", pp.KERNELS},
+     "the collector off, the health an event, with the kernels"),
+    ("fewest_kernels", set(REMOVABLE_FLOOR) | {"no_health", pp.KERNELS},
+     "the fewest deliveries with the kernels: a bound on any deterministic pipeline with them"),
+)
+OTHERS = PROPOSALS + BARE
 
 
 def _removed(step: str) -> frozenset[str]:
     names = [s for s, _ in STEPS]
     if step in names:
         return frozenset(names[1:names.index(step) + 1])
-    return pp.TODAY | next(parts for label, parts, _ in PROPOSALS if label == step)
+    return pp.TODAY | next(parts for label, parts, _ in OTHERS if label == step)
 
 
 def _role(role: str, step: str, ticks: int, out: str | None) -> int:
@@ -96,10 +116,14 @@ def _role(role: str, step: str, ticks: int, out: str | None) -> int:
     return pp.serve(node, make_executor(None), role == "plant", ticks, out)
 
 
-def run_step(step: str, ticks: int) -> float:
+def run_step(step: str, ticks: int, in_process: bool = False) -> float:
     """Real-time factor of the ping-pong with ``step``'s parts of the tick removed (three processes
-    and the collector in this one), on the wire of ``pp.RAW``."""
+    and the collector in this one, or with ``in_process`` all four in one executor here), on the
+    wire of ``pp.RAW``."""
     from bench_ros import pingpong_processes
+
+    if in_process:
+        return pp.run_in_process(ticks, removed=_removed(step)) * PERIOD
 
     extra = ("--step", step) + (() if pp.RAW else ("--typed",))
     return pingpong_processes(ticks, None, script=str(Path(__file__).resolve()), extra=extra,
@@ -111,10 +135,12 @@ def main() -> int:
     parser.add_argument("--ticks", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--role", choices=("plant", "fault", "follower"), help=argparse.SUPPRESS)
-    parser.add_argument("--step", choices=[s for s, _ in STEPS] + [p for p, _, _ in PROPOSALS], default="clock_unread",
+    parser.add_argument("--step", choices=[s for s, _ in STEPS] + [p for p, _, _ in OTHERS], default="clock_unread",
                         help=argparse.SUPPRESS)
     parser.add_argument("--only", nargs="+", metavar="ROW", help="measure these rows only (labels as printed)")
     parser.add_argument("--out", help=argparse.SUPPRESS)
+    parser.add_argument("--in-process", action="store_true",
+                        help="the rows with all four nodes in one process (the limit stays two processes)")
     parser.add_argument("--typed", action="store_true",
                         help="typed messages on the wire (every ping-pong before session 14), not raw bytes")
     args = parser.parse_args()
@@ -125,10 +151,11 @@ def main() -> int:
     import rclpy
     from bench_ros import pingpong_minimal
 
-    header("Protocol: figure 4's ping-pong across processes with parts of the tick removed")
+    where = "in one process" if args.in_process else "across processes"
+    header(f"Protocol: figure 4's ping-pong {where} with parts of the tick removed")
     rclpy.init(args=[])
     try:
-        rows = [(s, w) for s, w in STEPS] + [(p, w) for p, _, w in PROPOSALS]
+        rows = [(s, w) for s, w in STEPS] + [(p, w) for p, _, w in OTHERS]
         if args.only:
             rows = [(s, w) for s, w in rows if s in args.only]
         rates: dict[str, list[float]] = {s: [] for s, _ in rows}
@@ -136,7 +163,7 @@ def main() -> int:
         for _ in range(args.repeats):
             limits.append(pingpong_minimal(args.ticks, None, typed=args.typed))
             for step, _ in rows:
-                rates[step].append(run_step(step, args.ticks))
+                rates[step].append(run_step(step, args.ticks, args.in_process))
             print(f"  (load {os.getloadavg()[0]:.1f}) minimal exchange {limits[-1]:.3f}×, "
                   + ", ".join(f"{s} {rates[s][-1]:.3f}×" for s, _ in rows))
         limit = statistics.median(limits)
@@ -145,9 +172,12 @@ def main() -> int:
         for step, what in rows:
             if step == PROPOSALS[0][0]:
                 print("  other protocols (the topic contract kept unless said):")
+            if step == BARE[0][0]:
+                print("  bare pipelines (the kernels on the tick, none of the nodes' other Python):")
             rate = statistics.median(rates[step])
             print(f"  {step:<15} {rate:6.3f}×  {100 * rate / limit:4.0f} % of the minimal exchange  {what}")
-        opts = f"--ticks {args.ticks} --repeats {args.repeats}" + (" --typed" if args.typed else "")
+        opts = f"--ticks {args.ticks} --repeats {args.repeats}" + (" --typed" if args.typed else "") \
+            + (" --in-process" if args.in_process else "") + (f" --only {' '.join(args.only)}" if args.only else "")
         print(f"\n  reproduce: {command('bench_protocol.py', opts)}")
     finally:
         rclpy.try_shutdown()

@@ -92,3 +92,32 @@ def test_the_fault_manager_two_ticks_ahead_answers_tick_k_with_tick_k_plus_2():
     fault = nodes["PingFault"]
     assert fault.last_sent["diagnosis"] == (TICKS - 1 + 2) * pp.PERIOD_NS
     assert nodes["PingPlant"].tick == TICKS - 1
+
+
+def test_the_kernels_fly_paper_yaml_in_closed_loop_on_the_wire_as_the_headless_runner_does():
+    """bench_protocol's bare rows: with ``pp.KERNELS`` the plant, the follower and the fault manager
+    each do their node's computation on the tick, on what the others really sent (not the canned
+    payloads): the closed loop is paper.yaml's, so the plant's state and the follower's command at
+    the last tick are the headless runner's (an independent loop: one compiled kernel, no wire)."""
+    import numpy as np
+    from ftquad_control.headless import simulate
+
+    from ftquad_msgs_py import cdr
+
+    _, nodes = _run(removed=pp.TODAY | {pp.KERNELS})
+    plant, fault, follower = nodes["PingPlant"], nodes["PingFault"], nodes["PingFollower"]
+    assert plant.tick == TICKS - 1
+    # every tick stepped once by each kernel (the plant's last state is not stepped on)
+    assert (plant.kernel.steps, follower.kernel.steps, fault.kernel.steps) == (TICKS - 1, TICKS, TICKS)
+    scenario = pp._scenario()
+    assert scenario.fault.rotor == 2 and scenario.fault.time == 0.0  # the three-rotor law from tick 0
+    headless = simulate(scenario, duration=TICKS * scenario.control_period)
+    last = TICKS - 1
+    stamp, command = cdr.rotor_command(follower.command)
+    assert stamp == last * pp.PERIOD_NS
+    # the odometry's quaternion and frame conversions round-trip to a few ulp
+    np.testing.assert_allclose(plant.kernel.plant.state[0], headless.state[last, 0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(command, headless.rotor_command[last, 0], rtol=0, atol=1e-9)
+    assert command[1] == 0.0 and np.all(command[[0, 2, 3]] > 0.0)  # M2 failed: the three-rotor law
+    # the fault manager diagnosed the last state with the command that acted before it
+    np.testing.assert_allclose(fault.kernel.command, headless.rotor_command[last - 1, 0], rtol=0, atol=1e-9)
