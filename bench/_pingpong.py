@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 from ftquad_msgs_py.cdr import odometry_bytes, odometry_view, restamped, rotor_bytes, rotor_command
+from ftquad_msgs_py.node_main import spin_slice
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.sim_clock import StampClock
 from ftquad_sim.nodes._inbox import inbox_node, poll
@@ -551,7 +552,7 @@ def _run_plant(plant, executor, ticks: int) -> float:
     plant.begin()
     sent = time.monotonic()
     while not plant.done:
-        executor.spin_once(timeout_sec=0.05)
+        spin_slice(executor, 0.05)  # as the nodes spin (the EventsExecutor's loop in C++)
         if plant.start is None and time.monotonic() - sent > FIRST_RESEND:
             plant.resend_first()
             sent = time.monotonic()
@@ -637,7 +638,7 @@ def serve(node, executor, plant: bool, ticks: int, out: str | None) -> int:
                     json.dump({"ticks_per_s": rate}, fh)
             return 0
         while True:
-            executor.spin_once(timeout_sec=1.0)
+            spin_slice(executor, 1.0)
     except KeyboardInterrupt:
         return 0
     finally:

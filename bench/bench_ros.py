@@ -50,6 +50,7 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False,
     ``--role R``, ``extra`` and, for the plant, ``--ticks N --out FILE``; ``collector``: the node
     spun here (default PingCollector)."""
     from _pingpong import TODAY, NullRecorder, PingCollector
+    from ftquad_msgs_py.node_main import spin_slice
 
     from ftquad_msgs_py import make_executor
 
@@ -68,7 +69,7 @@ def pingpong_processes(ticks: int, executor: str | None, recorder: bool = False,
             ex.add_node(node)
         try:
             while plant.poll() is None:
-                ex.spin_once(timeout_sec=0.05)
+                spin_slice(ex, 0.05)  # as the runner spins its collector
         finally:
             for p in peers:
                 p.send_signal(2)
