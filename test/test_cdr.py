@@ -31,6 +31,23 @@ def test_odometry_bytes_are_the_converters_message_and_read_back_bit_for_bit():
         assert view.twist.twist.angular.x == msg.twist.twist.angular.x
 
 
+def test_a_second_reader_of_the_same_odometry_bytes_gets_the_view_already_decoded():
+    """In one process the follower and the fault manager decode each state's bytes: equal bytes
+    (another object, as DDS hands each subscriber its own) give the same view, still equal to the
+    message's fields; other bytes are decoded afresh, and bad ones still refused."""
+    first, second = _states(2)
+    data = cdr.odometry_bytes(first[0], first[1])
+    view = cdr.odometry_view(data)
+    assert cdr.odometry_view(bytes(bytearray(data))) is view
+    other = cdr.odometry_view(cdr.odometry_bytes(second[0], second[1]))
+    assert other is not view and cv.ns_from_time(other.header.stamp) == second[1]
+    msg = cv.odometry_from_state(second[0], second[1])
+    assert cv.state_from_odometry(other).tobytes() == cv.state_from_odometry(msg).tobytes()
+    assert cv.state_from_odometry(cdr.odometry_view(data)).tobytes() == cv.state_from_odometry(view).tobytes()
+    with pytest.raises(cv.ConversionError):
+        cdr.odometry_view(data[:100])
+
+
 def test_rotor_bytes_are_the_converters_message_and_any_joint_state_reads_back():
     for state, ns in _states():
         thrusts = state[:4]

@@ -175,6 +175,28 @@ def test_hostile_odometry_is_refused_or_gives_a_well_formed_state(msg, yaw_refer
         assert np.all(np.isfinite(state[9:12]))
 
 
+@settings(max_examples=400, deadline=None)
+@given(odometries())
+def test_check_odometry_refuses_exactly_what_gives_no_finite_state(msg):
+    """The fault manager's check (it reads only the body rates): refused with the converter's own
+    reason when the frames or the quaternion are wrong, else exactly when a position or twist value
+    is not finite. The reference: any of those fields non-finite, read from the message itself,
+    and the conversion's refusal (the tolerance's edge is the same predicate in both)."""
+    _, exc = conversion_error(lambda: cv.check_odometry(msg))
+    state, refused = conversion_error(lambda: cv.state_from_odometry(msg))
+    if refused is not None:  # frames or quaternion: the same refusal, the same words
+        assert exc is not None and str(exc) == str(refused)
+        return
+    p, t = msg.pose.pose.position, msg.twist.twist
+    fields = (p.x, p.y, p.z, t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z)
+    finite_fields = all(math.isfinite(v) for v in fields)
+    assert (exc is None) == finite_fields, (fields, exc)
+    if exc is not None:
+        assert "non-finite" in str(exc)
+    elif max(abs(v) for v in fields[3:6]) < 1e300:  # no overflow in the rotation to the world frame
+        assert np.all(np.isfinite(state))
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.floats(-math.pi, math.pi), st.sampled_from([-1.0, 1.0]), st.sampled_from([0.0, 1e-12, 1e-9, 1e-6, 1e-3]),
        st.floats(-math.pi, math.pi), st.lists(st.floats(-10, 10), min_size=3, max_size=3))

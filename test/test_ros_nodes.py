@@ -108,6 +108,33 @@ def test_plant_lockstep_publishes_clock_and_odometry_and_integrates_like_the_cor
     assert status.state == "ended" and status.reason == "completed" and status.tick == 10
 
 
+def test_plant_with_sensor_noise_publishes_the_measured_state_as_odometry_and_the_true_one_as_ground_truth(
+        ex, tmp_path):
+    """Without noise the two are the same bytes (the plant writes them once); with noise each is
+    its own state, the core Plant's measurement and truth tick by tick."""
+    thrusts = [11.5, 10.5, 11.0, 11.2]
+    peers = add(ex, FakeController(thrusts))
+    plant, params = plant_node(tmp_path, **{"noise.position": 0.01, "noise.body_rate": 0.002, "noise.seed": 3})
+    add(ex, plant)
+    assert rs.spin_until(ex, lambda: plant.done, 30)
+    rs.spin_for(ex, 0.2)
+    assert plant.reason == "completed" and plant.tick == 10
+    sc = validate(load_params_file(params)).scenario
+    ref = Plant(sc.vehicle, sc.rotors, sc.initial_state, sc.noise)
+    measured, true = {}, {}
+    for k in range(11):
+        measured[k * NS], true[k * NS] = ref.measure()[0], ref.state[0].copy()
+        for _ in range(2):
+            ref.step(np.array(thrusts), sc.plant_step)
+    odom = {cv.ns_from_time(m.header.stamp): m for m in peers.received["odom"]}
+    truth = {cv.ns_from_time(m.header.stamp): m for m in peers.received["ground_truth"]}
+    assert sorted(odom) == sorted(truth) == sorted(measured)
+    for stamp in measured:
+        assert np.array_equal(cv.state_from_odometry(odom[stamp])[3:9], measured[stamp][3:9])
+        assert np.array_equal(cv.state_from_odometry(truth[stamp])[3:9], true[stamp][3:9])
+        assert not np.array_equal(measured[stamp][6:9], true[stamp][6:9])
+
+
 def test_plant_waits_resends_and_times_out_saying_what_is_missing(ex, tmp_path):
     peers = add(ex, FakeController([11.0] * 4, answer=False))
     plant, _ = plant_node(tmp_path, **{"lockstep.startup_timeout": 1.0, "lockstep.resend_period": 0.2})

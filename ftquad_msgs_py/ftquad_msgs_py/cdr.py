@@ -380,9 +380,27 @@ def _vec(values) -> SimpleNamespace:
     return SimpleNamespace(x=values[0], y=values[1], z=values[2])
 
 
+#: (bytes, view) of the last odometry :func:`odometry_view` decoded: in one process the follower and
+#: the fault manager are handed the same sample (``ftquad_run --in-process``, ``ftquad_nodes``).
+_LAST_ODOMETRY: tuple = (None, None)
+
+
 def odometry_view(data: bytes) -> SimpleNamespace:
     """A raw ``nav_msgs/Odometry``'s header, frames, pose and twist (covariances skipped) with the
-    message's attribute paths. Raises ConversionError for bytes that are not one."""
+    message's attribute paths. Raises ConversionError for bytes that are not one.
+
+    The view is read-only by contract: bytes equal to the last ones decoded in this process give
+    that very view again (a second reader of one sample does not decode it again)."""
+    global _LAST_ODOMETRY
+    last_data, last_view = _LAST_ODOMETRY  # one tuple, swapped whole: a reader on another thread sees a pair
+    if data == last_data:
+        return last_view
+    view = _decode_odometry(data)
+    _LAST_ODOMETRY = (data, view)
+    return view
+
+
+def _decode_odometry(data: bytes) -> SimpleNamespace:
     try:
         r = _Reader(data)
         header = r.header()

@@ -41,6 +41,7 @@ __all__ = [
     "euler_from_quaternion",
     "odometry_from_state",
     "state_from_odometry",
+    "check_odometry",
     "rotor_message",
     "rotors_from_message",
     "wrench_message",
@@ -129,16 +130,21 @@ def _wrap_near(angle: float, reference: float) -> float:
     return reference + math.remainder(angle - reference, 2 * math.pi)
 
 
+def _unit_norm2(x: float, y: float, z: float, w: float) -> float:
+    """|q|² of a quaternion that is finite and of unit norm to 1e-6; ConversionError otherwise."""
+    n2 = x * x + y * y + z * z + w * w
+    if not math.isfinite(n2) or abs(n2 - 1.0) > 1e-6:
+        raise ConversionError(f"orientation: expected a unit quaternion, got norm² {n2!r}")
+    return n2
+
+
 def euler_from_quaternion(x: float, y: float, z: float, w: float,
                           yaw_reference: float | None = None) -> tuple[float, float, float]:
     """ZYX Euler angles (φ, θ, ψ) of a unit quaternion; ψ unwrapped next to ``yaw_reference``.
 
     Raises ConversionError for a quaternion that is not finite or far from unit norm.
     """
-    n2 = x * x + y * y + z * z + w * w
-    if not math.isfinite(n2) or abs(n2 - 1.0) > 1e-6:
-        raise ConversionError(f"orientation: expected a unit quaternion, got norm² {n2!r}")
-    s = 1.0 / math.sqrt(n2)
+    s = 1.0 / math.sqrt(_unit_norm2(x, y, z, w))
     x, y, z, w = x * s, y * s, z * s, w * s
     sin_theta = 2 * (w * y - z * x)
     if abs(sin_theta) < 1 - 1e-6:
@@ -219,6 +225,31 @@ def odometry_from_state(state: Sequence[float], stamp_ns: int, frame_id: str = W
     return msg
 
 
+def _check_frames(msg: Odometry) -> None:
+    if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BODY_FRAME:
+        raise ConversionError(
+            f"odometry frames: expected {WORLD_FRAME!r} → {BODY_FRAME!r}, got "
+            f"{msg.header.frame_id!r} → {msg.child_frame_id!r}"
+        )
+
+
+def check_odometry(msg: Odometry) -> None:
+    """Raise ConversionError for an Odometry whose state a node may not act on: what
+    :func:`state_from_odometry` refuses (wrong frames, a quaternion not finite or not of unit norm),
+    or a position or twist that is not finite ("non-finite odometry"). For a reader that needs only
+    some fields (the fault manager's body rates) without the Euler angles and the rotation into the
+    world frame (a third of the conversion's time). The one state it passes that
+    :func:`state_from_odometry` would make non-finite: a linear velocity so large (a component
+    beyond about 6e307 m/s) that rotating it overflows."""
+    _check_frames(msg)
+    o = msg.pose.pose.orientation
+    _unit_norm2(o.x, o.y, o.z, o.w)
+    p, t = msg.pose.pose.position, msg.twist.twist
+    v, w = t.linear, t.angular
+    if not all(map(math.isfinite, (p.x, p.y, p.z, v.x, v.y, v.z, w.x, w.y, w.z))):
+        raise ConversionError("non-finite odometry")
+
+
 def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np.ndarray:
     """The 12-state of an Odometry message (inverse of :func:`odometry_from_state`, to a few ulp).
 
@@ -227,11 +258,7 @@ def state_from_odometry(msg: Odometry, yaw_reference: float | None = None) -> np
     Raises ConversionError for wrong frames or a non-unit quaternion. Positions and twists are not
     checked: NaN/Inf come out as NaN/Inf (without a RuntimeWarning), for the caller's isfinite test.
     """
-    if msg.header.frame_id != WORLD_FRAME or msg.child_frame_id != BODY_FRAME:
-        raise ConversionError(
-            f"odometry frames: expected {WORLD_FRAME!r} → {BODY_FRAME!r}, got "
-            f"{msg.header.frame_id!r} → {msg.child_frame_id!r}"
-        )
+    _check_frames(msg)
     o = msg.pose.pose.orientation
     phi, theta, psi = euler_from_quaternion(o.x, o.y, o.z, o.w, yaw_reference)
     t = msg.twist.twist

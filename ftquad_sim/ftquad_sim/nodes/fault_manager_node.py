@@ -363,15 +363,14 @@ class FaultManagerNode(Node):
             self._republish()
             return True
         try:
-            state = cv.state_from_odometry(msg)
-            if not cv.all_finite(state):
-                raise cv.ConversionError("non-finite odometry")
+            cv.check_odometry(msg)  # the body rates are all it reads of the state
         except cv.ConversionError as exc:
             # Refused before it can claim its stamp: the plant's valid state for it still counts.
             self.dropped += 1
             self.get_logger().warning(f"ignoring odometry at {stamp * 1e-9:.6g} s: {exc}", throttle_duration_sec=1.0)
             return False
-        omega = np.array([msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z])
+        rates = msg.twist.twist.angular
+        omega = np.array([rates.x, rates.y, rates.z])
         self._sim_clock.advance(stamp)
         self._odoms[stamp] = omega
         self._odom_seen[stamp] = self._odom_seen.get(stamp, 0) + 1

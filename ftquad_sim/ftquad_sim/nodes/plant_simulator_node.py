@@ -534,13 +534,12 @@ class PlantSimulatorNode(Node):
         if resend:
             self.resent_ticks += 1
         if not resend or self._tick_msgs is None:
-            measured = self.plant.measure()[0]
+            measured, state = self.plant.measure()[0], self.plant.state[0]
             # CDR bytes written directly (ftquad_msgs_py.cdr): the same messages, no Python objects.
-            self._tick_msgs = (
-                cdr.clock_bytes(s),
-                cdr.odometry_bytes(measured, s),
-                cdr.odometry_bytes(self.plant.state[0], s),
-            )
+            odom = cdr.odometry_bytes(measured, s)
+            # Without sensor noise the measured state is the true one: the same bytes.
+            truth = odom if measured.tobytes() == state.tobytes() else cdr.odometry_bytes(state, s)
+            self._tick_msgs = (cdr.clock_bytes(s), odom, truth)
             self._tick_started = time.monotonic()
         else:
             # At tick 0 the peers' subscriptions may still be matching: expected, not worth a line.
