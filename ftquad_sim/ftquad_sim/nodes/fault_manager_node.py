@@ -468,7 +468,7 @@ class FaultManagerNode(Node):
         if self._pending_recover:
             self._pending_recover = False
             self._recover(t)
-        health = tuple(float(h) for h in self.health)
+        health = tuple(self.health.tolist())  # Python floats (the health array is float64)
         # announcement
         delay = self.scenario.fault.detection_delay
         if self.settings.announce == "injected":
