@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ftquad_msgs_py.bag.publisher_tap import PublisherTap
 from ftquad_msgs_py.cdr import odometry_bytes, odometry_view, restamped, rotor_bytes, rotor_command
 from ftquad_msgs_py.node_main import spin_slice
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
@@ -287,7 +288,7 @@ class PingPlant(_Base):
             + ["controller_status"] * ("no_status_read" not in self.removed)
         return (self.count_subscribers(TOPICS["odom"].name) >= 2
                 and ("no_collector" in self.removed
-                     or all(self.count_subscribers(TOPICS[k].name) or getattr(self.pub[k], "_ftquad_tapped", False)
+                     or all(self.count_subscribers(TOPICS[k].name) or PublisherTap.tapped(self.pub[k])
                             for k in self.keys if k not in ("odom", "clock")))
                 and all(self.count_publishers(TOPICS[k].name) for k in answers))
 
@@ -493,7 +494,6 @@ class PingCollector(_Base):
             "sim_status")
 
     def __init__(self, removed: frozenset[str] = TODAY, tap_nodes: list | None = None):
-        from ftquad_msgs_py.bag.publisher_tap import PublisherTap
 
         super().__init__("ftquad_run", sim_time=False, lean=True)
         self.latched = 0  # latched statuses received (by callback)
@@ -522,7 +522,6 @@ class NullRecorder(_Base):
     publishers as they publish (``PublisherTap``), as the recorder's tap does."""
 
     def __init__(self, lean: bool = True, tap_nodes: list | None = None):
-        from ftquad_msgs_py.bag.publisher_tap import PublisherTap
         from ftquad_msgs_py.bag.recorder_node import DRAIN_PERIOD
 
         # No use_sim_time: rclpy would add a /clock reader with a Python callback per tick, which the

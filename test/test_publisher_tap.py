@@ -111,6 +111,10 @@ def test_the_tap_logs_in_sim_time_and_gives_the_publishers_back():
     assert a.sent == [b"before", b"x", b"z"] and b.sent == [b"y"] and len(clock.sent) == 2
     assert tap.take() == ([], [])
     assert tap.foreign_publishers(node, "/a") == 0 and tap.foreign_publishers(node, "/b") == 1
+    assert PublisherTap.tapped(a) and not PublisherTap.tapped(other)
+    # a second tap does not wrap a tapped publisher again (its samples would be taken twice)
+    assert PublisherTap(sim_time=True).install([node], ["/a", "/c"]) == ["/c"]
     tap.uninstall()
     a.publish(b"after")
     assert a.sent[-1] == b"after" and tap.take() == ([], []) and tap.topics == []
+    assert not PublisherTap.tapped(a)

@@ -53,13 +53,20 @@ class PublisherTap:
     def topics(self) -> list[str]:
         return list(self.publishers)
 
+    @staticmethod
+    def tapped(publisher) -> bool:
+        """Whether ``publisher`` is tapped (by this or another PublisherTap): its samples are
+        recorded as it publishes them, without a subscription."""
+        return getattr(publisher, "_ftquad_tapped", False)
+
     def install(self, nodes: Iterable, topics: Iterable[str]) -> list[str]:
-        """Tap every publisher of ``nodes`` on one of ``topics``; returns the topics tapped."""
+        """Tap every publisher of ``nodes`` on one of ``topics`` (not one tapped already); returns
+        the topics tapped."""
         wanted = set(topics)
         for node in nodes:
             for publisher in node.publishers:
                 name = publisher.topic_name
-                if name in wanted and not getattr(publisher, "_ftquad_tapped", False):
+                if name in wanted and not self.tapped(publisher):
                     self._wrap(publisher, name)
                     self.publishers.setdefault(name, []).append(publisher)
         return self.topics
