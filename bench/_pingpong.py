@@ -12,7 +12,10 @@ of the tick before the next one; the collector takes what the runner's does, as 
 inbox every 50 ms, or in one process from the publishers: ``PublisherTap``); the follower
 and the fault manager read no /clock (as the nodes since session 13). Each class takes the set of
 parts of the tick to leave out (``REMOVABLE``; bench/bench_protocol.py).
-No computation: what it measures is what rclpy and the middleware cost for this traffic.
+No computation: what it measures is what rclpy and the middleware cost for this traffic; with the
+part ``KERNELS`` (bench_protocol.py's bare rows) the nodes' compiled kernels run on the tick in closed
+loop (:class:`TickKernels`), and no other Python of the nodes'. It spins as the nodes do
+(``spin_slice``).
 
 Run in one process (``run_in_process``) or as separate processes (``python bench/_pingpong.py
 --role plant|fault|follower``), like ``ftquad_run`` and ``ftquad_run --in-process``. ``NullRecorder``
