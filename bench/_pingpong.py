@@ -29,11 +29,10 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from ftquad_msgs_py.bag.publisher_tap import PublisherTap
-from ftquad_msgs_py.cdr import odometry_bytes, odometry_view, restamped, rotor_bytes, rotor_command
+from ftquad_msgs_py.cdr import odometry_view, restamped, rotor_bytes, rotor_command
 from ftquad_msgs_py.node_main import spin_slice
 from ftquad_msgs_py.records import ControllerStatusRecord, DiagnosisRecord, FaultStatusRecord, RotorHealthRecord
 from ftquad_msgs_py.sim_clock import StampClock
@@ -84,9 +83,10 @@ def _messages() -> dict:
 
 
 def _scenario():
+    from _common import ROOT
     from ftquad_control.scenario import Scenario
 
-    return Scenario.from_file(Path(__file__).resolve().parents[1] / "config" / "paper.yaml")
+    return Scenario.from_file(ROOT / "config" / "paper.yaml")
 
 
 class TickKernels:
@@ -96,7 +96,7 @@ class TickKernels:
 
     * plant: reads the command's thrusts (``cdr.rotor_command``), steps the plant over the tick
       (``sim.plant_step`` substeps) and writes the odometry of the measured state and the ground
-      truth (``cdr.odometry_bytes``);
+      truth as the node does (``plant_simulator_node.odometry_and_truth``);
     * follower: reads the odometry (``cdr.odometry_view``, ``converters.state_from_odometry``), steps
       the path follower and writes the thrusts it computed (``cdr.rotor_bytes``);
     * fault manager: reads the state's body rates and the newest command and steps the diagnoser.
@@ -145,11 +145,11 @@ class TickKernels:
             self.plant.step(self.command, self.plant_step)
         self.steps += 1
 
-    def odometry(self, ns: int) -> bytes:
-        return odometry_bytes(self.plant.measure()[0], ns)
+    def odometry(self, ns: int) -> tuple[bytes, bytes]:
+        """The tick's (odometry, ground truth) bytes, as the plant node writes them."""
+        from ftquad_sim.nodes.plant_simulator_node import odometry_and_truth
 
-    def ground_truth(self, ns: int) -> bytes:
-        return odometry_bytes(self.plant.state[0], ns)
+        return odometry_and_truth(self.plant, ns)
 
     # follower
     def answer(self, msg, ns: int) -> bytes:
@@ -160,9 +160,11 @@ class TickKernels:
         return rotor_bytes(command.rotor_thrusts[0], ns)
 
     # fault manager
-    def diagnose(self, msg, commands: list) -> None:
+    def read_commands(self, commands: list) -> None:
         for data in commands:
             self.read_command(data)
+
+    def diagnose(self, msg) -> None:
         rate = odometry_view(msg).twist.twist.angular
         self.diagnoser.update(np.array([rate.x, rate.y, rate.z]), self.command)
         self.steps += 1
@@ -278,10 +280,13 @@ class PingPlant(_Base):
         self.cmd = self.health = -1
         self.start = self.end = None
         self.kernel = self.kernels("plant", removed)
+        self._odometry: tuple[bytes, bytes] | None = None  # with the kernels: the tick's odometry, ground truth
 
     def payload(self, key: str, ns: int):
         if self.kernel is not None and key in ("odom", "ground_truth"):
-            return self.kernel.odometry(ns) if key == "odom" else self.kernel.ground_truth(ns)
+            if key == "odom":  # published first (PLANT_KEYS): the tick's pair is written with it
+                self._odometry = self.kernel.odometry(ns)
+            return self._odometry[key == "ground_truth"]
         return super().payload(key, ns)
 
     def ready(self) -> bool:
@@ -371,11 +376,13 @@ class PingFault(_Base):
 
     def _on_odom(self, msg) -> None:
         commands = take_pending(self.commands)
+        if self.kernel is not None:
+            self.kernel.read_commands(commands)  # (a resent or older state too: the command stands)
         ns = stamp_of(msg)
         if ns < self.answered:
             return
         if self.kernel is not None and ns > self.answered:
-            self.kernel.diagnose(msg, commands)
+            self.kernel.diagnose(msg)
         first = self.answered < 0 or ns == self.answered == 0  # (tick 0 sent again: its answer too)
         ahead = 2 if "fm_ahead" in self.removed else 1
         ticks = tuple(ns + i * PERIOD_NS for i in range(ahead)) if first else ()

@@ -88,11 +88,15 @@ PROPOSALS = (
 #: write, and nothing else of the nodes'): what the pipeline could reach on that protocol were the
 #: nodes' own per-tick Python free. ``fewest_kernels`` bounds every deterministic pipeline with
 #: these kernels on this machine.
+def _proposal(label: str) -> set[str]:
+    return next(parts for name, parts, _ in PROPOSALS if name == label)
+
+
 BARE = (
     ("today_kernels", {pp.KERNELS}, "today's tick with the kernels"),
-    ("health_event_kernels", {"no_collector", "no_health", pp.KERNELS},
+    ("health_event_kernels", _proposal("health_event") | {pp.KERNELS},
      "the collector off, the health an event, with the kernels"),
-    ("fewest_kernels", set(REMOVABLE_FLOOR) | {"no_health", pp.KERNELS},
+    ("fewest_kernels", _proposal("fewest") | {pp.KERNELS},
      "the fewest deliveries with the kernels: a bound on any deterministic pipeline with them"),
 )
 OTHERS = PROPOSALS + BARE

@@ -88,7 +88,7 @@ from ftquad_sim.nodes._inbox import inbox_node, poll
 from ftquad_sim.plant import Plant
 from ftquad_sim.world import validate
 
-__all__ = ["PlantSimulatorNode", "main"]
+__all__ = ["PlantSimulatorNode", "main", "odometry_and_truth"]
 
 STATUS_PERIOD = 1.0  # s of wall time between /ftquad/sim_status updates while running
 WATCHDOG_PERIOD = 0.05  # s of wall time
@@ -534,12 +534,7 @@ class PlantSimulatorNode(Node):
         if resend:
             self.resent_ticks += 1
         if not resend or self._tick_msgs is None:
-            measured, state = self.plant.measure()[0], self.plant.state[0]
-            # CDR bytes written directly (ftquad_msgs_py.cdr): the same messages, no Python objects.
-            odom = cdr.odometry_bytes(measured, s)
-            # Without sensor noise the measured state is the true one: the same bytes.
-            truth = odom if measured.tobytes() == state.tobytes() else cdr.odometry_bytes(state, s)
-            self._tick_msgs = (cdr.clock_bytes(s), odom, truth)
+            self._tick_msgs = (cdr.clock_bytes(s), *odometry_and_truth(self.plant, s))
             self._tick_started = time.monotonic()
         else:
             # At tick 0 the peers' subscriptions may still be matching: expected, not worth a line.
@@ -678,6 +673,15 @@ class PlantSimulatorNode(Node):
         )
         self._pub["sim_status"].publish(cv.record_message(record))
         self._last_status = time.monotonic()
+
+
+def odometry_and_truth(plant: Plant, stamp_ns: int) -> tuple[bytes, bytes]:
+    """A tick's odometry (the plant's measured state) and ground truth (its true state) as CDR bytes
+    written directly (``ftquad_msgs_py.cdr``: the same messages, no Python objects). Without sensor
+    noise the measured state is the true one, and both are the same bytes, written once."""
+    measured, state = plant.measure()[0], plant.state[0]
+    odom = cdr.odometry_bytes(measured, stamp_ns)
+    return odom, odom if measured.tobytes() == state.tobytes() else cdr.odometry_bytes(state, stamp_ns)
 
 
 def main(args: list[str] | None = None) -> int:
